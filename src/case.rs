@@ -1,0 +1,526 @@
+//! Case files (TOML): schema, `--set` overrides and validation.
+//!
+//! Unknown keys and out-of-range values are errors that name the key, the value and what
+//! is allowed. Defaults are the paper's settings for the Lamb-Oseen dipole.
+use crate::viscosity::ViscosityModel;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Why a case could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum CaseError {
+    #[error("cannot read case file {path}: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("case file {path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("invalid value for `{key}`: {value} ({allowed})")]
+    Invalid { key: String, value: String, allowed: String },
+    #[error("--set {text}: {reason}")]
+    Override { text: String, reason: String },
+}
+
+/// Which SPH formulation runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scheme {
+    /// Incompressible SPH, projection method (sections II, VI).
+    Isph,
+    /// Weakly compressible SPH (section V).
+    Wcsph,
+}
+
+/// The initial flow (`flow.kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FlowKind {
+    /// Counter-rotating Lamb-Oseen dipole, eqs. (14)-(15).
+    LambOseenDipole,
+    /// One Lamb-Oseen vortex at the origin (exact viscous decay known).
+    LambOseen,
+    /// Fluid at rest.
+    Still,
+}
+
+
+impl FlowKind {
+    fn parse(text: &str) -> Option<FlowKind> {
+        match text {
+            "lamb_oseen_dipole" => Some(FlowKind::LambOseenDipole),
+            "lamb_oseen" => Some(FlowKind::LambOseen),
+            "still" => Some(FlowKind::Still),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            FlowKind::LambOseenDipole => "lamb_oseen_dipole",
+            FlowKind::LambOseen => "lamb_oseen",
+            FlowKind::Still => "still",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Flow {
+    pub kind: String,
+    /// Swirl parameter q; each vortex has circulation Γ = 2πq.
+    #[serde(default = "defaults::swirl")]
+    pub swirl: f64,
+    /// x₀: the vortices sit at (±x₀, 0).
+    #[serde(default = "defaults::half_separation")]
+    pub half_separation: f64,
+    /// Re = Γ/ν.
+    #[serde(default = "defaults::reynolds")]
+    pub reynolds: f64,
+    /// ρ₀.
+    #[serde(default = "defaults::density")]
+    pub density: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Domain {
+    /// R, radius of the circular domain.
+    #[serde(default = "defaults::radius")]
+    pub radius: f64,
+    /// nr, number of rings (Δp = R/nr).
+    #[serde(default = "defaults::rings")]
+    pub rings: usize,
+    /// Outermost rings made of fixed dummy particles.
+    #[serde(default = "defaults::boundary_rows")]
+    pub boundary_rows: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KernelKind {
+    Gaussian,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sph {
+    #[serde(default = "defaults::kernel")]
+    pub kernel: KernelKind,
+    /// k in h = k·Δp.
+    #[serde(default = "defaults::h_over_dx")]
+    pub h_over_dx: f64,
+    #[serde(default = "defaults::viscosity")]
+    pub viscosity: ViscosityModel,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Time {
+    #[serde(default = "defaults::end")]
+    pub end: f64,
+    #[serde(default = "defaults::cfl")]
+    pub cfl: f64,
+    /// Fixed time step instead of the stability criteria.
+    pub dt: Option<f64>,
+    /// Stop after this many steps even if `end` is not reached (benchmarks).
+    pub max_steps: Option<usize>,
+}
+
+/// Preconditioner choice (`solver.pc`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preconditioner {
+    None,
+    Jacobi,
+    /// Incomplete Cholesky; on more than one rank block Jacobi with ICC on each block.
+    Icc,
+    Gamg,
+    /// hypre BoomerAMG.
+    Hypre,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PressureReference {
+    /// p = 0 at the particle initially at the centre (the paper's choice).
+    PinCenter,
+    /// Constant null space attached to the matrix; right-hand side made consistent.
+    Nullspace,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialGuess {
+    Zero,
+    /// The previous step's pressure.
+    Previous,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Solver {
+    #[serde(default = "defaults::ksp")]
+    pub ksp: String,
+    #[serde(default = "defaults::pc")]
+    pub pc: Preconditioner,
+    #[serde(default = "defaults::rtol")]
+    pub rtol: f64,
+    #[serde(default = "defaults::atol")]
+    pub atol: f64,
+    #[serde(default = "defaults::max_iterations")]
+    pub max_iterations: usize,
+    #[serde(default = "defaults::pressure_reference")]
+    pub pressure_reference: PressureReference,
+    #[serde(default = "defaults::initial_guess")]
+    pub initial_guess: InitialGuess,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Output {
+    /// Output directory; default `out/<name>`.
+    pub dir: Option<PathBuf>,
+    /// Simulated time between snapshots.
+    #[serde(default = "defaults::interval")]
+    pub interval: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Parallel {
+    /// rayon threads per rank; default: cores / ranks on the node.
+    pub threads: Option<usize>,
+    /// Steps between load re-balancing of the Hilbert-curve partition.
+    #[serde(default = "defaults::rebalance_interval")]
+    pub rebalance_interval: usize,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Wcsph {
+    /// Numerical sound speed c_s; default 10 × the initial maximum speed.
+    pub sound_speed: Option<f64>,
+    /// Accept a Mach number above 0.3.
+    #[serde(default)]
+    pub force: bool,
+}
+
+/// A whole case file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Case {
+    pub name: String,
+    pub scheme: Scheme,
+    #[serde(default = "defaults::dimension")]
+    pub dimension: usize,
+    pub flow: Flow,
+    #[serde(default = "defaults::domain")]
+    pub domain: Domain,
+    #[serde(default = "defaults::sph")]
+    pub sph: Sph,
+    #[serde(default = "defaults::time")]
+    pub time: Time,
+    #[serde(default = "defaults::solver")]
+    pub solver: Solver,
+    #[serde(default = "defaults::output")]
+    pub output: Output,
+    #[serde(default = "defaults::parallel")]
+    pub parallel: Parallel,
+    #[serde(default = "defaults::wcsph")]
+    pub wcsph: Wcsph,
+}
+
+mod defaults {
+    use super::*;
+    pub fn swirl() -> f64 {
+        0.5
+    }
+    pub fn half_separation() -> f64 {
+        2.0
+    }
+    pub fn reynolds() -> f64 {
+        100.0
+    }
+    pub fn density() -> f64 {
+        1.0
+    }
+    pub fn radius() -> f64 {
+        20.0
+    }
+    pub fn rings() -> usize {
+        126
+    }
+    pub fn boundary_rows() -> usize {
+        3
+    }
+    pub fn kernel() -> KernelKind {
+        KernelKind::Gaussian
+    }
+    pub fn h_over_dx() -> f64 {
+        1.33
+    }
+    pub fn viscosity() -> ViscosityModel {
+        ViscosityModel::Morris
+    }
+    pub fn end() -> f64 {
+        14.0
+    }
+    pub fn cfl() -> f64 {
+        0.125
+    }
+    pub fn ksp() -> String {
+        "cg".into()
+    }
+    pub fn pc() -> Preconditioner {
+        Preconditioner::Icc
+    }
+    pub fn rtol() -> f64 {
+        1e-13
+    }
+    pub fn atol() -> f64 {
+        1e-50
+    }
+    pub fn max_iterations() -> usize {
+        10_000
+    }
+    pub fn pressure_reference() -> PressureReference {
+        PressureReference::PinCenter
+    }
+    pub fn initial_guess() -> InitialGuess {
+        InitialGuess::Zero
+    }
+    pub fn interval() -> f64 {
+        1.0
+    }
+    pub fn rebalance_interval() -> usize {
+        10
+    }
+    pub fn dimension() -> usize {
+        2
+    }
+    pub fn domain() -> Domain {
+        Domain { radius: radius(), rings: rings(), boundary_rows: boundary_rows() }
+    }
+    pub fn sph() -> Sph {
+        Sph { kernel: kernel(), h_over_dx: h_over_dx(), viscosity: viscosity() }
+    }
+    pub fn time() -> Time {
+        Time { end: end(), cfl: cfl(), dt: None, max_steps: None }
+    }
+    pub fn solver() -> Solver {
+        Solver {
+            ksp: ksp(),
+            pc: pc(),
+            rtol: rtol(),
+            atol: atol(),
+            max_iterations: max_iterations(),
+            pressure_reference: pressure_reference(),
+            initial_guess: initial_guess(),
+        }
+    }
+    pub fn output() -> Output {
+        Output { dir: None, interval: interval() }
+    }
+    pub fn parallel() -> Parallel {
+        Parallel { threads: None, rebalance_interval: rebalance_interval() }
+    }
+    pub fn wcsph() -> Wcsph {
+        Wcsph { sound_speed: None, force: false }
+    }
+}
+
+fn invalid(key: &str, value: impl std::fmt::Display, allowed: &str) -> CaseError {
+    CaseError::Invalid { key: key.into(), value: value.to_string(), allowed: allowed.into() }
+}
+
+/// One line from a TOML error: its message and, when known, the line number.
+fn one_line_toml_error(source: &str, error: &toml::de::Error) -> String {
+    let message = error.message().trim().replace('\n', " ");
+    match error.span() {
+        Some(span) => {
+            let line = source[..span.start.min(source.len())].matches('\n').count() + 1;
+            format!("{message} (line {line})")
+        }
+        None => message,
+    }
+}
+
+/// Sets `table[dotted.key] = value`, creating tables on the way; VALUE is read as TOML
+/// (number, bool, string, array) and falls back to a bare string.
+fn apply_override(table: &mut toml::Table, text: &str) -> Result<(), CaseError> {
+    let fail = |reason: &str| CaseError::Override { text: text.into(), reason: reason.into() };
+    let (key, raw) = text.split_once('=').ok_or_else(|| fail("expected KEY=VALUE"))?;
+    let key = key.trim();
+    let raw = raw.trim();
+    let value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+        Ok(mut parsed) => parsed.remove("v").unwrap(),
+        Err(_) => toml::Value::String(raw.to_string()),
+    };
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(fail("empty key"));
+    }
+    let mut current = table;
+    for part in &parts[..parts.len() - 1] {
+        let entry = current.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        current = entry.as_table_mut().ok_or_else(|| fail(&format!("`{part}` is not a table")))?;
+    }
+    current.insert(parts[parts.len() - 1].to_string(), value);
+    Ok(())
+}
+
+impl Case {
+    /// Reads `path`, applies `overrides` ("a.b=value"), checks types and ranges.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Case, CaseError> {
+        let source =
+            std::fs::read_to_string(path).map_err(|source| CaseError::Read { path: path.into(), source })?;
+        Case::from_toml(&source, path, overrides)
+    }
+
+    /// As [`Case::load`], from TOML text (`path` only names it in errors).
+    pub fn from_toml(source: &str, path: &Path, overrides: &[String]) -> Result<Case, CaseError> {
+        let parse_error = |message: String| CaseError::Parse { path: path.into(), message };
+        let mut table: toml::Table =
+            toml::from_str(source).map_err(|e| parse_error(one_line_toml_error(source, &e)))?;
+        for text in overrides {
+            apply_override(&mut table, text)?;
+        }
+        let rendered = toml::to_string(&table).map_err(|e| parse_error(e.to_string()))?;
+        let case: Case = toml::from_str(&rendered).map_err(|e| parse_error(one_line_toml_error(&rendered, &e)))?;
+        case.validate()?;
+        Ok(case)
+    }
+
+    /// The initial flow kind, checked.
+    pub fn flow_kind(&self) -> FlowKind {
+        FlowKind::parse(&self.flow.kind).expect("validated")
+    }
+
+    /// Range and consistency checks; the first problem found is returned.
+    pub fn validate(&self) -> Result<(), CaseError> {
+        let positive = |key: &str, value: f64| {
+            if value.is_finite() && value > 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(key, value, "must be a positive number"))
+            }
+        };
+        if self.name.trim().is_empty() {
+            return Err(invalid("name", "\"\"", "must not be empty"));
+        }
+        if self.dimension != 2 {
+            return Err(invalid("dimension", self.dimension, "only 2 is available for the ring-lattice flows"));
+        }
+        if FlowKind::parse(&self.flow.kind).is_none() {
+            return Err(invalid(
+                "flow.kind",
+                format!("\"{}\"", self.flow.kind),
+                "one of \"lamb_oseen_dipole\", \"lamb_oseen\", \"still\"",
+            ));
+        }
+        if !self.flow.swirl.is_finite() {
+            return Err(invalid("flow.swirl", self.flow.swirl, "must be finite"));
+        }
+        positive("flow.half_separation", self.flow.half_separation)?;
+        positive("flow.reynolds", self.flow.reynolds)?;
+        positive("flow.density", self.flow.density)?;
+        positive("domain.radius", self.domain.radius)?;
+        if self.domain.rings < 4 {
+            return Err(invalid("domain.rings", self.domain.rings, "at least 4"));
+        }
+        if self.domain.boundary_rows >= self.domain.rings {
+            return Err(invalid(
+                "domain.boundary_rows",
+                self.domain.boundary_rows,
+                &format!("fewer than domain.rings = {}", self.domain.rings),
+            ));
+        }
+        if !(self.sph.h_over_dx.is_finite() && self.sph.h_over_dx >= 1.0 && self.sph.h_over_dx <= 4.0) {
+            return Err(invalid("sph.h_over_dx", self.sph.h_over_dx, "allowed 1.0 <= h_over_dx <= 4.0"));
+        }
+        positive("time.end", self.time.end)?;
+        if !(self.time.cfl > 0.0 && self.time.cfl <= 1.0) {
+            return Err(invalid("time.cfl", self.time.cfl, "allowed 0 < cfl <= 1"));
+        }
+        if let Some(dt) = self.time.dt {
+            positive("time.dt", dt)?;
+        }
+        if self.time.max_steps == Some(0) {
+            return Err(invalid("time.max_steps", 0, "at least 1"));
+        }
+        if self.solver.ksp.trim().is_empty() {
+            return Err(invalid("solver.ksp", "\"\"", "a PETSc KSP type such as \"cg\""));
+        }
+        if !(self.solver.rtol > 0.0 && self.solver.rtol < 1.0) {
+            return Err(invalid("solver.rtol", self.solver.rtol, "allowed 0 < rtol < 1"));
+        }
+        if !(self.solver.atol >= 0.0 && self.solver.atol.is_finite()) {
+            return Err(invalid("solver.atol", self.solver.atol, "must be >= 0"));
+        }
+        if self.solver.max_iterations == 0 {
+            return Err(invalid("solver.max_iterations", 0, "at least 1"));
+        }
+        positive("output.interval", self.output.interval)?;
+        if self.parallel.threads == Some(0) {
+            return Err(invalid("parallel.threads", 0, "at least 1"));
+        }
+        if self.parallel.rebalance_interval == 0 {
+            return Err(invalid("parallel.rebalance_interval", 0, "at least 1"));
+        }
+        if let Some(c) = self.wcsph.sound_speed {
+            positive("wcsph.sound_speed", c)?;
+        }
+        Ok(())
+    }
+
+    /// Kinematic viscosity ν = Γ/Re with Γ = 2πq.
+    pub fn kinematic_viscosity(&self) -> f64 {
+        2.0 * std::f64::consts::PI * self.flow.swirl.abs() / self.flow.reynolds
+    }
+
+    /// Output directory (`output.dir`, default `out/<name>`).
+    pub fn output_dir(&self) -> PathBuf {
+        self.output.dir.clone().unwrap_or_else(|| PathBuf::from("out").join(&self.name))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MINIMAL: &str = "name = \"t\"\nscheme = \"isph\"\n[flow]\nkind = \"lamb_oseen_dipole\"\n";
+
+    fn load(text: &str, overrides: &[&str]) -> Result<Case, CaseError> {
+        let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+        Case::from_toml(text, Path::new("case.toml"), &overrides)
+    }
+
+    #[test]
+    fn defaults_are_the_papers() {
+        let case = load(MINIMAL, &[]).unwrap();
+        assert_eq!(case.domain.rings, 126);
+        assert_eq!(case.sph.h_over_dx, 1.33);
+        assert_eq!(case.time.cfl, 0.125);
+        assert!((case.kinematic_viscosity() - std::f64::consts::PI / 100.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn overrides_are_type_checked() {
+        let case = load(MINIMAL, &["domain.rings=60", "time.end=2", "sph.viscosity=takeda"]).unwrap();
+        assert_eq!((case.domain.rings, case.time.end), (60, 2.0));
+        assert_eq!(case.sph.viscosity, ViscosityModel::Takeda);
+        let error = load(MINIMAL, &["domain.rings=many"]).unwrap_err().to_string();
+        assert!(error.contains("rings"), "{error}");
+    }
+
+    #[test]
+    fn errors_name_the_key() {
+        let unknown = load(&format!("{MINIMAL}[domain]\nrimgs = 3\n"), &[]).unwrap_err().to_string();
+        assert!(unknown.contains("rimgs") && !unknown.contains('\n'), "{unknown}");
+        let negative = load(MINIMAL, &["flow.reynolds=-5"]).unwrap_err().to_string();
+        assert!(negative.contains("flow.reynolds") && negative.contains("-5"), "{negative}");
+        let small_h = load(MINIMAL, &["sph.h_over_dx=0.9"]).unwrap_err().to_string();
+        assert!(small_h.contains("sph.h_over_dx"), "{small_h}");
+        let malformed = load("name = \n", &[]).unwrap_err().to_string();
+        assert!(malformed.contains("line 1") && !malformed.contains('\n'), "{malformed}");
+        let kind = load(MINIMAL, &["flow.kind=vortex"]).unwrap_err().to_string();
+        assert!(kind.contains("flow.kind"), "{kind}");
+    }
+}

@@ -1,0 +1,211 @@
+//! Command line: `isph [OPTIONS] <CASE.toml> [-- <PETSc options>]`, run under `mpirun`.
+use crate::case::{Case, Scheme as SchemeKind};
+use crate::decomp::Decomposition;
+use crate::init;
+use crate::io::{OutputPaths, Summary};
+use crate::isph::{Isph, PressureSolver};
+use crate::kernel::GaussianKernel;
+use crate::neighbors::CellGrid;
+use crate::petsc::Petsc;
+use crate::progress::{self, Progress};
+use crate::simulation::{self, Context, Output, RunTotals, Scheme};
+use crate::timestep::StabilityLimits;
+use crate::viscosity::ViscosityParams;
+use anyhow::Context as _;
+use clap::Parser;
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+use nalgebra::SVector;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+/// ISPH/WCSPH solver for viscous vortex flows (PETSc + MPI).
+#[derive(Debug, Parser)]
+#[command(name = "isph", version, about, after_help = "Run in parallel as `mpirun -n N isph case.toml`. Options after `--`, and the PETSC_OPTIONS environment variable, go to PETSc (e.g. -- -ksp_monitor -log_view).")]
+pub struct Args {
+    /// Case file (TOML), e.g. cases/lamb_oseen_dipole.toml.
+    pub case: PathBuf,
+    /// Override a case value by dotted key, e.g. --set domain.rings=60 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Output directory (overrides output.dir).
+    #[arg(short, long, value_name = "DIR")]
+    pub output: Option<PathBuf>,
+    /// Validate the case, print the resolved configuration and exit.
+    #[arg(long)]
+    pub check: bool,
+    /// Options for PetscInitialize (after `--`).
+    #[arg(last = true, value_name = "PETSC_OPTIONS")]
+    pub petsc: Vec<String>,
+}
+
+/// Parses the command line, runs, and returns the process exit code. Errors are printed
+/// once (by rank 0) as one line.
+pub fn run() -> ExitCode {
+    let args = Args::parse();
+    let Some(universe) = mpi::initialize() else {
+        eprintln!("error: MPI could not be initialised");
+        return ExitCode::FAILURE;
+    };
+    let world = universe.world();
+    progress::init_logging(world.rank());
+    let result = execute(&args, &world);
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            if world.rank() == 0 {
+                eprintln!("error: {error:#}");
+            }
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Resolved quantities of a case, as `--check` prints them.
+struct Resolved {
+    particles: usize,
+    boundary: usize,
+    spacing: f64,
+    h: f64,
+    nu: f64,
+}
+
+fn resolve(case: &Case) -> Resolved {
+    let lattice = init::ring_lattice(case);
+    let spacing = lattice.spacing();
+    Resolved {
+        particles: lattice.particle_count(),
+        boundary: lattice.boundary_count(),
+        spacing,
+        h: case.sph.h_over_dx * spacing,
+        nu: case.kinematic_viscosity(),
+    }
+}
+
+fn threads_per_rank(case: &Case, world: &SimpleCommunicator) -> usize {
+    case.parallel.threads.unwrap_or_else(|| {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let local_ranks = world.split_shared(world.rank()).size() as usize;
+        (cores / local_ranks.max(1)).max(1)
+    })
+}
+
+fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
+    let wall = Instant::now();
+    let mut case = Case::load(&args.case, &args.set)?;
+    if let Some(dir) = &args.output {
+        case.output.dir = Some(dir.clone());
+    }
+    let ranks = world.size() as usize;
+    let rank = world.rank() as usize;
+    let threads = threads_per_rank(&case, world);
+    // Ignore "already built": tests may call this twice in one process.
+    let _ = rayon::ThreadPoolBuilder::new().num_threads(threads).build_global();
+    let resolved = resolve(&case);
+    let kernel = GaussianKernel::<2>::new(resolved.h);
+    let limits = StabilityLimits {
+        h: resolved.h,
+        nu: resolved.nu,
+        cfl: case.time.cfl,
+        sound_speed: None,
+        fixed: case.time.dt,
+    };
+    let mut particles = init::initial_particles(&case, rank, ranks);
+    let initial = crate::diagnostics::flow_diagnostics(world, &particles);
+
+    if args.check {
+        let (dt, limit) = limits.dt(initial.vmax, 0.0);
+        let steps = (case.time.end / dt).ceil() as usize;
+        if rank == 0 {
+            println!("case {} ({}): valid", case.name, args.case.display());
+            println!("scheme = {:?}, flow = {}, viscosity = {:?}", case.scheme, case.flow.kind, case.sph.viscosity);
+            println!(
+                "particles = {} ({} fixed boundary), rings = {}, spacing = {:.6}, h = {:.6} (h/dx = {}), support = {:.6}",
+                resolved.particles, resolved.boundary, case.domain.rings, resolved.spacing, resolved.h,
+                case.sph.h_over_dx, kernel.support_radius()
+            );
+            println!("Re = {}, nu = {:.6e}, initial vmax = {:.6}", case.flow.reynolds, resolved.nu, initial.vmax);
+            println!("estimated dt = {dt:.6e} ({limit:?}), steps to t = {} about {steps}", case.time.end);
+            println!(
+                "solver: ksp = {}, pc = {:?} (PETSc type {}), rtol = {:e}, reference = {:?}",
+                case.solver.ksp,
+                case.solver.pc,
+                crate::isph::petsc_preconditioner(case.solver.pc, ranks).0,
+                case.solver.rtol,
+                case.solver.pressure_reference
+            );
+            println!("ranks = {ranks}, threads per rank = {threads}, output = {}", case.output_dir().display());
+            println!("{}", toml::to_string(&case).unwrap_or_default());
+        }
+        return Ok(());
+    }
+
+    let mut petsc_args = vec!["isph".to_string()];
+    petsc_args.extend(args.petsc.iter().cloned());
+    let petsc = Petsc::initialize(&petsc_args).context("PETSc initialisation failed")?;
+    let petsc_version = petsc.version().unwrap_or_default();
+    let mut scheme: Box<dyn Scheme<2>> = match case.scheme {
+        SchemeKind::Isph => Box::new(Isph {
+            viscosity: case.sph.viscosity,
+            params: ViscosityParams { kernel, nu: resolved.nu },
+            solver: PressureSolver::new(&petsc, world, &case.solver, ranks)?,
+        }),
+        SchemeKind::Wcsph => anyhow::bail!("scheme = \"wcsph\" is not available yet (see issue 3)"),
+    };
+
+    let margin = kernel.support_radius();
+    let extent = SVector::<f64, 2>::repeat(case.domain.radius + margin);
+    let grid = CellGrid::new(-extent, extent, kernel.support_radius());
+    let mut decomposition = Decomposition::new(grid, world);
+    let mut output = Output::create(world, OutputPaths { dir: case.output_dir() })?;
+    log::info!(
+        "{}: {} particles on {ranks} rank(s) x {threads} thread(s), h = {:.5}, nu = {:.5e}, output {}",
+        case.name, resolved.particles, resolved.h, resolved.nu, output.paths.dir.display()
+    );
+    let context = Context { comm: world, case: &case, kernel, limits };
+    let mut progress = Progress::new(rank == 0, case.time.end);
+    let mut totals = RunTotals::default();
+    let result = simulation::run(&context, scheme.as_mut(), &mut particles, &mut decomposition, &mut output, &mut progress, &mut totals);
+    progress.finish();
+
+    let wall_seconds = wall.elapsed().as_secs_f64();
+    let iterations = &totals.ksp_iterations;
+    let summary = Summary {
+        case: case.name.clone(),
+        scheme: format!("{:?}", case.scheme).to_lowercase(),
+        viscosity: format!("{:?}", case.sph.viscosity),
+        particles: resolved.particles,
+        boundary_particles: resolved.boundary,
+        ranks,
+        threads_per_rank: threads,
+        steps: totals.steps,
+        final_time: totals.time,
+        snapshots: output.snapshots(),
+        wall_seconds,
+        particle_steps_per_second: resolved.particles as f64 * totals.steps as f64 / wall_seconds,
+        seconds: totals.seconds.clone(),
+        mean_ksp_iterations: if iterations.is_empty() { 0.0 } else { iterations.iter().sum::<usize>() as f64 / iterations.len() as f64 },
+        max_ksp_iterations: iterations.iter().copied().max().unwrap_or(0),
+        preconditioner: scheme.preconditioner(),
+        petsc_version,
+        h: resolved.h,
+        spacing: resolved.spacing,
+        nu: resolved.nu,
+        completed: result.is_ok(),
+        error: result.as_ref().err().map(|e| format!("{e:#}")),
+    };
+    let written = if rank == 0 {
+        summary.write(&output.paths.summary()).with_context(|| format!("cannot write {}", output.paths.summary().display()))
+    } else {
+        Ok(())
+    };
+    let written = crate::comm::agree(world, written);
+    result?;
+    written?;
+    log::info!(
+        "done: {} steps to t = {:.4} in {:.1} s; mean KSP iterations {:.1} ({}); output in {}",
+        totals.steps, totals.time, wall_seconds, summary.mean_ksp_iterations, summary.preconditioner, output.paths.dir.display()
+    );
+    Ok(())
+}

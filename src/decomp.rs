@@ -1,0 +1,337 @@
+//! MPI domain decomposition: Hilbert-curve partition of the cell grid, migration of
+//! particles between ranks as they move, and halo (ghost) exchange within the support.
+//!
+//! Every cell of the [`CellGrid`] (cells ≥ 3h) has a key: its index along a Hilbert
+//! curve. Keys are grouped into at most 2¹⁶ bins, and each rank owns a contiguous range
+//! of bins chosen so that all ranks hold about the same number of particles
+//! ([`Decomposition::rebalance`]). A particle belongs to the owner of its cell; since the
+//! cells are at least one support wide, its neighbours are in the 3^D stencil of cells,
+//! and the owners of those cells are exactly the ranks that need it as a ghost.
+use crate::neighbors::CellGrid;
+use crate::particles::{Particle, Particles};
+use crate::comm::exchange;
+use mpi::collective::SystemOperation;
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+use nalgebra::SVector;
+use rayon::prelude::*;
+
+/// Index of a cell along the D-dimensional Hilbert curve of side 2^`bits`
+/// (Skilling, "Programming the Hilbert curve", AIP Conf. Proc. 707, 2004).
+pub fn hilbert_index<const D: usize>(cell: [usize; D], bits: u32) -> u64 {
+    let mut x = [0u64; D];
+    for axis in 0..D {
+        x[axis] = cell[axis] as u64;
+    }
+    if bits == 0 {
+        return 0;
+    }
+    let top = 1u64 << (bits - 1);
+    // Inverse undo of the excess work.
+    let mut q = top;
+    while q > 1 {
+        let p = q - 1;
+        for axis in 0..D {
+            if x[axis] & q != 0 {
+                x[0] ^= p;
+            } else {
+                let t = (x[0] ^ x[axis]) & p;
+                x[0] ^= t;
+                x[axis] ^= t;
+            }
+        }
+        q >>= 1;
+    }
+    // Gray encode.
+    for axis in 1..D {
+        x[axis] ^= x[axis - 1];
+    }
+    let mut t = 0;
+    let mut q = top;
+    while q > 1 {
+        if x[D - 1] & q != 0 {
+            t ^= q - 1;
+        }
+        q >>= 1;
+    }
+    for value in x.iter_mut() {
+        *value ^= t;
+    }
+    // Interleave the transposed bits, most significant first.
+    let mut index = 0u64;
+    for bit in (0..bits).rev() {
+        for value in &x {
+            index = (index << 1) | ((value >> bit) & 1);
+        }
+    }
+    index
+}
+
+/// Largest number of bins the load balance works on.
+const MAX_BIN_BITS: u32 = 16;
+
+/// Which rank owns which part of space, and how to move particles there.
+#[derive(Debug, Clone)]
+pub struct Decomposition<const D: usize> {
+    grid: CellGrid<D>,
+    bits: u32,
+    bin_shift: u32,
+    /// Rank r owns bins `bounds[r]..bounds[r + 1]`.
+    bounds: Vec<u64>,
+    rank: usize,
+}
+
+/// Which owned particles go to which rank as ghosts, and how many come back.
+#[derive(Debug, Clone, Default)]
+pub struct Halo {
+    send: Vec<Vec<u32>>,
+    receive_counts: Vec<usize>,
+}
+
+impl<const D: usize> Decomposition<D> {
+    /// A decomposition of `grid` over the ranks of `comm`; all of space starts on rank 0
+    /// until [`Decomposition::rebalance`] runs.
+    pub fn new(grid: CellGrid<D>, comm: &SimpleCommunicator) -> Self {
+        let largest = *grid.dims().iter().max().unwrap() as u64;
+        let bits = 64 - (largest.max(2) - 1).leading_zeros();
+        assert!(bits as usize * D <= 63, "cell grid too fine for 64-bit Hilbert keys");
+        let bin_shift = (bits * D as u32).saturating_sub(MAX_BIN_BITS);
+        let bins = 1u64 << (bits * D as u32 - bin_shift);
+        let size = comm.size() as usize;
+        let mut bounds = vec![bins; size + 1];
+        bounds[0] = 0;
+        Decomposition { grid, bits, bin_shift, bounds, rank: comm.rank() as usize }
+    }
+
+    pub fn grid(&self) -> &CellGrid<D> {
+        &self.grid
+    }
+
+    fn bin_count(&self) -> usize {
+        *self.bounds.last().unwrap() as usize
+    }
+
+    fn bin_of_cell(&self, cell: [usize; D]) -> u64 {
+        hilbert_index(cell, self.bits) >> self.bin_shift
+    }
+
+    fn owner_of_bin(&self, bin: u64) -> usize {
+        self.bounds[1..].partition_point(|&upper| upper <= bin)
+    }
+
+    /// Rank that owns the cell containing `x`.
+    pub fn owner(&self, x: &SVector<f64, D>) -> usize {
+        self.owner_of_bin(self.bin_of_cell(self.grid.cell_of(x)))
+    }
+
+    /// Curve key of a position (for ordering particles along the curve).
+    fn curve_key(&self, x: &SVector<f64, D>) -> u64 {
+        hilbert_index(self.grid.cell_of(x), self.bits)
+    }
+
+    /// Moves the rank boundaries so that every rank gets an equal share of the particles
+    /// (collective). Only owned particles count; call with ghosts dropped or present.
+    pub fn rebalance(&mut self, comm: &SimpleCommunicator, particles: &Particles<D>) {
+        let mut local = vec![0u64; self.bin_count()];
+        for x in &particles.position[..particles.owned()] {
+            local[self.bin_of_cell(self.grid.cell_of(x)) as usize] += 1;
+        }
+        let mut global = vec![0u64; local.len()];
+        comm.all_reduce_into(&local[..], &mut global[..], SystemOperation::sum());
+        let total: u64 = global.iter().sum();
+        let size = self.bounds.len() - 1;
+        let mut bounds = vec![0u64; size + 1];
+        bounds[size] = global.len() as u64;
+        let mut below = 0u64;
+        let mut next_rank = 1;
+        for (bin, &count) in global.iter().enumerate() {
+            while next_rank < size && below >= (total * next_rank as u64).div_ceil(size as u64) {
+                bounds[next_rank] = bin as u64;
+                next_rank += 1;
+            }
+            below += count;
+        }
+        for rank in next_rank..size {
+            bounds[rank] = global.len() as u64;
+        }
+        self.bounds = bounds;
+    }
+
+    /// Sends every owned particle that left this rank's region to its new owner and
+    /// takes in those that arrived (collective). Ghosts must have been dropped.
+    /// Returns the number of particles that left.
+    pub fn migrate(&self, comm: &SimpleCommunicator, particles: &mut Particles<D>) -> usize {
+        assert_eq!(particles.ghosts(), 0, "drop ghosts before migrating");
+        let size = self.bounds.len() - 1;
+        let owners: Vec<usize> = particles.position.par_iter().map(|x| self.owner(x)).collect();
+        let mut outgoing = vec![Vec::new(); size];
+        let mut keep = vec![true; particles.owned()];
+        for (i, &owner) in owners.iter().enumerate() {
+            if owner != self.rank {
+                particles.get(i).pack(&mut outgoing[owner]);
+                keep[i] = false;
+            }
+        }
+        let left = keep.iter().filter(|k| !**k).count();
+        if left > 0 {
+            particles.retain_owned(&keep);
+        }
+        let (incoming, _) = exchange(comm, &outgoing);
+        for words in incoming.chunks_exact(Particle::<D>::PACKED_LEN) {
+            particles.push_owned(Particle::unpack(words));
+        }
+        left
+    }
+
+    /// Orders the owned particles along the Hilbert curve (memory locality of the
+    /// neighbour loops); ties keep their id order, so the order is reproducible.
+    pub fn sort_along_curve(&self, particles: &mut Particles<D>) {
+        let mut keyed: Vec<(u64, u64, usize)> = (0..particles.owned())
+            .into_par_iter()
+            .map(|i| (self.curve_key(&particles.position[i]), particles.id[i], i))
+            .collect();
+        keyed.par_sort_unstable();
+        let order: Vec<usize> = keyed.into_iter().map(|(_, _, i)| i).collect();
+        particles.reorder(&order);
+    }
+
+    /// Numbers the owned particles' pressure-matrix rows consecutively after those of the
+    /// lower ranks (collective). Returns (first row here, global row count).
+    pub fn assign_rows(comm: &SimpleCommunicator, particles: &mut Particles<D>) -> (u64, u64) {
+        let owned = particles.owned() as u64;
+        let mut counts = vec![0u64; comm.size() as usize];
+        comm.all_gather_into(&owned, &mut counts[..]);
+        let first: u64 = counts[..comm.rank() as usize].iter().sum();
+        let total: u64 = counts.iter().sum();
+        let owned = particles.owned();
+        for (k, row) in particles.row[..owned].iter_mut().enumerate() {
+            *row = first + k as u64;
+        }
+        (first, total)
+    }
+
+    /// Appends, as ghosts, copies of every particle of other ranks that lies in a cell
+    /// next to one of this rank's cells (collective). Ghosts must have been dropped.
+    pub fn exchange_halo(&self, comm: &SimpleCommunicator, particles: &mut Particles<D>) -> Halo {
+        assert_eq!(particles.ghosts(), 0, "drop ghosts before a new halo exchange");
+        let size = self.bounds.len() - 1;
+        let mut send: Vec<Vec<u32>> = vec![Vec::new(); size];
+        let mut cached_cell: Option<[usize; D]> = None;
+        let mut foreign: Vec<usize> = Vec::new();
+        for i in 0..particles.owned() {
+            let cell = self.grid.cell_of(&particles.position[i]);
+            if cached_cell != Some(cell) {
+                foreign.clear();
+                for neighbour in self.grid.stencil(cell) {
+                    let owner = self.owner_of_bin(self.bin_of_cell(neighbour));
+                    if owner != self.rank && !foreign.contains(&owner) {
+                        foreign.push(owner);
+                    }
+                }
+                cached_cell = Some(cell);
+            }
+            for &owner in &foreign {
+                send[owner].push(i as u32);
+            }
+        }
+        let outgoing: Vec<Vec<f64>> = send
+            .iter()
+            .map(|indices| {
+                let mut words = Vec::with_capacity(indices.len() * Particle::<D>::PACKED_LEN);
+                for &i in indices {
+                    particles.get(i as usize).pack(&mut words);
+                }
+                words
+            })
+            .collect();
+        let (incoming, word_counts) = exchange(comm, &outgoing);
+        for words in incoming.chunks_exact(Particle::<D>::PACKED_LEN) {
+            particles.push_ghost(Particle::unpack(words));
+        }
+        let receive_counts = word_counts.iter().map(|w| w / Particle::<D>::PACKED_LEN).collect();
+        Halo { send, receive_counts }
+    }
+}
+
+impl Halo {
+    /// Number of ghosts this halo fills.
+    pub fn ghosts(&self) -> usize {
+        self.receive_counts.iter().sum()
+    }
+
+    /// Refreshes the ghost entries of a per-particle field from their owners
+    /// (collective): `field[..owned]` is sent, `field[owned..]` is overwritten.
+    pub fn update<const K: usize>(&self, comm: &SimpleCommunicator, field: &mut [[f64; K]]) {
+        let outgoing: Vec<Vec<f64>> = self
+            .send
+            .iter()
+            .map(|indices| indices.iter().flat_map(|&i| field[i as usize]).collect())
+            .collect();
+        let (incoming, _) = exchange(comm, &outgoing);
+        let owned = field.len() - self.ghosts();
+        for (slot, words) in field[owned..].iter_mut().zip(incoming.chunks_exact(K)) {
+            slot.copy_from_slice(words);
+        }
+    }
+
+    /// [`Halo::update`] for a scalar field.
+    pub fn update_scalars(&self, comm: &SimpleCommunicator, field: &mut [f64]) {
+        let mut wrapped: Vec<[f64; 1]> = field.iter().map(|&v| [v]).collect();
+        self.update(comm, &mut wrapped);
+        for (value, [w]) in field.iter_mut().zip(wrapped) {
+            *value = w;
+        }
+    }
+
+    /// [`Halo::update`] for a vector field.
+    pub fn update_vectors<const D: usize>(&self, comm: &SimpleCommunicator, field: &mut [SVector<f64, D>]) {
+        let mut wrapped: Vec<[f64; D]> = field.iter().map(|v| (*v).into()).collect();
+        self.update(comm, &mut wrapped);
+        for (value, w) in field.iter_mut().zip(wrapped) {
+            *value = SVector::<f64, D>::from(w);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hilbert_curve_visits_every_cell_through_neighbours() {
+        for bits in 1..=4u32 {
+            let side = 1usize << bits;
+            let mut by_index = vec![None; side * side];
+            for x in 0..side {
+                for y in 0..side {
+                    let h = hilbert_index([x, y], bits) as usize;
+                    assert!(by_index[h].is_none());
+                    by_index[h] = Some((x as i64, y as i64));
+                }
+            }
+            for pair in by_index.windows(2) {
+                let (a, b) = (pair[0].unwrap(), pair[1].unwrap());
+                assert_eq!((a.0 - b.0).abs() + (a.1 - b.1).abs(), 1, "bits {bits}");
+            }
+        }
+        let side = 4usize;
+        let mut seen = std::collections::HashSet::new();
+        let mut previous: Option<[i64; 3]> = None;
+        let mut order = vec![[0i64; 3]; side.pow(3)];
+        for x in 0..side {
+            for y in 0..side {
+                for z in 0..side {
+                    let h = hilbert_index([x, y, z], 2) as usize;
+                    assert!(seen.insert(h));
+                    order[h] = [x as i64, y as i64, z as i64];
+                }
+            }
+        }
+        for cell in order {
+            if let Some(p) = previous {
+                assert_eq!((0..3).map(|k| (p[k] - cell[k]).abs()).sum::<i64>(), 1);
+            }
+            previous = Some(cell);
+        }
+    }
+}

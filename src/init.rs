@@ -1,0 +1,191 @@
+//! Initial particle lattice and initial flows (section IV).
+use nalgebra::SVector;
+use std::f64::consts::PI;
+
+/// The concentric ring lattice of section IV: one particle at the centre, then rings at
+/// radii k·Δp (k = 1..nr, Δp = R/nr), ring k holding nint(2π k Δp / Δp) = nint(2πk)
+/// equally spaced particles. The outermost `boundary_rows` rings are dummy particles.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RingLattice {
+    pub radius: f64,
+    pub rings: usize,
+    pub boundary_rows: usize,
+}
+
+/// One lattice site.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Site {
+    pub id: u64,
+    pub position: SVector<f64, 2>,
+    pub boundary: bool,
+}
+
+impl RingLattice {
+    /// Ring spacing Δp = R/nr.
+    pub fn spacing(&self) -> f64 {
+        self.radius / self.rings as f64
+    }
+
+    /// Particles on ring k (k ≥ 1).
+    pub fn ring_count(k: usize) -> usize {
+        (2.0 * PI * k as f64).round() as usize
+    }
+
+    /// Total number of particles, boundary included.
+    pub fn particle_count(&self) -> usize {
+        1 + (1..=self.rings).map(Self::ring_count).sum::<usize>()
+    }
+
+    /// Number of dummy boundary particles.
+    pub fn boundary_count(&self) -> usize {
+        (self.rings + 1 - self.boundary_rows.min(self.rings)..=self.rings).map(Self::ring_count).sum()
+    }
+
+    /// Every site, ids in order: centre 0, then ring by ring counter-clockwise from +x.
+    pub fn sites(&self) -> impl Iterator<Item = Site> + '_ {
+        let dp = self.spacing();
+        let first_boundary_ring = self.rings + 1 - self.boundary_rows.min(self.rings);
+        let centre = Site { id: 0, position: SVector::<f64, 2>::zeros(), boundary: self.boundary_rows > self.rings };
+        let rings = (1..=self.rings).flat_map(move |k| {
+            let count = Self::ring_count(k);
+            let first_id = 1 + (1..k).map(Self::ring_count).sum::<usize>() as u64;
+            (0..count).map(move |j| {
+                let angle = 2.0 * PI * j as f64 / count as f64;
+                let r = k as f64 * dp;
+                Site {
+                    id: first_id + j as u64,
+                    position: SVector::<f64, 2>::new(r * angle.cos(), r * angle.sin()),
+                    boundary: k >= first_boundary_ring,
+                }
+            })
+        });
+        std::iter::once(centre).chain(rings)
+    }
+}
+
+/// (1 - e^{-r²})/r², the Lamb-Oseen profile divided by r (its limit 1 at r = 0).
+fn lamb_oseen_profile(r2: f64) -> f64 {
+    if r2 < 1e-12 {
+        1.0 - 0.5 * r2
+    } else {
+        -(-r2).exp_m1() / r2
+    }
+}
+
+/// Velocity of a Lamb-Oseen vortex of core radius 1 at the origin with swirl q
+/// (circulation Γ = 2πq, counter-clockwise for q > 0): v = q (1 - e^{-r²})/r² (-y, x).
+pub fn lamb_oseen_velocity(q: f64, x: SVector<f64, 2>) -> SVector<f64, 2> {
+    let f = lamb_oseen_profile(x.norm_squared());
+    SVector::<f64, 2>::new(-q * x[1] * f, q * x[0] * f)
+}
+
+/// The counter-rotating dipole of eqs. (14)-(15), with the sign lost in print restored:
+/// a vortex of circulation +Γ at (+x₀, 0) and one of -Γ at (-x₀, 0). With f(r) as in
+/// [`lamb_oseen_velocity`] and r₊, r₋ the distances to (+x₀,0), (-x₀,0):
+/// vx = q y (f(r₋) - f(r₊)), vy = q ((x - x₀) f(r₊) - (x + x₀) f(r₋)).
+/// The pair self-propels towards -y.
+pub fn lamb_oseen_dipole_velocity(q: f64, x0: f64, x: SVector<f64, 2>) -> SVector<f64, 2> {
+    let shift = SVector::<f64, 2>::new(x0, 0.0);
+    lamb_oseen_velocity(q, x - shift) + lamb_oseen_velocity(-q, x + shift)
+}
+
+/// Axial velocity of the Batchelor dipole, eq. (18): vz = W (e^{-r₋²} + e^{-r₊²}).
+pub fn batchelor_axial_velocity(w: f64, x0: f64, x: SVector<f64, 2>) -> f64 {
+    let (plus, minus) = ((x[0] - x0).powi(2) + x[1] * x[1], (x[0] + x0).powi(2) + x[1] * x[1]);
+    w * ((-minus).exp() + (-plus).exp())
+}
+
+/// Exact maximum speed of a decaying Lamb-Oseen vortex: v_θ = Γ/(2πr)(1 - e^{-r²/(1+4νt)})
+/// peaks at r = 1.12091 √(1+4νt) with value 0.638 q/√(1+4νt).
+pub fn lamb_oseen_exact_vmax(q: f64, nu: f64, t: f64) -> f64 {
+    let spread = (1.0 + 4.0 * nu * t).sqrt();
+    // max over s of (1 - e^{-s²})/s, by golden-section search on [0.5, 2].
+    let profile = |s: f64| -(-s * s).exp_m1() / s;
+    let (mut lo, mut hi) = (0.5f64, 2.0f64);
+    let ratio = 0.5 * (5f64.sqrt() - 1.0);
+    for _ in 0..100 {
+        let m1 = hi - ratio * (hi - lo);
+        let m2 = lo + ratio * (hi - lo);
+        if profile(m1) < profile(m2) {
+            lo = m1;
+        } else {
+            hi = m2;
+        }
+    }
+    q * profile(0.5 * (lo + hi)) / spread
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ring_counts() {
+        let lattice = RingLattice { radius: 20.0, rings: 590, boundary_rows: 3 };
+        assert!(lattice.particle_count() > 1_090_000 && lattice.particle_count() < 1_100_000);
+        let small = RingLattice { radius: 1.0, rings: 4, boundary_rows: 1 };
+        let sites: Vec<Site> = small.sites().collect();
+        assert_eq!(sites.len(), small.particle_count());
+        assert_eq!(sites.iter().filter(|s| s.boundary).count(), small.boundary_count());
+        assert_eq!(small.boundary_count(), RingLattice::ring_count(4));
+        assert!(sites.iter().enumerate().all(|(i, s)| s.id == i as u64));
+    }
+
+    #[test]
+    fn dipole_propels_downward_and_is_antisymmetric() {
+        let v0 = lamb_oseen_dipole_velocity(0.5, 2.0, SVector::<f64, 2>::zeros());
+        assert!(v0[1] < -0.3 && v0[0].abs() < 1e-15);
+        let p = SVector::<f64, 2>::new(1.3, 0.7);
+        let mirror = SVector::<f64, 2>::new(-1.3, 0.7);
+        let (a, b) = (lamb_oseen_dipole_velocity(0.5, 2.0, p), lamb_oseen_dipole_velocity(0.5, 2.0, mirror));
+        assert!((a[0] + b[0]).abs() < 1e-14 && (a[1] - b[1]).abs() < 1e-14);
+        // Counter-clockwise vortex at +x0: above its centre the flow goes to -x.
+        let above = lamb_oseen_velocity(0.5, SVector::<f64, 2>::new(0.0, 1.0));
+        assert!(above[0] < 0.0);
+    }
+
+    #[test]
+    fn exact_vmax() {
+        assert!((lamb_oseen_exact_vmax(0.5, 0.0, 0.0) - 0.5 * 0.6381726).abs() < 1e-6);
+        let decayed = lamb_oseen_exact_vmax(0.5, 0.01, 10.0);
+        assert!((decayed - 0.5 * 0.6381726 / 1.4f64.sqrt()).abs() < 1e-6);
+    }
+}
+
+/// The case's initial particles of this rank (2D ring lattice), before decomposition:
+/// rank r takes the sites with id ≡ r (mod ranks); the first migration sorts them out.
+pub fn initial_particles(case: &crate::case::Case, rank: usize, ranks: usize) -> crate::particles::Particles<2> {
+    use crate::case::FlowKind;
+    use crate::particles::{Particle, Particles};
+    let lattice = ring_lattice(case);
+    let rho0 = case.flow.density;
+    let mass = rho0 * lattice.spacing() * lattice.spacing();
+    let (q, x0) = (case.flow.swirl, case.flow.half_separation);
+    let kind = case.flow_kind();
+    Particles::from_particles(lattice.sites().filter(|s| s.id as usize % ranks == rank).map(|site| {
+        let velocity = if site.boundary {
+            SVector::<f64, 2>::zeros()
+        } else {
+            match kind {
+                FlowKind::LambOseenDipole => lamb_oseen_dipole_velocity(q, x0, site.position),
+                FlowKind::LambOseen => lamb_oseen_velocity(q, site.position),
+                FlowKind::Still => SVector::<f64, 2>::zeros(),
+            }
+        };
+        Particle {
+            position: site.position,
+            velocity,
+            density: rho0,
+            mass,
+            pressure: 0.0,
+            id: site.id,
+            boundary: site.boundary,
+            row: 0,
+        }
+    }))
+}
+
+/// The ring lattice of a case's `[domain]`.
+pub fn ring_lattice(case: &crate::case::Case) -> RingLattice {
+    RingLattice { radius: case.domain.radius, rings: case.domain.rings, boundary_rows: case.domain.boundary_rows }
+}

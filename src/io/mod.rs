@@ -1,0 +1,193 @@
+//! Output: VTKHDF particle snapshots, the per-step diagnostics CSV and summary.json.
+//!
+//! Snapshots are gathered to rank 0 (MPI_Gatherv) and written there with serial HDF5;
+//! this keeps the file identical whatever the number of ranks (particles sorted by id).
+pub mod vtkhdf;
+
+use crate::particles::Particles;
+use mpi::datatype::PartitionMut;
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+use mpi::Count;
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+pub use vtkhdf::{Snapshot, VtkHdfWriter};
+
+/// Gathers the owned particles of all ranks onto rank 0, sorted by global id
+/// (collective; `None` on the other ranks).
+pub fn gather_snapshot<const D: usize>(
+    comm: &SimpleCommunicator,
+    particles: &Particles<D>,
+    time: f64,
+) -> Option<Snapshot> {
+    // Per particle: id, rank, boundary, 3 position, 3 velocity, pressure, density.
+    const WORDS: usize = 11;
+    let mut local = Vec::with_capacity(particles.owned() * WORDS);
+    for i in 0..particles.owned() {
+        local.push(f64::from_bits(particles.id[i]));
+        local.push(comm.rank() as f64);
+        local.push(particles.boundary[i] as u8 as f64);
+        for axis in 0..3 {
+            local.push(if axis < D { particles.position[i][axis] } else { 0.0 });
+        }
+        for axis in 0..3 {
+            local.push(if axis < D { particles.velocity[i][axis] } else { 0.0 });
+        }
+        local.push(particles.pressure[i]);
+        local.push(particles.density[i]);
+    }
+    let root = comm.process_at_rank(0);
+    let count = local.len() as Count;
+    if comm.rank() != 0 {
+        root.gather_into(&count);
+        root.gather_varcount_into(&local[..]);
+        return None;
+    }
+    let mut counts = vec![0 as Count; comm.size() as usize];
+    root.gather_into_root(&count, &mut counts[..]);
+    let displs = crate::comm::displacements(&counts);
+    let mut all = vec![0.0; counts.iter().map(|&c| c as usize).sum()];
+    {
+        let mut partition = PartitionMut::new(&mut all[..], &counts[..], &displs[..]);
+        root.gather_varcount_into_root(&local[..], &mut partition);
+    }
+    let mut records: Vec<&[f64]> = all.chunks_exact(WORDS).collect();
+    records.sort_unstable_by_key(|r| r[0].to_bits());
+    let mut snapshot = Snapshot { time, ..Default::default() };
+    for r in records {
+        snapshot.id.push(r[0].to_bits() as i64);
+        snapshot.rank.push(r[1] as i32);
+        snapshot.boundary.push(r[2] as u8);
+        snapshot.points.push([r[3], r[4], r[5]]);
+        snapshot.velocity.push([r[6], r[7], r[8]]);
+        snapshot.pressure.push(r[9]);
+        snapshot.density.push(r[10]);
+    }
+    Some(snapshot)
+}
+
+/// One row of `diagnostics.csv`.
+#[derive(Debug, Clone, Default)]
+pub struct DiagnosticsRow {
+    pub step: usize,
+    pub time: f64,
+    pub dt: f64,
+    pub vmax: f64,
+    pub y_v: f64,
+    pub kinetic_energy: f64,
+    pub ksp_iterations: usize,
+    pub ksp_residual: f64,
+    pub ksp_reason: String,
+    pub setup_seconds: f64,
+    pub solve_seconds: f64,
+    pub step_seconds: f64,
+    pub dt_limit: String,
+}
+
+/// `diagnostics.csv`, one line per step, flushed as written (rank 0).
+pub struct DiagnosticsCsv {
+    file: std::io::BufWriter<std::fs::File>,
+}
+
+impl DiagnosticsCsv {
+    pub const HEADER: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,ksp_iterations,ksp_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit";
+
+    pub fn create(path: &Path) -> std::io::Result<Self> {
+        let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
+        writeln!(file, "{}", Self::HEADER)?;
+        file.flush()?;
+        Ok(DiagnosticsCsv { file })
+    }
+
+    pub fn write(&mut self, row: &DiagnosticsRow) -> std::io::Result<()> {
+        writeln!(
+            self.file,
+            "{},{:.10e},{:.6e},{:.12e},{:.12e},{:.12e},{},{:.6e},{},{:.6e},{:.6e},{:.6e},{}",
+            row.step,
+            row.time,
+            row.dt,
+            row.vmax,
+            row.y_v,
+            row.kinetic_energy,
+            row.ksp_iterations,
+            row.ksp_residual,
+            row.ksp_reason,
+            row.setup_seconds,
+            row.solve_seconds,
+            row.step_seconds,
+            row.dt_limit
+        )?;
+        self.file.flush()
+    }
+}
+
+/// Seconds spent per phase, summed over the run (rank 0's clock).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct PhaseSeconds {
+    /// Migration, reordering, halo exchange.
+    pub decomposition: f64,
+    pub neighbors: f64,
+    /// PPE matrix assembly (ISPH).
+    pub assembly: f64,
+    /// PC set-up (ISPH).
+    pub preconditioner_setup: f64,
+    /// KSP iterations (ISPH).
+    pub ksp_solve: f64,
+    /// Output and diagnostics.
+    pub output: f64,
+    /// Everything else: SPH sums, integration.
+    pub rest: f64,
+}
+
+/// Contents of `summary.json`.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Summary {
+    pub case: String,
+    pub scheme: String,
+    pub viscosity: String,
+    pub particles: usize,
+    pub boundary_particles: usize,
+    pub ranks: usize,
+    pub threads_per_rank: usize,
+    pub steps: usize,
+    pub final_time: f64,
+    pub snapshots: usize,
+    pub wall_seconds: f64,
+    pub particle_steps_per_second: f64,
+    pub seconds: PhaseSeconds,
+    pub mean_ksp_iterations: f64,
+    pub max_ksp_iterations: usize,
+    pub preconditioner: String,
+    pub petsc_version: String,
+    pub h: f64,
+    pub spacing: f64,
+    pub nu: f64,
+    pub completed: bool,
+    pub error: Option<String>,
+}
+
+impl Summary {
+    pub fn write(&self, path: &Path) -> std::io::Result<()> {
+        let text = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
+        std::fs::write(path, text + "\n")
+    }
+}
+
+/// The files of one run's output directory.
+#[derive(Debug, Clone)]
+pub struct OutputPaths {
+    pub dir: PathBuf,
+}
+
+impl OutputPaths {
+    pub fn particles(&self) -> PathBuf {
+        self.dir.join("particles.vtkhdf")
+    }
+    pub fn diagnostics(&self) -> PathBuf {
+        self.dir.join("diagnostics.csv")
+    }
+    pub fn summary(&self) -> PathBuf {
+        self.dir.join("summary.json")
+    }
+}

@@ -1,0 +1,280 @@
+//! Incompressible SPH: the projection scheme of Lee et al. (2008), ref. [13] of the paper
+//! (sections II and VI). One step, from tⁿ to tⁿ⁺¹ with all SPH sums on the particle
+//! positions xⁿ:
+//!
+//! 1. intermediate velocity  v* = vⁿ + Δt Πₐ(vⁿ)   (viscosity, eq. (10), (11) or (13));
+//! 2. pressure Poisson equation  ∇²p = (ρ/Δt) ∇·v*, with the Laplacian of eq. (9),
+//!    assembled into a PETSc AIJ matrix and solved with KSP CG; p = 0 at the particle
+//!    initially at the centre (or a constant null space);
+//! 3. projection  vⁿ⁺¹ = v* - (Δt/ρ) ∇p;
+//! 4. positions  xⁿ⁺¹ = xⁿ + Δt (vⁿ + vⁿ⁺¹)/2  (trapezoidal, second order).
+//!
+//! Dummy boundary particles take part in every sum and carry pressure unknowns, but keep
+//! zero velocity and never move. The homogeneous Neumann condition needs no extra term
+//! (eqs. (5)-(8)).
+use crate::case::{InitialGuess, Preconditioner, PressureReference, Solver};
+use crate::comm;
+use crate::neighbors::NeighborList;
+use crate::operators::{self, Pair};
+use crate::particles::Particles;
+use crate::petsc::{self, Index, Ksp, Matrix, Petsc, SolveInfo, SolveParams, Vector};
+use crate::simulation::{Context, Scheme, StepReport, StepView};
+use crate::viscosity::{ViscosityModel, ViscosityParams};
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+use nalgebra::SVector;
+use std::time::Instant;
+
+/// Global id of the particle whose pressure is pinned to 0 (the initial centre).
+pub const PINNED_PARTICLE: u64 = 0;
+
+/// Rows of the pressure matrix A = -L owned by this rank, in global column indices, where
+/// L is the eq. (9) Laplacian: (L p)ₐ = Σᵦ wₐᵦ (pₐ - pᵦ), wₐᵦ ≤ 0. So Aₐₐ = -Σᵦ wₐᵦ and
+/// Aₐᵦ = wₐᵦ: symmetric, zero row sums, positive semi-definite (definite once pinned).
+#[derive(Debug, Clone, Default)]
+pub struct PoissonRows {
+    /// Row a is `columns[offsets[a]..offsets[a+1]]`; the diagonal comes first.
+    pub offsets: Vec<usize>,
+    pub columns: Vec<Index>,
+    pub values: Vec<f64>,
+    /// Entries per row in columns owned by this rank / by other ranks (preallocation).
+    pub diagonal_nonzeros: Vec<Index>,
+    pub off_diagonal_nonzeros: Vec<Index>,
+}
+
+/// Assembles [`PoissonRows`] for the owned particles. With `pinned = Some(id)` the row
+/// and column of that particle are eliminated symmetrically (as MatZeroRowsColumns with
+/// p = 0 would): its row keeps only its diagonal, other rows drop its column.
+pub fn assemble_poisson_rows<const D: usize>(
+    particles: &Particles<D>,
+    neighbors: &NeighborList,
+    pinned: Option<u64>,
+) -> PoissonRows {
+    let owned = particles.owned();
+    let mut rows = PoissonRows {
+        offsets: Vec::with_capacity(owned + 1),
+        columns: Vec::with_capacity(neighbors.pairs() + owned),
+        values: Vec::with_capacity(neighbors.pairs() + owned),
+        diagonal_nonzeros: Vec::with_capacity(owned),
+        off_diagonal_nonzeros: Vec::with_capacity(owned),
+    };
+    rows.offsets.push(0);
+    for a in 0..owned {
+        let start = rows.columns.len();
+        rows.columns.push(particles.row[a] as Index);
+        rows.values.push(0.0);
+        let is_pinned_row = pinned == Some(particles.id[a]);
+        let (mut local, mut remote) = (1, 0);
+        let mut diagonal = 0.0;
+        let (others, factors) = neighbors.of(a);
+        for (&b, &gradient_factor) in others.iter().zip(factors) {
+            let b = b as usize;
+            let pair = Pair { a, b, r_ab: particles.position[a] - particles.position[b], gradient_factor };
+            let weight = operators::laplacian_weight(particles, &pair);
+            diagonal -= weight;
+            if is_pinned_row || pinned == Some(particles.id[b]) {
+                continue;
+            }
+            rows.columns.push(particles.row[b] as Index);
+            rows.values.push(weight);
+            if b < owned {
+                local += 1;
+            } else {
+                remote += 1;
+            }
+        }
+        rows.values[start] = diagonal;
+        rows.diagonal_nonzeros.push(local);
+        rows.off_diagonal_nonzeros.push(remote);
+        rows.offsets.push(rows.columns.len());
+    }
+    rows
+}
+
+/// The solved pressure and what it cost.
+#[derive(Debug, Clone)]
+pub struct PressureSolution {
+    /// One value per owned particle.
+    pub pressure: Vec<f64>,
+    pub info: SolveInfo,
+    pub assembly_seconds: f64,
+    pub setup_seconds: f64,
+    pub solve_seconds: f64,
+}
+
+/// The KSP (CG) and PC for the pressure Poisson equation, kept across steps.
+pub struct PressureSolver {
+    ksp: Ksp,
+    /// Local rows of the previous operator, if any.
+    previous_rows: Option<usize>,
+    reference: PressureReference,
+    initial_guess: InitialGuess,
+}
+
+/// PETSc PC type for a case's choice on `ranks` ranks, and the default sub-options.
+pub fn petsc_preconditioner(pc: Preconditioner, ranks: usize) -> (&'static str, Vec<(&'static str, &'static str)>) {
+    match pc {
+        Preconditioner::None => ("none", vec![]),
+        Preconditioner::Jacobi => ("jacobi", vec![]),
+        Preconditioner::Icc if ranks == 1 => ("icc", vec![]),
+        Preconditioner::Icc => ("bjacobi", vec![("-sub_pc_type", "icc")]),
+        Preconditioner::Gamg => ("gamg", vec![]),
+        Preconditioner::Hypre => ("hypre", vec![("-pc_hypre_type", "boomeramg")]),
+    }
+}
+
+impl PressureSolver {
+    /// Configures KSP and PC from the case; PETSc options (`-ksp_type`, `-pc_type`, ...)
+    /// override it, since `KSPSetFromOptions` runs last.
+    pub fn new(petsc: &Petsc, comm: &SimpleCommunicator, solver: &Solver, ranks: usize) -> petsc::Result<Self> {
+        let (pc_type, defaults) = petsc_preconditioner(solver.pc, ranks);
+        for (name, value) in defaults {
+            petsc.set_default_option(name, value)?;
+        }
+        if solver.pc == Preconditioner::Icc && ranks > 1 {
+            log::info!("pc = \"icc\" on {ranks} ranks: block Jacobi with ICC(0) on each rank's block");
+        }
+        let params = SolveParams {
+            ksp_type: solver.ksp.clone(),
+            pc_type: pc_type.to_string(),
+            rtol: solver.rtol,
+            atol: solver.atol,
+            max_iterations: solver.max_iterations,
+            initial_guess_nonzero: solver.initial_guess == InitialGuess::Previous,
+            reuse_preconditioner: false,
+        };
+        let ksp = Ksp::new(petsc::raw_comm(comm), &params)?;
+        Ok(PressureSolver { ksp, previous_rows: None, reference: solver.pressure_reference, initial_guess: solver.initial_guess })
+    }
+
+    /// The PC in use, e.g. "icc" or "bjacobi+icc" (after the first solve).
+    pub fn preconditioner_description(&self) -> String {
+        self.ksp.preconditioner_description().unwrap_or_else(|e| format!("unknown ({e})"))
+    }
+
+    /// Solves A p = rhs for the owned particles (collective).
+    pub fn solve<const D: usize>(
+        &mut self,
+        comm: &SimpleCommunicator,
+        particles: &Particles<D>,
+        neighbors: &NeighborList,
+        rhs: &[f64],
+    ) -> petsc::Result<PressureSolution> {
+        let raw = petsc::raw_comm(comm);
+        let owned = particles.owned();
+        let global = comm::sum(comm, owned as f64) as usize;
+        let started = Instant::now();
+        let pinned = (self.reference == PressureReference::PinCenter).then_some(PINNED_PARTICLE);
+        let rows = assemble_poisson_rows(particles, neighbors, pinned);
+        let mut matrix = Matrix::new_aij(raw, owned, global, &rows.diagonal_nonzeros, &rows.off_diagonal_nonzeros)?;
+        for a in 0..owned {
+            let range = rows.offsets[a]..rows.offsets[a + 1];
+            matrix.set_row(particles.row[a] as Index, &rows.columns[range.clone()], &rows.values[range])?;
+        }
+        matrix.assemble()?;
+        let mut rhs = rhs.to_vec();
+        match self.reference {
+            PressureReference::PinCenter => {
+                for a in 0..owned {
+                    if particles.id[a] == PINNED_PARTICLE {
+                        rhs[a] = 0.0;
+                    }
+                }
+            }
+            PressureReference::Nullspace => {
+                matrix.set_constant_null_space(raw)?;
+                // Consistent right-hand side: orthogonal to the constant null space.
+                let mean = comm::sum(comm, rhs.iter().sum()) / global as f64;
+                rhs.iter_mut().for_each(|b| *b -= mean);
+            }
+        }
+        let mut b = Vector::new(raw, owned, global)?;
+        b.set_local(&rhs)?;
+        let mut x = Vector::new(raw, owned, global)?;
+        if self.initial_guess == InitialGuess::Previous {
+            x.set_local(&particles.pressure[..owned])?;
+        }
+        let assembly_seconds = started.elapsed().as_secs_f64();
+        let resized = self.previous_rows.is_some_and(|rows| rows != owned);
+        let resized_anywhere = comm::max(comm, resized as u8 as f64) > 0.0;
+        self.previous_rows = Some(owned);
+        self.ksp.set_operator(&matrix, resized_anywhere)?;
+        let started = Instant::now();
+        self.ksp.set_up()?;
+        let setup_seconds = started.elapsed().as_secs_f64();
+        let started = Instant::now();
+        let info = self.ksp.solve(&b, &mut x)?;
+        let solve_seconds = started.elapsed().as_secs_f64();
+        Ok(PressureSolution { pressure: x.to_local_vec()?, info, assembly_seconds, setup_seconds, solve_seconds })
+    }
+}
+
+/// The ISPH scheme: viscosity model, pressure solver and reference density.
+pub struct Isph<const D: usize> {
+    pub viscosity: ViscosityModel,
+    pub params: ViscosityParams<D>,
+    pub solver: PressureSolver,
+}
+
+impl<const D: usize> Scheme<D> for Isph<D> {
+    fn advance(
+        &mut self,
+        context: &Context<D>,
+        particles: &mut Particles<D>,
+        view: &StepView,
+        dt: f64,
+    ) -> anyhow::Result<StepReport> {
+        let comm = context.comm;
+        let owned = particles.owned();
+        let old_velocity: Vec<SVector<f64, D>> = particles.velocity[..owned].to_vec();
+
+        // 1. Intermediate velocity from the viscous term.
+        let viscous = self.viscosity.acceleration(particles, view.neighbors, &self.params);
+        let mut intermediate = particles.velocity.clone();
+        for (a, acceleration) in viscous.iter().enumerate() {
+            intermediate[a] += acceleration * dt;
+        }
+        view.halo.update_vectors(comm, &mut intermediate);
+
+        // 2. Pressure Poisson equation, eq. (9): A p = -(ρ/Δt) ∇·v*.
+        let divergence = operators::divergence(particles, view.neighbors, &intermediate);
+        let rhs: Vec<f64> = (0..owned).map(|a| -particles.density[a] / dt * divergence[a]).collect();
+        let solution = match self.solver.solve(comm, particles, view.neighbors, &rhs) {
+            Ok(solution) => solution,
+            // Non-convergence is seen alike by every rank: stop cleanly.
+            Err(petsc::PetscError::NotConverged(reason)) => return Err(reason.into()),
+            // A failed PETSc call may leave other ranks inside a collective: abort them all.
+            Err(error) => {
+                log::error!("pressure solve failed: {error}; aborting all ranks");
+                comm.abort(3)
+            }
+        };
+        particles.pressure[..owned].copy_from_slice(&solution.pressure);
+        view.halo.update_scalars(comm, &mut particles.pressure);
+
+        // 3. Projection onto (discretely) divergence-free velocities.
+        let gradient = operators::pressure_gradient_difference(particles, view.neighbors);
+        let mut max_acceleration = 0.0f64;
+        for a in 0..owned {
+            if particles.boundary[a] {
+                continue;
+            }
+            let new_velocity = intermediate[a] - gradient[a] * (dt / particles.density[a]);
+            max_acceleration = max_acceleration.max((new_velocity - old_velocity[a]).norm() / dt);
+            // 4. Trapezoidal position update.
+            particles.position[a] += (old_velocity[a] + new_velocity) * (0.5 * dt);
+            particles.velocity[a] = new_velocity;
+        }
+        Ok(StepReport {
+            solve: Some(solution.info),
+            assembly_seconds: solution.assembly_seconds,
+            setup_seconds: solution.setup_seconds,
+            solve_seconds: solution.solve_seconds,
+            max_acceleration: comm::max(comm, max_acceleration),
+        })
+    }
+
+    fn preconditioner(&self) -> String {
+        self.solver.preconditioner_description()
+    }
+}

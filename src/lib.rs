@@ -1,0 +1,20 @@
+//! isph: incompressible (ISPH) and weakly compressible (WCSPH) SPH for viscous vortical
+//! flows, after González et al., "WCSPH and ISPH calculations of a counter-rotating
+//! vortex dipole" (the paper; equation numbers in the docs are its).
+pub mod case;
+pub mod cli;
+pub mod comm;
+pub mod decomp;
+pub mod diagnostics;
+pub mod init;
+pub mod io;
+pub mod isph;
+pub mod kernel;
+pub mod neighbors;
+pub mod operators;
+pub mod particles;
+pub mod petsc;
+pub mod progress;
+pub mod simulation;
+pub mod timestep;
+pub mod viscosity;

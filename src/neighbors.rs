@@ -1,0 +1,249 @@
+//! Neighbour search with cell lists (cells at least as wide as the kernel support).
+//!
+//! The same [`CellGrid`] serves the domain decomposition (cells are ordered along a
+//! Hilbert curve, see [`crate::decomp`]) and the search here. Lists are rebuilt every
+//! step, in parallel with rayon, and hold every neighbour: no cap on their number.
+use crate::kernel::GaussianKernel;
+use nalgebra::SVector;
+use rayon::prelude::*;
+
+/// A uniform grid of cubic cells covering an axis-aligned box.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CellGrid<const D: usize> {
+    origin: SVector<f64, D>,
+    cell_size: f64,
+    dims: [usize; D],
+}
+
+impl<const D: usize> CellGrid<D> {
+    /// Cells of width at least `min_cell_size` covering `[lower, upper]`.
+    pub fn new(lower: SVector<f64, D>, upper: SVector<f64, D>, min_cell_size: f64) -> Self {
+        assert!(min_cell_size > 0.0);
+        let mut dims = [1usize; D];
+        for axis in 0..D {
+            let extent = (upper[axis] - lower[axis]).max(min_cell_size);
+            dims[axis] = ((extent / min_cell_size).floor() as usize).max(1);
+        }
+        // Widen the cells so they tile the box exactly along the longest axis.
+        let cell_size = (0..D)
+            .map(|axis| (upper[axis] - lower[axis]).max(min_cell_size) / dims[axis] as f64)
+            .fold(min_cell_size, f64::max);
+        CellGrid { origin: lower, cell_size, dims }
+    }
+
+    pub fn dims(&self) -> [usize; D] {
+        self.dims
+    }
+
+    pub fn cell_size(&self) -> f64 {
+        self.cell_size
+    }
+
+    pub fn cell_count(&self) -> usize {
+        self.dims.iter().product()
+    }
+
+    /// Integer cell coordinates of `x` (points outside the box go to the border cells).
+    pub fn cell_of(&self, x: &SVector<f64, D>) -> [usize; D] {
+        let mut cell = [0usize; D];
+        for axis in 0..D {
+            let c = ((x[axis] - self.origin[axis]) / self.cell_size).floor();
+            cell[axis] = (c.max(0.0) as usize).min(self.dims[axis] - 1);
+        }
+        cell
+    }
+
+    /// Row-major linear index of a cell.
+    pub fn linear(&self, cell: [usize; D]) -> usize {
+        let mut index = 0;
+        for axis in (0..D).rev() {
+            index = index * self.dims[axis] + cell[axis];
+        }
+        index
+    }
+
+    /// The cell and its 3^D - 1 neighbours that exist in the grid.
+    pub fn stencil(&self, cell: [usize; D]) -> impl Iterator<Item = [usize; D]> + '_ {
+        (0..3usize.pow(D as u32)).filter_map(move |code| {
+            let mut rest = code;
+            let mut neighbour = [0usize; D];
+            for axis in 0..D {
+                let shifted = cell[axis] as isize + (rest % 3) as isize - 1;
+                rest /= 3;
+                if shifted < 0 || shifted >= self.dims[axis] as isize {
+                    return None;
+                }
+                neighbour[axis] = shifted as usize;
+            }
+            Some(neighbour)
+        })
+    }
+}
+
+/// Particles binned by cell (counting sort): the particles of cell `c` are
+/// `order[start[c]..start[c + 1]]`.
+struct CellList {
+    start: Vec<u32>,
+    order: Vec<u32>,
+}
+
+impl CellList {
+    fn new<const D: usize>(grid: &CellGrid<D>, positions: &[SVector<f64, D>]) -> Self {
+        let cells: Vec<u32> =
+            positions.par_iter().map(|x| grid.linear(grid.cell_of(x)) as u32).collect();
+        let mut start = vec![0u32; grid.cell_count() + 1];
+        for &c in &cells {
+            start[c as usize + 1] += 1;
+        }
+        for c in 0..grid.cell_count() {
+            start[c + 1] += start[c];
+        }
+        let mut fill = start.clone();
+        let mut order = vec![0u32; positions.len()];
+        for (i, &c) in cells.iter().enumerate() {
+            order[fill[c as usize] as usize] = i as u32;
+            fill[c as usize] += 1;
+        }
+        CellList { start, order }
+    }
+
+    fn particles_in(&self, cell: usize) -> &[u32] {
+        &self.order[self.start[cell] as usize..self.start[cell + 1] as usize]
+    }
+}
+
+/// For each owned particle a, every particle b ≠ a with |rₐ - rᵦ| < 3h, stored as
+/// compressed rows together with G(rₐᵦ) = W'(rₐᵦ)/rₐᵦ, so ∇ₐWₐᵦ = G rₐᵦ.
+#[derive(Debug, Clone, Default)]
+pub struct NeighborList {
+    offsets: Vec<usize>,
+    neighbors: Vec<u32>,
+    gradient_factors: Vec<f64>,
+}
+
+/// Rows handled by one rayon task when filling the lists.
+const ROWS_PER_TASK: usize = 512;
+
+impl NeighborList {
+    /// Neighbours of particles `0..rows` among all of `positions` (owned and ghosts).
+    pub fn build<const D: usize>(
+        grid: &CellGrid<D>,
+        kernel: &GaussianKernel<D>,
+        positions: &[SVector<f64, D>],
+        rows: usize,
+    ) -> Self {
+        let cells = CellList::new(grid, positions);
+        let radius2 = kernel.support_radius().powi(2);
+        let visit = |a: usize, f: &mut dyn FnMut(u32, f64)| {
+            let xa = positions[a];
+            for neighbour_cell in grid.stencil(grid.cell_of(&xa)) {
+                for &b in cells.particles_in(grid.linear(neighbour_cell)) {
+                    if b as usize == a {
+                        continue;
+                    }
+                    let r2 = (xa - positions[b as usize]).norm_squared();
+                    if r2 < radius2 {
+                        f(b, r2);
+                    }
+                }
+            }
+        };
+        let counts: Vec<usize> = (0..rows)
+            .into_par_iter()
+            .map(|a| {
+                let mut count = 0;
+                visit(a, &mut |_, _| count += 1);
+                count
+            })
+            .collect();
+        let mut offsets = Vec::with_capacity(rows + 1);
+        offsets.push(0);
+        for count in &counts {
+            offsets.push(offsets.last().unwrap() + count);
+        }
+        let total = *offsets.last().unwrap();
+        let mut neighbors = vec![0u32; total];
+        let mut gradient_factors = vec![0.0; total];
+        // Split the output into disjoint per-task slices, then fill them in parallel.
+        let mut tasks = Vec::new();
+        let (mut rest_n, mut rest_g) = (&mut neighbors[..], &mut gradient_factors[..]);
+        for first in (0..rows).step_by(ROWS_PER_TASK) {
+            let last = (first + ROWS_PER_TASK).min(rows);
+            let len = offsets[last] - offsets[first];
+            let (n, tail_n) = rest_n.split_at_mut(len);
+            let (g, tail_g) = rest_g.split_at_mut(len);
+            tasks.push((first..last, n, g));
+            rest_n = tail_n;
+            rest_g = tail_g;
+        }
+        tasks.into_par_iter().for_each(|(range, n, g)| {
+            let mut k = 0;
+            for a in range {
+                visit(a, &mut |b, r2| {
+                    n[k] = b;
+                    g[k] = kernel.gradient_factor(r2.sqrt());
+                    k += 1;
+                });
+            }
+        });
+        NeighborList { offsets, neighbors, gradient_factors }
+    }
+
+    /// Number of rows (owned particles).
+    pub fn rows(&self) -> usize {
+        self.offsets.len().saturating_sub(1)
+    }
+
+    /// Neighbours b of particle a and their G(rₐᵦ).
+    pub fn of(&self, a: usize) -> (&[u32], &[f64]) {
+        let range = self.offsets[a]..self.offsets[a + 1];
+        (&self.neighbors[range.clone()], &self.gradient_factors[range])
+    }
+
+    /// Total number of stored pairs.
+    pub fn pairs(&self) -> usize {
+        self.neighbors.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matches_brute_force() {
+        let kernel = GaussianKernel::<2>::new(0.13);
+        let positions: Vec<SVector<f64, 2>> = (0..700)
+            .map(|i| {
+                let t = i as f64;
+                SVector::<f64, 2>::new((t * 0.7548776662).fract() * 3.0 - 1.5, (t * 0.5698402910).fract() * 2.0)
+            })
+            .collect();
+        let grid = CellGrid::new(
+            SVector::<f64, 2>::new(-1.5, 0.0),
+            SVector::<f64, 2>::new(1.5, 2.0),
+            kernel.support_radius(),
+        );
+        let list = NeighborList::build(&grid, &kernel, &positions, 500);
+        assert_eq!(list.rows(), 500);
+        for a in 0..500 {
+            let mut found: Vec<u32> = list.of(a).0.to_vec();
+            found.sort();
+            let expected: Vec<u32> = (0..positions.len() as u32)
+                .filter(|&b| {
+                    b as usize != a
+                        && (positions[a] - positions[b as usize]).norm() < kernel.support_radius()
+                })
+                .collect();
+            assert_eq!(found, expected, "particle {a}");
+        }
+    }
+
+    #[test]
+    fn stencil_stays_inside() {
+        let grid = CellGrid::new(SVector::<f64, 3>::zeros(), SVector::<f64, 3>::repeat(3.0), 1.0);
+        assert_eq!(grid.dims(), [3, 3, 3]);
+        assert_eq!(grid.stencil([0, 0, 0]).count(), 8);
+        assert_eq!(grid.stencil([1, 1, 1]).count(), 27);
+    }
+}

@@ -1,0 +1,41 @@
+//! PETSc error codes turned into readable errors.
+use super::ffi;
+use std::ffi::CStr;
+use std::os::raw::c_char;
+
+/// A failed PETSc call: which function, PETSc's code and its message.
+#[derive(Debug, thiserror::Error)]
+pub enum PetscError {
+    #[error("PETSc {call} failed with error {code}: {message}")]
+    Call { call: &'static str, code: i32, message: String },
+    #[error("invalid argument for PETSc: {0}")]
+    Invalid(String),
+    #[error(transparent)]
+    NotConverged(#[from] super::NotConverged),
+}
+
+impl PetscError {
+    pub(crate) fn invalid(what: &str) -> Self {
+        PetscError::Invalid(what.to_string())
+    }
+}
+
+pub type Result<T> = std::result::Result<T, PetscError>;
+
+/// Turns a PETSc return code into `Ok` or a [`PetscError::Call`] naming `call`.
+pub(crate) fn check(call: &'static str, code: ffi::PetscErrorCode) -> Result<()> {
+    if code == 0 {
+        return Ok(());
+    }
+    let mut text: *const c_char = std::ptr::null();
+    // SAFETY: PetscErrorMessage stores a pointer to a static string in `text`; the
+    // second output (the specific message) is optional and not requested.
+    let message = unsafe {
+        if ffi::PetscErrorMessage(code, &mut text, std::ptr::null_mut()) == 0 && !text.is_null() {
+            CStr::from_ptr(text).to_string_lossy().into_owned()
+        } else {
+            "unknown PETSc error".to_string()
+        }
+    };
+    Err(PetscError::Call { call, code, message })
+}

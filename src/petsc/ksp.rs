@@ -1,0 +1,224 @@
+//! Krylov solver (KSP) with its preconditioner (PC).
+use super::error::{check, PetscError, Result};
+use super::{ffi, Index, Matrix, Vector};
+use std::ffi::{CStr, CString};
+
+/// What the solve is asked to do; applied before `KSPSetFromOptions`, so the PETSc
+/// command line overrides any of it.
+#[derive(Debug, Clone)]
+pub struct SolveParams {
+    /// KSP type, e.g. "cg".
+    pub ksp_type: String,
+    /// PC type, e.g. "none", "jacobi", "icc", "bjacobi", "gamg", "hypre".
+    pub pc_type: String,
+    pub rtol: f64,
+    pub atol: f64,
+    pub max_iterations: usize,
+    /// Start from the vector passed in instead of zero.
+    pub initial_guess_nonzero: bool,
+    /// Keep the current preconditioner when the operator changes.
+    pub reuse_preconditioner: bool,
+}
+
+/// Outcome of a converged solve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolveInfo {
+    pub iterations: usize,
+    /// Final residual norm as KSP measures it (preconditioned for left PC in CG's default).
+    pub residual: f64,
+    /// The `KSPConvergedReason` value (> 0).
+    pub reason: i32,
+    pub reason_name: &'static str,
+}
+
+/// KSPSolve returned without converging (it does not fail by itself).
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("linear solve did not converge: {reason_name} ({reason}) after {iterations} iterations, residual {residual:e}")]
+pub struct NotConverged {
+    pub reason: i32,
+    pub reason_name: &'static str,
+    pub iterations: usize,
+    pub residual: f64,
+}
+
+/// A KSP with its PC, configured once and reused for every step's matrix.
+pub struct Ksp {
+    raw: ffi::KSP,
+}
+
+fn c_string(text: &str) -> Result<CString> {
+    CString::new(text).map_err(|_| PetscError::invalid("string holds a NUL byte"))
+}
+
+/// Name of a `KSPConvergedReason` value.
+pub fn reason_name(reason: i32) -> &'static str {
+    match reason {
+        1 => "CONVERGED_RTOL_NORMAL",
+        9 => "CONVERGED_ATOL_NORMAL",
+        2 => "CONVERGED_RTOL",
+        3 => "CONVERGED_ATOL",
+        4 => "CONVERGED_ITS",
+        5 => "CONVERGED_CG_NEG_CURVE",
+        6 => "CONVERGED_CG_CONSTRAINED",
+        7 => "CONVERGED_STEP_LENGTH",
+        8 => "CONVERGED_HAPPY_BREAKDOWN",
+        0 => "CONVERGED_ITERATING",
+        -2 => "DIVERGED_NULL",
+        -3 => "DIVERGED_ITS",
+        -4 => "DIVERGED_DTOL",
+        -5 => "DIVERGED_BREAKDOWN",
+        -6 => "DIVERGED_BREAKDOWN_BICG",
+        -7 => "DIVERGED_NONSYMMETRIC",
+        -8 => "DIVERGED_INDEFINITE_PC",
+        -9 => "DIVERGED_NANORINF",
+        -10 => "DIVERGED_INDEFINITE_MAT",
+        -11 => "DIVERGED_PC_FAILED",
+        _ => "UNKNOWN_REASON",
+    }
+}
+
+impl Ksp {
+    /// Creates the solver on `comm`, applies `params`, then `KSPSetFromOptions`.
+    pub fn new(comm: ffi::MPI_Comm, params: &SolveParams) -> Result<Ksp> {
+        let mut raw: ffi::KSP = std::ptr::null_mut();
+        // SAFETY: `raw` receives a new KSP owned by the returned guard.
+        check("KSPCreate", unsafe { ffi::KSPCreate(comm, &mut raw) })?;
+        let ksp = Ksp { raw };
+        let ksp_type = c_string(&params.ksp_type)?;
+        let pc_type = c_string(&params.pc_type)?;
+        let guess = if params.initial_guess_nonzero {
+            ffi::PetscBool::PETSC_TRUE
+        } else {
+            ffi::PetscBool::PETSC_FALSE
+        };
+        let reuse = if params.reuse_preconditioner {
+            ffi::PetscBool::PETSC_TRUE
+        } else {
+            ffi::PetscBool::PETSC_FALSE
+        };
+        // SAFETY: `ksp.raw` is valid; strings are NUL-terminated and outlive the calls;
+        // KSPGetPC returns a PC owned by the KSP (not destroyed by us).
+        unsafe {
+            check("KSPSetType", ffi::KSPSetType(ksp.raw, ksp_type.as_ptr()))?;
+            check(
+                "KSPSetTolerances",
+                ffi::KSPSetTolerances(ksp.raw, params.rtol, params.atol, 1e50, params.max_iterations as Index),
+            )?;
+            check("KSPSetInitialGuessNonzero", ffi::KSPSetInitialGuessNonzero(ksp.raw, guess))?;
+            check("KSPSetReusePreconditioner", ffi::KSPSetReusePreconditioner(ksp.raw, reuse))?;
+            let mut pc: ffi::PC = std::ptr::null_mut();
+            check("KSPGetPC", ffi::KSPGetPC(ksp.raw, &mut pc))?;
+            check("PCSetType", ffi::PCSetType(pc, pc_type.as_ptr()))?;
+            check("KSPSetFromOptions", ffi::KSPSetFromOptions(ksp.raw))?;
+        }
+        Ok(ksp)
+    }
+
+    /// Uses `matrix` as operator and preconditioning matrix for the next solves.
+    ///
+    /// KSP cannot change the vector sizes of its operator; `reset` (KSPReset, which keeps
+    /// type and options) must be true on every rank whenever any rank's local size
+    /// changed, since the reset is collective.
+    pub fn set_operator(&mut self, matrix: &Matrix, reset: bool) -> Result<()> {
+        if reset {
+            // SAFETY: `self.raw` is valid; the reset drops its references to old operators.
+            check("KSPReset", unsafe { ffi::KSPReset(self.raw) })?;
+        }
+        // SAFETY: KSP takes its own reference to the matrix, so it may be dropped after.
+        check("KSPSetOperators", unsafe { ffi::KSPSetOperators(self.raw, matrix.raw, matrix.raw) })
+    }
+
+    /// Builds the preconditioner for the current operator (KSPSetUp), so its cost can be
+    /// timed apart from the iterations.
+    pub fn set_up(&mut self) -> Result<()> {
+        // SAFETY: `self.raw` is valid and has operators.
+        check("KSPSetUp", unsafe { ffi::KSPSetUp(self.raw) })
+    }
+
+    /// Solves A x = b; `x` holds the initial guess if nonzero guesses are enabled.
+    /// A negative converged reason is returned as [`NotConverged`], never as a solution.
+    pub fn solve(&mut self, b: &Vector, x: &mut Vector) -> Result<SolveInfo> {
+        let mut reason = ffi::KSPConvergedReason(0);
+        let mut iterations: Index = 0;
+        let mut residual = 0.0;
+        // SAFETY: vectors and KSP are valid with matching layouts; outputs are writable.
+        unsafe {
+            check("KSPSolve", ffi::KSPSolve(self.raw, b.raw, x.raw))?;
+            check("KSPGetConvergedReason", ffi::KSPGetConvergedReason(self.raw, &mut reason))?;
+            check("KSPGetIterationNumber", ffi::KSPGetIterationNumber(self.raw, &mut iterations))?;
+            check("KSPGetResidualNorm", ffi::KSPGetResidualNorm(self.raw, &mut residual))?;
+        }
+        let reason = reason.0;
+        let info = SolveInfo {
+            iterations: iterations as usize,
+            residual,
+            reason,
+            reason_name: reason_name(reason),
+        };
+        if reason < 0 {
+            return Err(NotConverged {
+                reason,
+                reason_name: info.reason_name,
+                iterations: info.iterations,
+                residual,
+            }
+            .into());
+        }
+        Ok(info)
+    }
+
+    /// The preconditioner actually in use after set-up, e.g. "icc" or "bjacobi+icc".
+    pub fn preconditioner_description(&self) -> Result<String> {
+        // SAFETY: the PC and, for block Jacobi, the sub-KSPs are owned by this KSP;
+        // type names are static strings owned by PETSc.
+        unsafe {
+            let mut pc: ffi::PC = std::ptr::null_mut();
+            check("KSPGetPC", ffi::KSPGetPC(self.raw, &mut pc))?;
+            let name = pc_type_name(pc)?;
+            if name == "bjacobi" || name == "asm" {
+                let mut count: Index = 0;
+                let mut first: Index = 0;
+                let mut subs: *mut ffi::KSP = std::ptr::null_mut();
+                let code = if name == "bjacobi" {
+                    ffi::PCBJacobiGetSubKSP(pc, &mut count, &mut first, &mut subs)
+                } else {
+                    ffi::PCASMGetSubKSP(pc, &mut count, &mut first, &mut subs)
+                };
+                if code == 0 && count > 0 && !subs.is_null() {
+                    let mut sub_pc: ffi::PC = std::ptr::null_mut();
+                    check("KSPGetPC", ffi::KSPGetPC(*subs, &mut sub_pc))?;
+                    return Ok(format!("{name}+{}", pc_type_name(sub_pc)?));
+                }
+            }
+            if name == "hypre" {
+                let mut kind: *const std::os::raw::c_char = std::ptr::null();
+                if ffi::PCHYPREGetType(pc, &mut kind) == 0 && !kind.is_null() {
+                    return Ok(format!("hypre+{}", CStr::from_ptr(kind).to_string_lossy()));
+                }
+            }
+            Ok(name)
+        }
+    }
+}
+
+/// # Safety
+/// `pc` must be a valid PC.
+unsafe fn pc_type_name(pc: ffi::PC) -> Result<String> {
+    let mut kind: ffi::PCType = std::ptr::null();
+    // SAFETY: caller guarantees `pc`; the type name is a static string owned by PETSc.
+    check("PCGetType", unsafe { ffi::PCGetType(pc, &mut kind) })?;
+    if kind.is_null() {
+        return Ok("unset".to_string());
+    }
+    // SAFETY: non-null, NUL-terminated PETSc string.
+    Ok(unsafe { CStr::from_ptr(kind) }.to_string_lossy().into_owned())
+}
+
+impl Drop for Ksp {
+    fn drop(&mut self) {
+        // SAFETY: the guard owns the KSP; destroyed once.
+        unsafe {
+            ffi::KSPDestroy(&mut self.raw);
+        }
+    }
+}

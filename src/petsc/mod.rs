@@ -1,0 +1,131 @@
+//! A thin, safe binding to the parts of PETSc the pressure solve uses.
+//!
+//! `build.rs` runs bindgen on `petscksp.h` (found by `pkg-config PETSc`); the raw
+//! declarations live in [`ffi`]. Everything else here wraps them in RAII types whose
+//! methods return [`Result`]: [`Petsc`] (initialise/finalise), [`Vector`], [`Matrix`] and
+//! [`Ksp`] (with its PC). Every `unsafe` block of the crate that touches PETSc is in
+//! this module, each with a `SAFETY:` comment.
+//!
+//! The lifecycle follows the PETSc tutorials: create, set the case's defaults,
+//! `SetFromOptions` last (so `-ksp_type`, `-pc_type`, ... on the command line win),
+//! solve, check the converged reason, destroy in reverse order (by `Drop`).
+
+#[allow(
+    non_upper_case_globals,
+    non_camel_case_types,
+    non_snake_case,
+    dead_code,
+    unnecessary_transmutes,
+    clippy::all
+)]
+pub mod ffi {
+    include!(concat!(env!("OUT_DIR"), "/petsc_bindings.rs"));
+}
+
+mod error;
+mod ksp;
+mod mat;
+mod vec;
+
+pub use error::{PetscError, Result};
+pub use ksp::{Ksp, NotConverged, SolveInfo, SolveParams};
+pub use mat::Matrix;
+pub use vec::Vector;
+
+use std::ffi::{CStr, CString};
+use std::os::raw::c_char;
+
+/// PETSc's global index type (32-bit in the Debian build).
+pub type Index = ffi::PetscInt;
+
+/// Converts an rsmpi communicator into the communicator handle PETSc expects.
+///
+/// Both crates declare OpenMPI's `ompi_communicator_t*` separately; the pointer is the same.
+pub fn raw_comm<C: mpi::raw::AsRaw<Raw = mpi::ffi::MPI_Comm>>(comm: &C) -> ffi::MPI_Comm {
+    comm.as_raw().0 as ffi::MPI_Comm
+}
+
+/// Guard for an initialised PETSc: `PetscFinalize` runs on drop.
+///
+/// MPI must already be initialised (by rsmpi): PETSc then leaves MPI finalisation to it,
+/// so drop this guard before the rsmpi `Universe`.
+pub struct Petsc {
+    // Keeps the argument strings alive for as long as PETSc may look at them.
+    _args: Vec<CString>,
+    _argv: Vec<*mut c_char>,
+}
+
+impl Petsc {
+    /// Initialises PETSc with `args` as its command line (program name first).
+    ///
+    /// `PETSC_OPTIONS` from the environment is read by PETSc itself.
+    pub fn initialize(args: &[String]) -> Result<Petsc> {
+        let args: Vec<CString> = args
+            .iter()
+            .map(|a| CString::new(a.as_str()).map_err(|_| PetscError::invalid("argument holds a NUL byte")))
+            .collect::<Result<_>>()?;
+        let mut argv: Vec<*mut c_char> = args.iter().map(|a| a.as_ptr() as *mut c_char).collect();
+        argv.push(std::ptr::null_mut());
+        let mut argc = args.len() as std::os::raw::c_int;
+        let mut argv_ptr = argv.as_mut_ptr();
+        // SAFETY: argc/argv describe NUL-terminated strings that outlive the PETSc session
+        // (they are stored in the returned guard); MPI is initialised by the caller.
+        let code = unsafe {
+            ffi::PetscInitialize(&mut argc, &mut argv_ptr, std::ptr::null(), std::ptr::null())
+        };
+        error::check("PetscInitialize", code)?;
+        // SAFETY: installs PETSc's own "return the code" handler so errors come back to us
+        // as codes instead of being printed as tracebacks; PETSc is initialised.
+        let code = unsafe {
+            ffi::PetscPushErrorHandler(Some(ffi::PetscReturnErrorHandler), std::ptr::null_mut())
+        };
+        error::check("PetscPushErrorHandler", code)?;
+        Ok(Petsc { _args: args, _argv: argv })
+    }
+
+    /// The PETSc version string, e.g. "Petsc Release Version 3.18.5, ...".
+    pub fn version(&self) -> Result<String> {
+        let mut buffer = vec![0 as c_char; 256];
+        // SAFETY: the buffer is writable for its whole length, which we pass.
+        let code = unsafe { ffi::PetscGetVersion(buffer.as_mut_ptr(), buffer.len()) };
+        error::check("PetscGetVersion", code)?;
+        // SAFETY: PETSc NUL-terminates within the given length.
+        Ok(unsafe { CStr::from_ptr(buffer.as_ptr()) }.to_string_lossy().into_owned())
+    }
+
+    /// True if `name` (e.g. "-sub_pc_type") is in the options database.
+    pub fn has_option(&self, name: &str) -> Result<bool> {
+        let name = CString::new(name).map_err(|_| PetscError::invalid("option holds NUL"))?;
+        let mut found = ffi::PetscBool::PETSC_FALSE;
+        // SAFETY: a NULL options object means the global database; `found` is writable.
+        let code = unsafe {
+            ffi::PetscOptionsHasName(std::ptr::null_mut(), std::ptr::null(), name.as_ptr(), &mut found)
+        };
+        error::check("PetscOptionsHasName", code)?;
+        Ok(found == ffi::PetscBool::PETSC_TRUE)
+    }
+
+    /// Sets `name` to `value` in the global options database unless the user already did.
+    pub fn set_default_option(&self, name: &str, value: &str) -> Result<()> {
+        if self.has_option(name)? {
+            return Ok(());
+        }
+        let name = CString::new(name).map_err(|_| PetscError::invalid("option holds NUL"))?;
+        let value = CString::new(value).map_err(|_| PetscError::invalid("value holds NUL"))?;
+        // SAFETY: both strings are NUL-terminated and live across the call.
+        let code = unsafe {
+            ffi::PetscOptionsSetValue(std::ptr::null_mut(), name.as_ptr(), value.as_ptr())
+        };
+        error::check("PetscOptionsSetValue", code)
+    }
+}
+
+impl Drop for Petsc {
+    fn drop(&mut self) {
+        // SAFETY: every PETSc object is owned by a guard that borrows nothing from us but
+        // must be dropped before; `PetscFinalize` is called once.
+        unsafe {
+            ffi::PetscFinalize();
+        }
+    }
+}

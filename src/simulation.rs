@@ -1,0 +1,225 @@
+//! The time loop shared by both schemes: decomposition, neighbours, time step, the
+//! scheme's own step, diagnostics and output. A scheme is its [`Scheme::advance`].
+use crate::case::Case;
+use crate::comm;
+use crate::decomp::{Decomposition, Halo};
+use crate::diagnostics::{flow_diagnostics, FlowDiagnostics};
+use crate::io::{gather_snapshot, DiagnosticsCsv, DiagnosticsRow, OutputPaths, PhaseSeconds, VtkHdfWriter};
+use crate::kernel::GaussianKernel;
+use crate::neighbors::NeighborList;
+use crate::particles::Particles;
+use crate::petsc::SolveInfo;
+use crate::progress::Progress;
+use crate::timestep::{Clock, StabilityLimits};
+use anyhow::Context as _;
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+use std::time::Instant;
+
+/// What every part of a run reads and nobody changes.
+pub struct Context<'a, const D: usize> {
+    pub comm: &'a SimpleCommunicator,
+    pub case: &'a Case,
+    pub kernel: GaussianKernel<D>,
+    pub limits: StabilityLimits,
+}
+
+/// This step's halo and neighbour lists, valid for the positions at the step's start.
+pub struct StepView<'a> {
+    pub halo: &'a Halo,
+    pub neighbors: &'a NeighborList,
+}
+
+/// What a scheme's step reports back.
+#[derive(Debug, Clone, Default)]
+pub struct StepReport {
+    pub solve: Option<SolveInfo>,
+    pub assembly_seconds: f64,
+    pub setup_seconds: f64,
+    pub solve_seconds: f64,
+    /// Largest particle acceleration over all ranks (for the next step's Δt).
+    pub max_acceleration: f64,
+}
+
+/// One SPH formulation.
+pub trait Scheme<const D: usize> {
+    /// Advances the owned particles by `dt` (collective).
+    fn advance(
+        &mut self,
+        context: &Context<D>,
+        particles: &mut Particles<D>,
+        view: &StepView,
+        dt: f64,
+    ) -> anyhow::Result<StepReport>;
+
+    /// The linear-solver preconditioner in use ("-" for explicit schemes).
+    fn preconditioner(&self) -> String {
+        "-".into()
+    }
+}
+
+/// Rank 0's output files; other ranks hold `None` and only take part in gathers.
+pub struct Output {
+    pub paths: OutputPaths,
+    writer: Option<VtkHdfWriter>,
+    csv: Option<DiagnosticsCsv>,
+}
+
+impl Output {
+    /// Creates the directory and files on rank 0 (collective: every rank learns if it failed).
+    pub fn create(comm: &SimpleCommunicator, paths: OutputPaths) -> anyhow::Result<Output> {
+        let local = if comm.rank() == 0 {
+            (|| -> anyhow::Result<_> {
+                std::fs::create_dir_all(&paths.dir)
+                    .with_context(|| format!("cannot create output directory {}", paths.dir.display()))?;
+                let csv = DiagnosticsCsv::create(&paths.diagnostics())
+                    .with_context(|| format!("cannot write {}", paths.diagnostics().display()))?;
+                let writer = VtkHdfWriter::create(&paths.particles())
+                    .with_context(|| format!("cannot write {}", paths.particles().display()))?;
+                Ok((Some(writer), Some(csv)))
+            })()
+        } else {
+            Ok((None, None))
+        };
+        let (writer, csv) = comm::agree(comm, local)?;
+        Ok(Output { paths, writer, csv })
+    }
+
+    /// Gathers and appends a snapshot (collective).
+    pub fn snapshot<const D: usize>(
+        &mut self,
+        comm: &SimpleCommunicator,
+        particles: &Particles<D>,
+        time: f64,
+    ) -> anyhow::Result<()> {
+        let snapshot = gather_snapshot(comm, particles, time);
+        let local = match (&mut self.writer, snapshot) {
+            (Some(writer), Some(snapshot)) => writer.append(&snapshot).context("cannot append snapshot"),
+            _ => Ok(()),
+        };
+        comm::agree(comm, local)
+    }
+
+    /// Appends a diagnostics line (rank 0).
+    pub fn diagnostics(&mut self, comm: &SimpleCommunicator, row: &DiagnosticsRow) -> anyhow::Result<()> {
+        let local = match &mut self.csv {
+            Some(csv) => csv.write(row).context("cannot write diagnostics.csv"),
+            None => Ok(()),
+        };
+        comm::agree(comm, local)
+    }
+
+    pub fn snapshots(&self) -> usize {
+        self.writer.as_ref().map_or(0, |w| w.snapshots())
+    }
+}
+
+/// Totals of a finished (or failed) run.
+#[derive(Debug, Clone, Default)]
+pub struct RunTotals {
+    pub steps: usize,
+    pub time: f64,
+    pub seconds: PhaseSeconds,
+    pub ksp_iterations: Vec<usize>,
+    pub particles: usize,
+}
+
+fn row(step: usize, time: f64, dt: f64, flow: &FlowDiagnostics, report: &StepReport, seconds: f64, limit: &str) -> DiagnosticsRow {
+    let solve = report.solve.as_ref();
+    DiagnosticsRow {
+        step,
+        time,
+        dt,
+        vmax: flow.vmax,
+        y_v: flow.y_v,
+        kinetic_energy: flow.kinetic_energy,
+        ksp_iterations: solve.map_or(0, |s| s.iterations),
+        ksp_residual: solve.map_or(0.0, |s| s.residual),
+        ksp_reason: solve.map_or("-".to_string(), |s| s.reason_name.to_string()),
+        setup_seconds: report.setup_seconds,
+        solve_seconds: report.solve_seconds,
+        step_seconds: seconds,
+        dt_limit: limit.to_string(),
+    }
+}
+
+/// Runs `scheme` from the initial `particles` to the case's end time (collective).
+/// On a failed step the state at the start of that step is written before the error
+/// is returned; `totals` holds what was done either way.
+pub fn run<const D: usize>(
+    context: &Context<D>,
+    scheme: &mut dyn Scheme<D>,
+    particles: &mut Particles<D>,
+    decomposition: &mut Decomposition<D>,
+    output: &mut Output,
+    progress: &mut Progress,
+    totals: &mut RunTotals,
+) -> anyhow::Result<()> {
+    let comm = context.comm;
+    let case = context.case;
+    let mut clock = Clock::new(case.time.end, case.output.interval, case.time.max_steps);
+    let mut flow = flow_diagnostics(comm, particles);
+    totals.particles = flow.particles;
+    output.diagnostics(comm, &row(0, 0.0, 0.0, &flow, &StepReport::default(), 0.0, "-"))?;
+    output.snapshot(comm, particles, 0.0)?;
+    let mut max_acceleration = 0.0;
+    while !clock.finished() {
+        let step_started = Instant::now();
+        let started = Instant::now();
+        particles.drop_ghosts();
+        if clock.step % case.parallel.rebalance_interval == 0 {
+            decomposition.rebalance(comm, particles);
+        }
+        decomposition.migrate(comm, particles);
+        decomposition.sort_along_curve(particles);
+        Decomposition::assign_rows(comm, particles);
+        let halo = decomposition.exchange_halo(comm, particles);
+        totals.seconds.decomposition += started.elapsed().as_secs_f64();
+
+        let started = Instant::now();
+        let neighbors = NeighborList::build(decomposition.grid(), &context.kernel, &particles.position, particles.owned());
+        totals.seconds.neighbors += started.elapsed().as_secs_f64();
+
+        let (stable_dt, limit) = context.limits.dt(flow.vmax, max_acceleration);
+        let dt = clock.clip(stable_dt);
+        let view = StepView { halo: &halo, neighbors: &neighbors };
+        let started = Instant::now();
+        let report = match scheme.advance(context, particles, &view, dt) {
+            Ok(report) => report,
+            Err(error) => {
+                particles.drop_ghosts();
+                log::error!("step {} at t = {:.6} failed; writing the state at its start", clock.step + 1, clock.time);
+                output.snapshot(comm, particles, clock.time)?;
+                return Err(error.context(format!("step {} (t = {:.6}, dt = {dt:.3e})", clock.step + 1, clock.time)));
+            }
+        };
+        let scheme_seconds = started.elapsed().as_secs_f64();
+        totals.seconds.assembly += report.assembly_seconds;
+        totals.seconds.preconditioner_setup += report.setup_seconds;
+        totals.seconds.ksp_solve += report.solve_seconds;
+        totals.seconds.rest += scheme_seconds - report.assembly_seconds - report.setup_seconds - report.solve_seconds;
+        max_acceleration = report.max_acceleration;
+        if let Some(solve) = &report.solve {
+            totals.ksp_iterations.push(solve.iterations);
+        }
+
+        let started = Instant::now();
+        let snapshot_due = clock.advance(dt);
+        particles.drop_ghosts();
+        flow = flow_diagnostics(comm, particles);
+        if !(flow.vmax.is_finite()) {
+            output.snapshot(comm, particles, clock.time)?;
+            anyhow::bail!("the flow blew up at step {} (t = {:.6}): non-finite velocity", clock.step, clock.time);
+        }
+        let seconds = step_started.elapsed().as_secs_f64();
+        output.diagnostics(comm, &row(clock.step, clock.time, dt, &flow, &report, seconds, &format!("{limit:?}").to_lowercase()))?;
+        if snapshot_due {
+            output.snapshot(comm, particles, clock.time)?;
+        }
+        totals.seconds.output += started.elapsed().as_secs_f64();
+        totals.steps = clock.step;
+        totals.time = clock.time;
+        progress.update(clock.time, clock.step, dt, report.solve.as_ref().map(|s| s.iterations));
+    }
+    Ok(())
+}

@@ -1,0 +1,136 @@
+//! Time-step selection (section II: CFL 1/8 on h) and the simulation clock.
+//!
+//! dt = CFL · min( h / v_max,                convective
+//!                 h² / ν,                   viscous diffusion
+//!                 √(h / a_max),             acceleration
+//!                 h / (c_s + v_max) )       sound (WCSPH only)
+//! with v_max, a_max the largest particle speed and acceleration over all ranks.
+
+/// The criterion that set a time step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Limit {
+    Convective,
+    Viscous,
+    Acceleration,
+    Sound,
+    Fixed,
+}
+
+/// Parameters of the stability criteria.
+#[derive(Debug, Clone, Copy)]
+pub struct StabilityLimits {
+    pub h: f64,
+    pub nu: f64,
+    pub cfl: f64,
+    pub sound_speed: Option<f64>,
+    pub fixed: Option<f64>,
+}
+
+impl StabilityLimits {
+    /// The stable step for the current largest speed and acceleration.
+    pub fn dt(&self, vmax: f64, amax: f64) -> (f64, Limit) {
+        if let Some(dt) = self.fixed {
+            return (dt, Limit::Fixed);
+        }
+        let mut best = (self.h * self.h / self.nu, Limit::Viscous);
+        let mut consider = |dt: f64, limit: Limit| {
+            if dt.is_finite() && dt > 0.0 && dt < best.0 {
+                best = (dt, limit);
+            }
+        };
+        if vmax > 0.0 {
+            consider(self.h / vmax, Limit::Convective);
+        }
+        if amax > 0.0 {
+            consider((self.h / amax).sqrt(), Limit::Acceleration);
+        }
+        if let Some(c) = self.sound_speed {
+            consider(self.h / (c + vmax), Limit::Sound);
+        }
+        (self.cfl * best.0, best.1)
+    }
+}
+
+/// Simulated time, with steps shortened to land exactly on snapshot times and the end.
+#[derive(Debug, Clone)]
+pub struct Clock {
+    pub time: f64,
+    pub step: usize,
+    end: f64,
+    interval: f64,
+    next_snapshot: f64,
+    max_steps: Option<usize>,
+}
+
+impl Clock {
+    pub fn new(end: f64, interval: f64, max_steps: Option<usize>) -> Self {
+        Clock { time: 0.0, step: 0, end, interval, next_snapshot: interval.min(end), max_steps }
+    }
+
+    /// True once the end time (or the step limit) is reached.
+    pub fn finished(&self) -> bool {
+        self.time >= self.end * (1.0 - 1e-12) || self.max_steps.is_some_and(|m| self.step >= m)
+    }
+
+    /// `dt`, shortened so the step does not pass the next snapshot time; a step that
+    /// would leave a sliver of less than a tenth of `dt` is stretched to it instead.
+    pub fn clip(&self, dt: f64) -> f64 {
+        let remaining = self.next_snapshot - self.time;
+        if remaining <= dt * 1.1 {
+            remaining
+        } else {
+            dt
+        }
+    }
+
+    /// Advances by `dt`; returns true if a snapshot is due now.
+    pub fn advance(&mut self, dt: f64) -> bool {
+        self.time += dt;
+        self.step += 1;
+        let due = self.time >= self.next_snapshot * (1.0 - 1e-12);
+        if due {
+            self.time = self.time.max(self.next_snapshot);
+            if (self.time - self.next_snapshot).abs() < 1e-9 * self.interval {
+                self.time = self.next_snapshot;
+            }
+            self.next_snapshot = (self.next_snapshot + self.interval).min(self.end);
+        }
+        due || self.finished()
+    }
+
+    /// Steps needed for `end` at a steady `dt` (estimate for `--check` and the ETA).
+    pub fn estimated_steps(&self, dt: f64) -> usize {
+        let steps = ((self.end - self.time) / dt).ceil() as usize;
+        self.max_steps.map_or(steps, |m| steps.min(m))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn criteria() {
+        let limits = StabilityLimits { h: 0.2, nu: 0.01, cfl: 0.125, sound_speed: None, fixed: None };
+        let (dt, limit) = limits.dt(0.5, 0.0);
+        assert_eq!(limit, Limit::Convective);
+        assert!((dt - 0.125 * 0.4).abs() < 1e-15);
+        let (_, limit) = limits.dt(0.5, 100.0);
+        assert_eq!(limit, Limit::Acceleration);
+        let sound = StabilityLimits { sound_speed: Some(5.0), ..limits };
+        assert_eq!(sound.dt(0.5, 0.0).1, Limit::Sound);
+    }
+
+    #[test]
+    fn clock_lands_on_snapshots_and_end() {
+        let mut clock = Clock::new(1.0, 0.25, None);
+        let mut snapshots = Vec::new();
+        while !clock.finished() {
+            let dt = clock.clip(0.07);
+            if clock.advance(dt) {
+                snapshots.push(clock.time);
+            }
+        }
+        assert_eq!(snapshots, vec![0.25, 0.5, 0.75, 1.0]);
+    }
+}
