@@ -26,5 +26,7 @@ fn main() {
     }
     let bindings = builder.generate().expect("bindgen failed on petscksp.h");
     let out = PathBuf::from(env::var("OUT_DIR").unwrap()).join("petsc_bindings.rs");
-    bindings.write_to_file(out).expect("cannot write PETSc bindings");
+    bindings
+        .write_to_file(out)
+        .expect("cannot write PETSc bindings");
 }

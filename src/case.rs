@@ -10,11 +10,18 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum CaseError {
     #[error("cannot read case file {path}: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("case file {path}: {message}")]
     Parse { path: PathBuf, message: String },
     #[error("invalid value for `{key}`: {value} ({allowed})")]
-    Invalid { key: String, value: String, allowed: String },
+    Invalid {
+        key: String,
+        value: String,
+        allowed: String,
+    },
     #[error("--set {text}: {reason}")]
     Override { text: String, reason: String },
 }
@@ -39,7 +46,6 @@ pub enum FlowKind {
     /// Fluid at rest.
     Still,
 }
-
 
 impl FlowKind {
     fn parse(text: &str) -> Option<FlowKind> {
@@ -296,13 +302,26 @@ mod defaults {
         2
     }
     pub fn domain() -> Domain {
-        Domain { radius: radius(), rings: rings(), boundary_rows: boundary_rows() }
+        Domain {
+            radius: radius(),
+            rings: rings(),
+            boundary_rows: boundary_rows(),
+        }
     }
     pub fn sph() -> Sph {
-        Sph { kernel: kernel(), h_over_dx: h_over_dx(), viscosity: viscosity() }
+        Sph {
+            kernel: kernel(),
+            h_over_dx: h_over_dx(),
+            viscosity: viscosity(),
+        }
     }
     pub fn time() -> Time {
-        Time { end: end(), cfl: cfl(), dt: None, max_steps: None }
+        Time {
+            end: end(),
+            cfl: cfl(),
+            dt: None,
+            max_steps: None,
+        }
     }
     pub fn solver() -> Solver {
         Solver {
@@ -316,18 +335,31 @@ mod defaults {
         }
     }
     pub fn output() -> Output {
-        Output { dir: None, interval: interval() }
+        Output {
+            dir: None,
+            interval: interval(),
+        }
     }
     pub fn parallel() -> Parallel {
-        Parallel { threads: None, rebalance_interval: rebalance_interval() }
+        Parallel {
+            threads: None,
+            rebalance_interval: rebalance_interval(),
+        }
     }
     pub fn wcsph() -> Wcsph {
-        Wcsph { sound_speed: None, force: false }
+        Wcsph {
+            sound_speed: None,
+            force: false,
+        }
     }
 }
 
 fn invalid(key: &str, value: impl std::fmt::Display, allowed: &str) -> CaseError {
-    CaseError::Invalid { key: key.into(), value: value.to_string(), allowed: allowed.into() }
+    CaseError::Invalid {
+        key: key.into(),
+        value: value.to_string(),
+        allowed: allowed.into(),
+    }
 }
 
 /// One line from a TOML error: its message and, when known, the line number.
@@ -345,8 +377,13 @@ fn one_line_toml_error(source: &str, error: &toml::de::Error) -> String {
 /// Sets `table[dotted.key] = value`, creating tables on the way; VALUE is read as TOML
 /// (number, bool, string, array) and falls back to a bare string.
 fn apply_override(table: &mut toml::Table, text: &str) -> Result<(), CaseError> {
-    let fail = |reason: &str| CaseError::Override { text: text.into(), reason: reason.into() };
-    let (key, raw) = text.split_once('=').ok_or_else(|| fail("expected KEY=VALUE"))?;
+    let fail = |reason: &str| CaseError::Override {
+        text: text.into(),
+        reason: reason.into(),
+    };
+    let (key, raw) = text
+        .split_once('=')
+        .ok_or_else(|| fail("expected KEY=VALUE"))?;
     let key = key.trim();
     let raw = raw.trim();
     let value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
@@ -359,8 +396,12 @@ fn apply_override(table: &mut toml::Table, text: &str) -> Result<(), CaseError> 
     }
     let mut current = table;
     for part in &parts[..parts.len() - 1] {
-        let entry = current.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        current = entry.as_table_mut().ok_or_else(|| fail(&format!("`{part}` is not a table")))?;
+        let entry = current
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        current = entry
+            .as_table_mut()
+            .ok_or_else(|| fail(&format!("`{part}` is not a table")))?;
     }
     current.insert(parts[parts.len() - 1].to_string(), value);
     Ok(())
@@ -369,21 +410,50 @@ fn apply_override(table: &mut toml::Table, text: &str) -> Result<(), CaseError> 
 impl Case {
     /// Reads `path`, applies `overrides` ("a.b=value"), checks types and ranges.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Case, CaseError> {
-        let source =
-            std::fs::read_to_string(path).map_err(|source| CaseError::Read { path: path.into(), source })?;
+        let source = std::fs::read_to_string(path).map_err(|source| CaseError::Read {
+            path: path.into(),
+            source,
+        })?;
         Case::from_toml(&source, path, overrides)
     }
 
     /// As [`Case::load`], from TOML text (`path` only names it in errors).
     pub fn from_toml(source: &str, path: &Path, overrides: &[String]) -> Result<Case, CaseError> {
-        let parse_error = |message: String| CaseError::Parse { path: path.into(), message };
+        let parse_error = |message: String| CaseError::Parse {
+            path: path.into(),
+            message,
+        };
         let mut table: toml::Table =
             toml::from_str(source).map_err(|e| parse_error(one_line_toml_error(source, &e)))?;
         for text in overrides {
             apply_override(&mut table, text)?;
         }
-        let rendered = toml::to_string(&table).map_err(|e| parse_error(e.to_string()))?;
-        let case: Case = toml::from_str(&rendered).map_err(|e| parse_error(one_line_toml_error(&rendered, &e)))?;
+        // Deserialise the file itself when nothing was overridden, so that error spans
+        // point at its lines; otherwise the merged table (then no line is given).
+        let rendered;
+        let text = if overrides.is_empty() {
+            source
+        } else {
+            rendered = toml::to_string(&table).map_err(|e| parse_error(e.to_string()))?;
+            &rendered
+        };
+        let deserializer = toml::Deserializer::parse(text)
+            .map_err(|e| parse_error(one_line_toml_error(text, &e)))?;
+        let case: Case = serde_path_to_error::deserialize(deserializer).map_err(|e| {
+            let path = e.path().to_string();
+            let mut message = one_line_toml_error(text, e.inner());
+            if !overrides.is_empty() {
+                if let Some(at) = message.rfind(" (line ") {
+                    message.truncate(at);
+                }
+            }
+            let location = if path == "." {
+                String::new()
+            } else {
+                format!("`{path}`: ")
+            };
+            parse_error(format!("{location}{message}"))
+        })?;
         case.validate()?;
         Ok(case)
     }
@@ -406,7 +476,11 @@ impl Case {
             return Err(invalid("name", "\"\"", "must not be empty"));
         }
         if self.dimension != 2 {
-            return Err(invalid("dimension", self.dimension, "only 2 is available for the ring-lattice flows"));
+            return Err(invalid(
+                "dimension",
+                self.dimension,
+                "only 2 is available for the ring-lattice flows",
+            ));
         }
         if FlowKind::parse(&self.flow.kind).is_none() {
             return Err(invalid(
@@ -432,8 +506,15 @@ impl Case {
                 &format!("fewer than domain.rings = {}", self.domain.rings),
             ));
         }
-        if !(self.sph.h_over_dx.is_finite() && self.sph.h_over_dx >= 1.0 && self.sph.h_over_dx <= 4.0) {
-            return Err(invalid("sph.h_over_dx", self.sph.h_over_dx, "allowed 1.0 <= h_over_dx <= 4.0"));
+        if !(self.sph.h_over_dx.is_finite()
+            && self.sph.h_over_dx >= 1.0
+            && self.sph.h_over_dx <= 4.0)
+        {
+            return Err(invalid(
+                "sph.h_over_dx",
+                self.sph.h_over_dx,
+                "allowed 1.0 <= h_over_dx <= 4.0",
+            ));
         }
         positive("time.end", self.time.end)?;
         if !(self.time.cfl > 0.0 && self.time.cfl <= 1.0) {
@@ -446,10 +527,18 @@ impl Case {
             return Err(invalid("time.max_steps", 0, "at least 1"));
         }
         if self.solver.ksp.trim().is_empty() {
-            return Err(invalid("solver.ksp", "\"\"", "a PETSc KSP type such as \"cg\""));
+            return Err(invalid(
+                "solver.ksp",
+                "\"\"",
+                "a PETSc KSP type such as \"cg\"",
+            ));
         }
         if !(self.solver.rtol > 0.0 && self.solver.rtol < 1.0) {
-            return Err(invalid("solver.rtol", self.solver.rtol, "allowed 0 < rtol < 1"));
+            return Err(invalid(
+                "solver.rtol",
+                self.solver.rtol,
+                "allowed 0 < rtol < 1",
+            ));
         }
         if !(self.solver.atol >= 0.0 && self.solver.atol.is_finite()) {
             return Err(invalid("solver.atol", self.solver.atol, "must be >= 0"));
@@ -477,7 +566,10 @@ impl Case {
 
     /// Output directory (`output.dir`, default `out/<name>`).
     pub fn output_dir(&self) -> PathBuf {
-        self.output.dir.clone().unwrap_or_else(|| PathBuf::from("out").join(&self.name))
+        self.output
+            .dir
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("out").join(&self.name))
     }
 }
 
@@ -503,24 +595,50 @@ mod tests {
 
     #[test]
     fn overrides_are_type_checked() {
-        let case = load(MINIMAL, &["domain.rings=60", "time.end=2", "sph.viscosity=takeda"]).unwrap();
+        let case = load(
+            MINIMAL,
+            &["domain.rings=60", "time.end=2", "sph.viscosity=takeda"],
+        )
+        .unwrap();
         assert_eq!((case.domain.rings, case.time.end), (60, 2.0));
         assert_eq!(case.sph.viscosity, ViscosityModel::Takeda);
-        let error = load(MINIMAL, &["domain.rings=many"]).unwrap_err().to_string();
-        assert!(error.contains("rings"), "{error}");
+        let error = load(MINIMAL, &["domain.rings=many"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            error.contains("`domain.rings`") && error.contains("many"),
+            "{error}"
+        );
     }
 
     #[test]
     fn errors_name_the_key() {
-        let unknown = load(&format!("{MINIMAL}[domain]\nrimgs = 3\n"), &[]).unwrap_err().to_string();
-        assert!(unknown.contains("rimgs") && !unknown.contains('\n'), "{unknown}");
-        let negative = load(MINIMAL, &["flow.reynolds=-5"]).unwrap_err().to_string();
-        assert!(negative.contains("flow.reynolds") && negative.contains("-5"), "{negative}");
-        let small_h = load(MINIMAL, &["sph.h_over_dx=0.9"]).unwrap_err().to_string();
+        let unknown = load(&format!("{MINIMAL}[domain]\nrimgs = 3\n"), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            unknown.contains("rimgs") && !unknown.contains('\n'),
+            "{unknown}"
+        );
+        let negative = load(MINIMAL, &["flow.reynolds=-5"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            negative.contains("flow.reynolds") && negative.contains("-5"),
+            "{negative}"
+        );
+        let small_h = load(MINIMAL, &["sph.h_over_dx=0.9"])
+            .unwrap_err()
+            .to_string();
         assert!(small_h.contains("sph.h_over_dx"), "{small_h}");
         let malformed = load("name = \n", &[]).unwrap_err().to_string();
-        assert!(malformed.contains("line 1") && !malformed.contains('\n'), "{malformed}");
-        let kind = load(MINIMAL, &["flow.kind=vortex"]).unwrap_err().to_string();
+        assert!(
+            malformed.contains("line 1") && !malformed.contains('\n'),
+            "{malformed}"
+        );
+        let kind = load(MINIMAL, &["flow.kind=vortex"])
+            .unwrap_err()
+            .to_string();
         assert!(kind.contains("flow.kind"), "{kind}");
     }
 }

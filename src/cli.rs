@@ -22,7 +22,12 @@ use std::time::Instant;
 
 /// ISPH/WCSPH solver for viscous vortex flows (PETSc + MPI).
 #[derive(Debug, Parser)]
-#[command(name = "isph", version, about, after_help = "Run in parallel as `mpirun -n N isph case.toml`. Options after `--`, and the PETSC_OPTIONS environment variable, go to PETSc (e.g. -- -ksp_monitor -log_view).")]
+#[command(
+    name = "isph",
+    version,
+    about,
+    after_help = "Run in parallel as `mpirun -n N isph case.toml`. Options after `--`, and the PETSC_OPTIONS environment variable, go to PETSc (e.g. -- -ksp_monitor -log_view)."
+)]
 pub struct Args {
     /// Case file (TOML), e.g. cases/lamb_oseen_dipole.toml.
     pub case: PathBuf,
@@ -101,7 +106,9 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
     let rank = world.rank() as usize;
     let threads = threads_per_rank(&case, world);
     // Ignore "already built": tests may call this twice in one process.
-    let _ = rayon::ThreadPoolBuilder::new().num_threads(threads).build_global();
+    let _ = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global();
     let resolved = resolve(&case);
     let kernel = GaussianKernel::<2>::new(resolved.h);
     let limits = StabilityLimits {
@@ -119,14 +126,23 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         let steps = (case.time.end / dt).ceil() as usize;
         if rank == 0 {
             println!("case {} ({}): valid", case.name, args.case.display());
-            println!("scheme = {:?}, flow = {}, viscosity = {:?}", case.scheme, case.flow.kind, case.sph.viscosity);
+            println!(
+                "scheme = {:?}, flow = {}, viscosity = {:?}",
+                case.scheme, case.flow.kind, case.sph.viscosity
+            );
             println!(
                 "particles = {} ({} fixed boundary), rings = {}, spacing = {:.6}, h = {:.6} (h/dx = {}), support = {:.6}",
                 resolved.particles, resolved.boundary, case.domain.rings, resolved.spacing, resolved.h,
                 case.sph.h_over_dx, kernel.support_radius()
             );
-            println!("Re = {}, nu = {:.6e}, initial vmax = {:.6}", case.flow.reynolds, resolved.nu, initial.vmax);
-            println!("estimated dt = {dt:.6e} ({limit:?}), steps to t = {} about {steps}", case.time.end);
+            println!(
+                "Re = {}, nu = {:.6e}, initial vmax = {:.6}",
+                case.flow.reynolds, resolved.nu, initial.vmax
+            );
+            println!(
+                "estimated dt = {dt:.6e} ({limit:?}), steps to t = {} about {steps}",
+                case.time.end
+            );
             println!(
                 "solver: ksp = {}, pc = {:?} (PETSc type {}), rtol = {:e}, reference = {:?}",
                 case.solver.ksp,
@@ -135,7 +151,10 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
                 case.solver.rtol,
                 case.solver.pressure_reference
             );
-            println!("ranks = {ranks}, threads per rank = {threads}, output = {}", case.output_dir().display());
+            println!(
+                "ranks = {ranks}, threads per rank = {threads}, output = {}",
+                case.output_dir().display()
+            );
             println!("{}", toml::to_string(&case).unwrap_or_default());
         }
         return Ok(());
@@ -148,7 +167,10 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
     let mut scheme: Box<dyn Scheme<2>> = match case.scheme {
         SchemeKind::Isph => Box::new(Isph {
             viscosity: case.sph.viscosity,
-            params: ViscosityParams { kernel, nu: resolved.nu },
+            params: ViscosityParams {
+                kernel,
+                nu: resolved.nu,
+            },
             solver: PressureSolver::new(&petsc, world, &case.solver, ranks)?,
         }),
         SchemeKind::Wcsph => anyhow::bail!("scheme = \"wcsph\" is not available yet (see issue 3)"),
@@ -158,15 +180,33 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
     let extent = SVector::<f64, 2>::repeat(case.domain.radius + margin);
     let grid = CellGrid::new(-extent, extent, kernel.support_radius());
     let mut decomposition = Decomposition::new(grid, world);
-    let mut output = Output::create(world, OutputPaths { dir: case.output_dir() })?;
+    let mut output = Output::create(
+        world,
+        OutputPaths {
+            dir: case.output_dir(),
+        },
+    )?;
     log::info!(
         "{}: {} particles on {ranks} rank(s) x {threads} thread(s), h = {:.5}, nu = {:.5e}, output {}",
         case.name, resolved.particles, resolved.h, resolved.nu, output.paths.dir.display()
     );
-    let context = Context { comm: world, case: &case, kernel, limits };
+    let context = Context {
+        comm: world,
+        case: &case,
+        kernel,
+        limits,
+    };
     let mut progress = Progress::new(rank == 0, case.time.end);
     let mut totals = RunTotals::default();
-    let result = simulation::run(&context, scheme.as_mut(), &mut particles, &mut decomposition, &mut output, &mut progress, &mut totals);
+    let result = simulation::run(
+        &context,
+        scheme.as_mut(),
+        &mut particles,
+        &mut decomposition,
+        &mut output,
+        &mut progress,
+        &mut totals,
+    );
     progress.finish();
 
     let wall_seconds = wall.elapsed().as_secs_f64();
@@ -185,7 +225,11 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         wall_seconds,
         particle_steps_per_second: resolved.particles as f64 * totals.steps as f64 / wall_seconds,
         seconds: totals.seconds.clone(),
-        mean_ksp_iterations: if iterations.is_empty() { 0.0 } else { iterations.iter().sum::<usize>() as f64 / iterations.len() as f64 },
+        mean_ksp_iterations: if iterations.is_empty() {
+            0.0
+        } else {
+            iterations.iter().sum::<usize>() as f64 / iterations.len() as f64
+        },
         max_ksp_iterations: iterations.iter().copied().max().unwrap_or(0),
         preconditioner: scheme.preconditioner(),
         petsc_version,
@@ -196,7 +240,9 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         error: result.as_ref().err().map(|e| format!("{e:#}")),
     };
     let written = if rank == 0 {
-        summary.write(&output.paths.summary()).with_context(|| format!("cannot write {}", output.paths.summary().display()))
+        summary
+            .write(&output.paths.summary())
+            .with_context(|| format!("cannot write {}", output.paths.summary().display()))
     } else {
         Ok(())
     };
@@ -205,7 +251,12 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
     written?;
     log::info!(
         "done: {} steps to t = {:.4} in {:.1} s; mean KSP iterations {:.1} ({}); output in {}",
-        totals.steps, totals.time, wall_seconds, summary.mean_ksp_iterations, summary.preconditioner, output.paths.dir.display()
+        totals.steps,
+        totals.time,
+        wall_seconds,
+        summary.mean_ksp_iterations,
+        summary.preconditioner,
+        output.paths.dir.display()
     );
     Ok(())
 }

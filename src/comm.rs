@@ -22,10 +22,14 @@ pub fn exchange<T: Equivalence + Default + Clone>(
     let mut incoming = vec![T::default(); total];
     {
         let send = Partition::new(&flat[..], &send_counts[..], &send_displs[..]);
-        let mut receive = PartitionMut::new(&mut incoming[..], &receive_counts[..], &receive_displs[..]);
+        let mut receive =
+            PartitionMut::new(&mut incoming[..], &receive_counts[..], &receive_displs[..]);
         comm.all_to_all_varcount_into(&send, &mut receive);
     }
-    (incoming, receive_counts.iter().map(|&c| c as usize).collect())
+    (
+        incoming,
+        receive_counts.iter().map(|&c| c as usize).collect(),
+    )
 }
 
 /// Start offsets of consecutive blocks of the given sizes.

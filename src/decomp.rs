@@ -7,9 +7,9 @@
 //! ([`Decomposition::rebalance`]). A particle belongs to the owner of its cell; since the
 //! cells are at least one support wide, its neighbours are in the 3^D stencil of cells,
 //! and the owners of those cells are exactly the ranks that need it as a ghost.
+use crate::comm::exchange;
 use crate::neighbors::CellGrid;
 use crate::particles::{Particle, Particles};
-use crate::comm::exchange;
 use mpi::collective::SystemOperation;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
@@ -94,13 +94,22 @@ impl<const D: usize> Decomposition<D> {
     pub fn new(grid: CellGrid<D>, comm: &SimpleCommunicator) -> Self {
         let largest = *grid.dims().iter().max().unwrap() as u64;
         let bits = 64 - (largest.max(2) - 1).leading_zeros();
-        assert!(bits as usize * D <= 63, "cell grid too fine for 64-bit Hilbert keys");
+        assert!(
+            bits as usize * D <= 63,
+            "cell grid too fine for 64-bit Hilbert keys"
+        );
         let bin_shift = (bits * D as u32).saturating_sub(MAX_BIN_BITS);
         let bins = 1u64 << (bits * D as u32 - bin_shift);
         let size = comm.size() as usize;
         let mut bounds = vec![bins; size + 1];
         bounds[0] = 0;
-        Decomposition { grid, bits, bin_shift, bounds, rank: comm.rank() as usize }
+        Decomposition {
+            grid,
+            bits,
+            bin_shift,
+            bounds,
+            rank: comm.rank() as usize,
+        }
     }
 
     pub fn grid(&self) -> &CellGrid<D> {
@@ -151,8 +160,8 @@ impl<const D: usize> Decomposition<D> {
             }
             below += count;
         }
-        for rank in next_rank..size {
-            bounds[rank] = global.len() as u64;
+        for bound in &mut bounds[next_rank..size] {
+            *bound = global.len() as u64;
         }
         self.bounds = bounds;
     }
@@ -163,7 +172,11 @@ impl<const D: usize> Decomposition<D> {
     pub fn migrate(&self, comm: &SimpleCommunicator, particles: &mut Particles<D>) -> usize {
         assert_eq!(particles.ghosts(), 0, "drop ghosts before migrating");
         let size = self.bounds.len() - 1;
-        let owners: Vec<usize> = particles.position.par_iter().map(|x| self.owner(x)).collect();
+        let owners: Vec<usize> = particles
+            .position
+            .par_iter()
+            .map(|x| self.owner(x))
+            .collect();
         let mut outgoing = vec![Vec::new(); size];
         let mut keep = vec![true; particles.owned()];
         for (i, &owner) in owners.iter().enumerate() {
@@ -213,7 +226,11 @@ impl<const D: usize> Decomposition<D> {
     /// Appends, as ghosts, copies of every particle of other ranks that lies in a cell
     /// next to one of this rank's cells (collective). Ghosts must have been dropped.
     pub fn exchange_halo(&self, comm: &SimpleCommunicator, particles: &mut Particles<D>) -> Halo {
-        assert_eq!(particles.ghosts(), 0, "drop ghosts before a new halo exchange");
+        assert_eq!(
+            particles.ghosts(),
+            0,
+            "drop ghosts before a new halo exchange"
+        );
         let size = self.bounds.len() - 1;
         let mut send: Vec<Vec<u32>> = vec![Vec::new(); size];
         let mut cached_cell: Option<[usize; D]> = None;
@@ -248,8 +265,14 @@ impl<const D: usize> Decomposition<D> {
         for words in incoming.chunks_exact(Particle::<D>::PACKED_LEN) {
             particles.push_ghost(Particle::unpack(words));
         }
-        let receive_counts = word_counts.iter().map(|w| w / Particle::<D>::PACKED_LEN).collect();
-        Halo { send, receive_counts }
+        let receive_counts = word_counts
+            .iter()
+            .map(|w| w / Particle::<D>::PACKED_LEN)
+            .collect();
+        Halo {
+            send,
+            receive_counts,
+        }
     }
 }
 
@@ -284,7 +307,11 @@ impl Halo {
     }
 
     /// [`Halo::update`] for a vector field.
-    pub fn update_vectors<const D: usize>(&self, comm: &SimpleCommunicator, field: &mut [SVector<f64, D>]) {
+    pub fn update_vectors<const D: usize>(
+        &self,
+        comm: &SimpleCommunicator,
+        field: &mut [SVector<f64, D>],
+    ) {
         let mut wrapped: Vec<[f64; D]> = field.iter().map(|v| (*v).into()).collect();
         self.update(comm, &mut wrapped);
         for (value, w) in field.iter_mut().zip(wrapped) {

@@ -17,7 +17,10 @@ pub struct FlowDiagnostics {
 }
 
 /// Evaluates [`FlowDiagnostics`] over the owned particles of every rank (collective).
-pub fn flow_diagnostics<const D: usize>(comm: &SimpleCommunicator, particles: &Particles<D>) -> FlowDiagnostics {
+pub fn flow_diagnostics<const D: usize>(
+    comm: &SimpleCommunicator,
+    particles: &Particles<D>,
+) -> FlowDiagnostics {
     let owned = particles.owned();
     let (mut vmax, mut weighted_y, mut speed_sum, mut energy) = (0.0f64, 0.0, 0.0, 0.0);
     for i in 0..owned {
@@ -28,10 +31,15 @@ pub fn flow_diagnostics<const D: usize>(comm: &SimpleCommunicator, particles: &P
         speed_sum += speed;
         energy += 0.5 * particles.mass[i] * speed * speed;
     }
-    let [weighted_y, speed_sum, energy, count] = comm::sums(comm, [weighted_y, speed_sum, energy, owned as f64]);
+    let [weighted_y, speed_sum, energy, count] =
+        comm::sums(comm, [weighted_y, speed_sum, energy, owned as f64]);
     FlowDiagnostics {
         vmax: comm::max(comm, vmax),
-        y_v: if speed_sum > 0.0 { weighted_y / speed_sum } else { 0.0 },
+        y_v: if speed_sum > 0.0 {
+            weighted_y / speed_sum
+        } else {
+            0.0
+        },
         kinetic_energy: energy,
         particles: count as usize,
     }

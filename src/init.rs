@@ -38,14 +38,20 @@ impl RingLattice {
 
     /// Number of dummy boundary particles.
     pub fn boundary_count(&self) -> usize {
-        (self.rings + 1 - self.boundary_rows.min(self.rings)..=self.rings).map(Self::ring_count).sum()
+        (self.rings + 1 - self.boundary_rows.min(self.rings)..=self.rings)
+            .map(Self::ring_count)
+            .sum()
     }
 
     /// Every site, ids in order: centre 0, then ring by ring counter-clockwise from +x.
     pub fn sites(&self) -> impl Iterator<Item = Site> + '_ {
         let dp = self.spacing();
         let first_boundary_ring = self.rings + 1 - self.boundary_rows.min(self.rings);
-        let centre = Site { id: 0, position: SVector::<f64, 2>::zeros(), boundary: self.boundary_rows > self.rings };
+        let centre = Site {
+            id: 0,
+            position: SVector::<f64, 2>::zeros(),
+            boundary: self.boundary_rows > self.rings,
+        };
         let rings = (1..=self.rings).flat_map(move |k| {
             let count = Self::ring_count(k);
             let first_id = 1 + (1..k).map(Self::ring_count).sum::<usize>() as u64;
@@ -91,7 +97,10 @@ pub fn lamb_oseen_dipole_velocity(q: f64, x0: f64, x: SVector<f64, 2>) -> SVecto
 
 /// Axial velocity of the Batchelor dipole, eq. (18): vz = W (e^{-r₋²} + e^{-r₊²}).
 pub fn batchelor_axial_velocity(w: f64, x0: f64, x: SVector<f64, 2>) -> f64 {
-    let (plus, minus) = ((x[0] - x0).powi(2) + x[1] * x[1], (x[0] + x0).powi(2) + x[1] * x[1]);
+    let (plus, minus) = (
+        (x[0] - x0).powi(2) + x[1] * x[1],
+        (x[0] + x0).powi(2) + x[1] * x[1],
+    );
     w * ((-minus).exp() + (-plus).exp())
 }
 
@@ -115,18 +124,82 @@ pub fn lamb_oseen_exact_vmax(q: f64, nu: f64, t: f64) -> f64 {
     q * profile(0.5 * (lo + hi)) / spread
 }
 
+/// The case's initial particles of this rank (2D ring lattice), before decomposition:
+/// rank r takes the sites with id ≡ r (mod ranks); the first migration sorts them out.
+pub fn initial_particles(
+    case: &crate::case::Case,
+    rank: usize,
+    ranks: usize,
+) -> crate::particles::Particles<2> {
+    use crate::case::FlowKind;
+    use crate::particles::{Particle, Particles};
+    let lattice = ring_lattice(case);
+    let rho0 = case.flow.density;
+    let mass = rho0 * lattice.spacing() * lattice.spacing();
+    let (q, x0) = (case.flow.swirl, case.flow.half_separation);
+    let kind = case.flow_kind();
+    Particles::from_particles(
+        lattice
+            .sites()
+            .filter(|s| s.id as usize % ranks == rank)
+            .map(|site| {
+                let velocity = if site.boundary {
+                    SVector::<f64, 2>::zeros()
+                } else {
+                    match kind {
+                        FlowKind::LambOseenDipole => {
+                            lamb_oseen_dipole_velocity(q, x0, site.position)
+                        }
+                        FlowKind::LambOseen => lamb_oseen_velocity(q, site.position),
+                        FlowKind::Still => SVector::<f64, 2>::zeros(),
+                    }
+                };
+                Particle {
+                    position: site.position,
+                    velocity,
+                    density: rho0,
+                    mass,
+                    pressure: 0.0,
+                    id: site.id,
+                    boundary: site.boundary,
+                    row: 0,
+                }
+            }),
+    )
+}
+
+/// The ring lattice of a case's `[domain]`.
+pub fn ring_lattice(case: &crate::case::Case) -> RingLattice {
+    RingLattice {
+        radius: case.domain.radius,
+        rings: case.domain.rings,
+        boundary_rows: case.domain.boundary_rows,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn ring_counts() {
-        let lattice = RingLattice { radius: 20.0, rings: 590, boundary_rows: 3 };
+        let lattice = RingLattice {
+            radius: 20.0,
+            rings: 590,
+            boundary_rows: 3,
+        };
         assert!(lattice.particle_count() > 1_090_000 && lattice.particle_count() < 1_100_000);
-        let small = RingLattice { radius: 1.0, rings: 4, boundary_rows: 1 };
+        let small = RingLattice {
+            radius: 1.0,
+            rings: 4,
+            boundary_rows: 1,
+        };
         let sites: Vec<Site> = small.sites().collect();
         assert_eq!(sites.len(), small.particle_count());
-        assert_eq!(sites.iter().filter(|s| s.boundary).count(), small.boundary_count());
+        assert_eq!(
+            sites.iter().filter(|s| s.boundary).count(),
+            small.boundary_count()
+        );
         assert_eq!(small.boundary_count(), RingLattice::ring_count(4));
         assert!(sites.iter().enumerate().all(|(i, s)| s.id == i as u64));
     }
@@ -137,7 +210,10 @@ mod tests {
         assert!(v0[1] < -0.3 && v0[0].abs() < 1e-15);
         let p = SVector::<f64, 2>::new(1.3, 0.7);
         let mirror = SVector::<f64, 2>::new(-1.3, 0.7);
-        let (a, b) = (lamb_oseen_dipole_velocity(0.5, 2.0, p), lamb_oseen_dipole_velocity(0.5, 2.0, mirror));
+        let (a, b) = (
+            lamb_oseen_dipole_velocity(0.5, 2.0, p),
+            lamb_oseen_dipole_velocity(0.5, 2.0, mirror),
+        );
         assert!((a[0] + b[0]).abs() < 1e-14 && (a[1] - b[1]).abs() < 1e-14);
         // Counter-clockwise vortex at +x0: above its centre the flow goes to -x.
         let above = lamb_oseen_velocity(0.5, SVector::<f64, 2>::new(0.0, 1.0));
@@ -150,42 +226,4 @@ mod tests {
         let decayed = lamb_oseen_exact_vmax(0.5, 0.01, 10.0);
         assert!((decayed - 0.5 * 0.6381726 / 1.4f64.sqrt()).abs() < 1e-6);
     }
-}
-
-/// The case's initial particles of this rank (2D ring lattice), before decomposition:
-/// rank r takes the sites with id ≡ r (mod ranks); the first migration sorts them out.
-pub fn initial_particles(case: &crate::case::Case, rank: usize, ranks: usize) -> crate::particles::Particles<2> {
-    use crate::case::FlowKind;
-    use crate::particles::{Particle, Particles};
-    let lattice = ring_lattice(case);
-    let rho0 = case.flow.density;
-    let mass = rho0 * lattice.spacing() * lattice.spacing();
-    let (q, x0) = (case.flow.swirl, case.flow.half_separation);
-    let kind = case.flow_kind();
-    Particles::from_particles(lattice.sites().filter(|s| s.id as usize % ranks == rank).map(|site| {
-        let velocity = if site.boundary {
-            SVector::<f64, 2>::zeros()
-        } else {
-            match kind {
-                FlowKind::LambOseenDipole => lamb_oseen_dipole_velocity(q, x0, site.position),
-                FlowKind::LambOseen => lamb_oseen_velocity(q, site.position),
-                FlowKind::Still => SVector::<f64, 2>::zeros(),
-            }
-        };
-        Particle {
-            position: site.position,
-            velocity,
-            density: rho0,
-            mass,
-            pressure: 0.0,
-            id: site.id,
-            boundary: site.boundary,
-            row: 0,
-        }
-    }))
-}
-
-/// The ring lattice of a case's `[domain]`.
-pub fn ring_lattice(case: &crate::case::Case) -> RingLattice {
-    RingLattice { radius: case.domain.radius, rings: case.domain.rings, boundary_rows: case.domain.boundary_rows }
 }

@@ -69,7 +69,12 @@ pub fn assemble_poisson_rows<const D: usize>(
         let (others, factors) = neighbors.of(a);
         for (&b, &gradient_factor) in others.iter().zip(factors) {
             let b = b as usize;
-            let pair = Pair { a, b, r_ab: particles.position[a] - particles.position[b], gradient_factor };
+            let pair = Pair {
+                a,
+                b,
+                r_ab: particles.position[a] - particles.position[b],
+                gradient_factor,
+            };
             let weight = operators::laplacian_weight(particles, &pair);
             diagonal -= weight;
             if is_pinned_row || pinned == Some(particles.id[b]) {
@@ -112,7 +117,10 @@ pub struct PressureSolver {
 }
 
 /// PETSc PC type for a case's choice on `ranks` ranks, and the default sub-options.
-pub fn petsc_preconditioner(pc: Preconditioner, ranks: usize) -> (&'static str, Vec<(&'static str, &'static str)>) {
+pub fn petsc_preconditioner(
+    pc: Preconditioner,
+    ranks: usize,
+) -> (&'static str, Vec<(&'static str, &'static str)>) {
     match pc {
         Preconditioner::None => ("none", vec![]),
         Preconditioner::Jacobi => ("jacobi", vec![]),
@@ -126,13 +134,20 @@ pub fn petsc_preconditioner(pc: Preconditioner, ranks: usize) -> (&'static str, 
 impl PressureSolver {
     /// Configures KSP and PC from the case; PETSc options (`-ksp_type`, `-pc_type`, ...)
     /// override it, since `KSPSetFromOptions` runs last.
-    pub fn new(petsc: &Petsc, comm: &SimpleCommunicator, solver: &Solver, ranks: usize) -> petsc::Result<Self> {
+    pub fn new(
+        petsc: &Petsc,
+        comm: &SimpleCommunicator,
+        solver: &Solver,
+        ranks: usize,
+    ) -> petsc::Result<Self> {
         let (pc_type, defaults) = petsc_preconditioner(solver.pc, ranks);
         for (name, value) in defaults {
             petsc.set_default_option(name, value)?;
         }
         if solver.pc == Preconditioner::Icc && ranks > 1 {
-            log::info!("pc = \"icc\" on {ranks} ranks: block Jacobi with ICC(0) on each rank's block");
+            log::info!(
+                "pc = \"icc\" on {ranks} ranks: block Jacobi with ICC(0) on each rank's block"
+            );
         }
         let params = SolveParams {
             ksp_type: solver.ksp.clone(),
@@ -143,13 +158,20 @@ impl PressureSolver {
             initial_guess_nonzero: solver.initial_guess == InitialGuess::Previous,
             reuse_preconditioner: false,
         };
-        let ksp = Ksp::new(petsc::raw_comm(comm), &params)?;
-        Ok(PressureSolver { ksp, previous_rows: None, reference: solver.pressure_reference, initial_guess: solver.initial_guess })
+        let ksp = Ksp::new(petsc::Comm::new(comm), &params)?;
+        Ok(PressureSolver {
+            ksp,
+            previous_rows: None,
+            reference: solver.pressure_reference,
+            initial_guess: solver.initial_guess,
+        })
     }
 
     /// The PC in use, e.g. "icc" or "bjacobi+icc" (after the first solve).
     pub fn preconditioner_description(&self) -> String {
-        self.ksp.preconditioner_description().unwrap_or_else(|e| format!("unknown ({e})"))
+        self.ksp
+            .preconditioner_description()
+            .unwrap_or_else(|e| format!("unknown ({e})"))
     }
 
     /// Solves A p = rhs for the owned particles (collective).
@@ -160,33 +182,43 @@ impl PressureSolver {
         neighbors: &NeighborList,
         rhs: &[f64],
     ) -> petsc::Result<PressureSolution> {
-        let raw = petsc::raw_comm(comm);
+        let raw = petsc::Comm::new(comm);
         let owned = particles.owned();
         let global = comm::sum(comm, owned as f64) as usize;
         let started = Instant::now();
         let pinned = (self.reference == PressureReference::PinCenter).then_some(PINNED_PARTICLE);
         let rows = assemble_poisson_rows(particles, neighbors, pinned);
-        let mut matrix = Matrix::new_aij(raw, owned, global, &rows.diagonal_nonzeros, &rows.off_diagonal_nonzeros)?;
+        let mut matrix = Matrix::new_aij(
+            raw,
+            owned,
+            global,
+            &rows.diagonal_nonzeros,
+            &rows.off_diagonal_nonzeros,
+        )?;
         for a in 0..owned {
             let range = rows.offsets[a]..rows.offsets[a + 1];
-            matrix.set_row(particles.row[a] as Index, &rows.columns[range.clone()], &rows.values[range])?;
+            matrix.set_row(
+                particles.row[a] as Index,
+                &rows.columns[range.clone()],
+                &rows.values[range],
+            )?;
         }
         matrix.assemble()?;
-        let mut rhs = rhs.to_vec();
+        // A has the constant null space (zero row sums), so A p = b is solvable only for
+        // Σ b = 0. The SPH divergence does not sum to zero exactly; remove its mean so the
+        // mismatch is spread evenly instead of landing on the pinned particle's equation
+        // (which would otherwise absorb it all and drive a local instability there).
+        let mean = comm::sum(comm, rhs.iter().sum()) / global as f64;
+        let mut rhs: Vec<f64> = rhs.iter().map(|b| b - mean).collect();
         match self.reference {
             PressureReference::PinCenter => {
-                for a in 0..owned {
-                    if particles.id[a] == PINNED_PARTICLE {
-                        rhs[a] = 0.0;
+                for (b, id) in rhs.iter_mut().zip(&particles.id) {
+                    if *id == PINNED_PARTICLE {
+                        *b = 0.0;
                     }
                 }
             }
-            PressureReference::Nullspace => {
-                matrix.set_constant_null_space(raw)?;
-                // Consistent right-hand side: orthogonal to the constant null space.
-                let mean = comm::sum(comm, rhs.iter().sum()) / global as f64;
-                rhs.iter_mut().for_each(|b| *b -= mean);
-            }
+            PressureReference::Nullspace => matrix.set_constant_null_space(raw)?,
         }
         let mut b = Vector::new(raw, owned, global)?;
         b.set_local(&rhs)?;
@@ -205,7 +237,13 @@ impl PressureSolver {
         let started = Instant::now();
         let info = self.ksp.solve(&b, &mut x)?;
         let solve_seconds = started.elapsed().as_secs_f64();
-        Ok(PressureSolution { pressure: x.to_local_vec()?, info, assembly_seconds, setup_seconds, solve_seconds })
+        Ok(PressureSolution {
+            pressure: x.to_local_vec()?,
+            info,
+            assembly_seconds,
+            setup_seconds,
+            solve_seconds,
+        })
     }
 }
 
@@ -229,7 +267,9 @@ impl<const D: usize> Scheme<D> for Isph<D> {
         let old_velocity: Vec<SVector<f64, D>> = particles.velocity[..owned].to_vec();
 
         // 1. Intermediate velocity from the viscous term.
-        let viscous = self.viscosity.acceleration(particles, view.neighbors, &self.params);
+        let viscous = self
+            .viscosity
+            .acceleration(particles, view.neighbors, &self.params);
         let mut intermediate = particles.velocity.clone();
         for (a, acceleration) in viscous.iter().enumerate() {
             intermediate[a] += acceleration * dt;
@@ -238,7 +278,9 @@ impl<const D: usize> Scheme<D> for Isph<D> {
 
         // 2. Pressure Poisson equation, eq. (9): A p = -(ρ/Δt) ∇·v*.
         let divergence = operators::divergence(particles, view.neighbors, &intermediate);
-        let rhs: Vec<f64> = (0..owned).map(|a| -particles.density[a] / dt * divergence[a]).collect();
+        let rhs: Vec<f64> = (0..owned)
+            .map(|a| -particles.density[a] / dt * divergence[a])
+            .collect();
         let solution = match self.solver.solve(comm, particles, view.neighbors, &rhs) {
             Ok(solution) => solution,
             // Non-convergence is seen alike by every rank: stop cleanly.
@@ -276,5 +318,93 @@ impl<const D: usize> Scheme<D> for Isph<D> {
 
     fn preconditioner(&self) -> String {
         self.solver.preconditioner_description()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::init::RingLattice;
+    use crate::kernel::GaussianKernel;
+    use crate::neighbors::CellGrid;
+    use crate::particles::Particle;
+    use std::collections::HashMap;
+
+    /// A one-rank ring lattice with its neighbour list (rows = local indices).
+    fn lattice(rings: usize, h_over_dx: f64) -> (Particles<2>, NeighborList, f64) {
+        let lattice = RingLattice {
+            radius: 5.0,
+            rings,
+            boundary_rows: 3,
+        };
+        let dp = lattice.spacing();
+        let particles = Particles::from_particles(lattice.sites().map(|site| Particle {
+            position: site.position,
+            velocity: SVector::<f64, 2>::zeros(),
+            density: 1.0,
+            mass: dp * dp,
+            pressure: 0.0,
+            id: site.id,
+            boundary: site.boundary,
+            row: site.id,
+        }));
+        let kernel = GaussianKernel::<2>::new(h_over_dx * dp);
+        let extent = SVector::<f64, 2>::repeat(5.0 + kernel.support_radius());
+        let grid = CellGrid::new(-extent, extent, kernel.support_radius());
+        let neighbors = NeighborList::build(&grid, &kernel, &particles.position, particles.owned());
+        (particles, neighbors, kernel.support_radius())
+    }
+
+    #[test]
+    fn laplacian_of_r_squared_is_four_in_the_interior() {
+        let (particles, neighbors, support) = lattice(60, 1.33);
+        let field: Vec<f64> = particles
+            .position
+            .iter()
+            .map(|x| x.norm_squared())
+            .collect();
+        let laplacian = operators::laplacian(&particles, &neighbors, &field);
+        let interior = 5.0 - support - 0.5;
+        let values: Vec<f64> = (0..particles.owned())
+            .filter(|&a| particles.position[a].norm() < interior)
+            .map(|a| laplacian[a])
+            .collect();
+        let mean = values.iter().sum::<f64>() / values.len() as f64;
+        let worst = values.iter().map(|v| (v - 4.0).abs()).fold(0.0, f64::max);
+        assert!((mean - 4.0).abs() < 0.02, "mean {mean}");
+        assert!(worst < 0.25, "worst deviation {worst}");
+    }
+
+    #[test]
+    fn matrix_is_symmetric_with_zero_row_sums_before_the_pin() {
+        let (particles, neighbors, _) = lattice(20, 1.33);
+        let rows = assemble_poisson_rows(&particles, &neighbors, None);
+        let mut entries = HashMap::new();
+        for a in 0..particles.owned() {
+            let range = rows.offsets[a]..rows.offsets[a + 1];
+            let sum: f64 = rows.values[range.clone()].iter().sum();
+            assert!(
+                sum.abs() < 1e-9 * rows.values[range.start],
+                "row {a} sums to {sum}"
+            );
+            assert!(rows.values[range.start] > 0.0);
+            for k in range {
+                entries.insert((a as Index, rows.columns[k]), rows.values[k]);
+            }
+        }
+        for (&(i, j), &value) in &entries {
+            assert_eq!(
+                entries.get(&(j, i)),
+                Some(&value),
+                "A[{i},{j}] != A[{j},{i}]"
+            );
+        }
+        // Pinning removes row and column 0 except the diagonal, keeping symmetry.
+        let pinned = assemble_poisson_rows(&particles, &neighbors, Some(PINNED_PARTICLE));
+        assert_eq!(pinned.offsets[1] - pinned.offsets[0], 1);
+        assert_eq!(pinned.values[0], rows.values[0]);
+        assert!(!pinned.columns[pinned.offsets[1]..].contains(&0));
+        let total = pinned.diagonal_nonzeros.iter().sum::<Index>() as usize;
+        assert_eq!(total, pinned.columns.len());
     }
 }

@@ -43,7 +43,11 @@ impl<const D: usize> GaussianKernel<D> {
     pub fn new(h: f64) -> Self {
         assert!(h > 0.0, "smoothing length must be positive");
         let volume = h.powi(D as i32) * unit_sphere_area(D) * radial_moment(D);
-        GaussianKernel { h, inverse_h2: 1.0 / (h * h), normalisation: 1.0 / volume }
+        GaussianKernel {
+            h,
+            inverse_h2: 1.0 / (h * h),
+            normalisation: 1.0 / volume,
+        }
     }
 
     pub fn h(&self) -> f64 {
@@ -136,7 +140,10 @@ mod tests {
             plus[axis] += eps;
             minus[axis] -= eps;
             let fd = (kernel.value(plus.norm()) - kernel.value(minus.norm())) / (2.0 * eps);
-            assert!((fd - grad[axis]).abs() < 1e-6 * grad.norm().max(1.0), "axis {axis}");
+            assert!(
+                (fd - grad[axis]).abs() < 1e-6 * grad.norm().max(1.0),
+                "axis {axis}"
+            );
         }
         let r = 0.6;
         let fd = (kernel.gradient_factor(r + eps) - kernel.gradient_factor(r - eps)) / (2.0 * eps);

@@ -28,7 +28,11 @@ impl<const D: usize> CellGrid<D> {
         let cell_size = (0..D)
             .map(|axis| (upper[axis] - lower[axis]).max(min_cell_size) / dims[axis] as f64)
             .fold(min_cell_size, f64::max);
-        CellGrid { origin: lower, cell_size, dims }
+        CellGrid {
+            origin: lower,
+            cell_size,
+            dims,
+        }
     }
 
     pub fn dims(&self) -> [usize; D] {
@@ -89,8 +93,10 @@ struct CellList {
 
 impl CellList {
     fn new<const D: usize>(grid: &CellGrid<D>, positions: &[SVector<f64, D>]) -> Self {
-        let cells: Vec<u32> =
-            positions.par_iter().map(|x| grid.linear(grid.cell_of(x)) as u32).collect();
+        let cells: Vec<u32> = positions
+            .par_iter()
+            .map(|x| grid.linear(grid.cell_of(x)) as u32)
+            .collect();
         let mut start = vec![0u32; grid.cell_count() + 1];
         for &c in &cells {
             start[c as usize + 1] += 1;
@@ -186,7 +192,11 @@ impl NeighborList {
                 });
             }
         });
-        NeighborList { offsets, neighbors, gradient_factors }
+        NeighborList {
+            offsets,
+            neighbors,
+            gradient_factors,
+        }
     }
 
     /// Number of rows (owned particles).
@@ -197,7 +207,10 @@ impl NeighborList {
     /// Neighbours b of particle a and their G(rₐᵦ).
     pub fn of(&self, a: usize) -> (&[u32], &[f64]) {
         let range = self.offsets[a]..self.offsets[a + 1];
-        (&self.neighbors[range.clone()], &self.gradient_factors[range])
+        (
+            &self.neighbors[range.clone()],
+            &self.gradient_factors[range],
+        )
     }
 
     /// Total number of stored pairs.
@@ -216,7 +229,10 @@ mod tests {
         let positions: Vec<SVector<f64, 2>> = (0..700)
             .map(|i| {
                 let t = i as f64;
-                SVector::<f64, 2>::new((t * 0.7548776662).fract() * 3.0 - 1.5, (t * 0.5698402910).fract() * 2.0)
+                SVector::<f64, 2>::new(
+                    (t * 0.7548776662).fract() * 3.0 - 1.5,
+                    (t * 0.5698402910).fract() * 2.0,
+                )
             })
             .collect();
         let grid = CellGrid::new(
@@ -241,7 +257,11 @@ mod tests {
 
     #[test]
     fn stencil_stays_inside() {
-        let grid = CellGrid::new(SVector::<f64, 3>::zeros(), SVector::<f64, 3>::repeat(3.0), 1.0);
+        let grid = CellGrid::new(
+            SVector::<f64, 3>::zeros(),
+            SVector::<f64, 3>::repeat(3.0),
+            1.0,
+        );
         assert_eq!(grid.dims(), [3, 3, 3]);
         assert_eq!(grid.stencil([0, 0, 0]).count(), 8);
         assert_eq!(grid.stencil([1, 1, 1]).count(), 27);

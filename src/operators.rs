@@ -44,7 +44,12 @@ where
             let mut sum = zero;
             for (&b, &gradient_factor) in others.iter().zip(factors) {
                 let b = b as usize;
-                let pair = Pair { a, b, r_ab: particles.position[a] - particles.position[b], gradient_factor };
+                let pair = Pair {
+                    a,
+                    b,
+                    r_ab: particles.position[a] - particles.position[b],
+                    gradient_factor,
+                };
                 sum += term(&pair);
             }
             sum
@@ -69,7 +74,10 @@ pub fn divergence<const D: usize>(
 }
 
 /// Continuity equation (3), SPH form: dρₐ/dt = Σᵦ mᵦ vₐᵦ·∇ₐWₐᵦ.
-pub fn density_rate<const D: usize>(particles: &Particles<D>, neighbors: &NeighborList) -> Vec<f64> {
+pub fn density_rate<const D: usize>(
+    particles: &Particles<D>,
+    neighbors: &NeighborList,
+) -> Vec<f64> {
     sum_over_pairs(particles, neighbors, 0.0, |pair| {
         particles.mass[pair.b]
             * (particles.velocity[pair.a] - particles.velocity[pair.b]).dot(&pair.kernel_gradient())
@@ -116,7 +124,11 @@ pub fn laplacian_weight<const D: usize>(particles: &Particles<D>, pair: &Pair<D>
 }
 
 /// The eq. (9) Laplacian applied to a scalar field (for tests and diagnostics).
-pub fn laplacian<const D: usize>(particles: &Particles<D>, neighbors: &NeighborList, field: &[f64]) -> Vec<f64> {
+pub fn laplacian<const D: usize>(
+    particles: &Particles<D>,
+    neighbors: &NeighborList,
+    field: &[f64],
+) -> Vec<f64> {
     sum_over_pairs(particles, neighbors, 0.0, |pair| {
         laplacian_weight(particles, pair) * (field[pair.a] - field[pair.b])
     })

@@ -126,7 +126,11 @@ impl<const D: usize> Particles<D> {
 
     /// Appends particles received from other ranks as owned (no ghosts may be present).
     pub fn push_owned(&mut self, p: Particle<D>) {
-        debug_assert_eq!(self.ghosts(), 0, "drop ghosts before adding owned particles");
+        debug_assert_eq!(
+            self.ghosts(),
+            0,
+            "drop ghosts before adding owned particles"
+        );
         self.push(p);
         self.owned += 1;
     }

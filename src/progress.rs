@@ -27,9 +27,18 @@ impl log::Log for Logger {
             return;
         }
         let line = if self.rank == 0 {
-            format!("[isph] {}: {}", record.level().as_str().to_lowercase(), record.args())
+            format!(
+                "[isph] {}: {}",
+                record.level().as_str().to_lowercase(),
+                record.args()
+            )
         } else {
-            format!("[isph rank {}] {}: {}", self.rank, record.level().as_str().to_lowercase(), record.args())
+            format!(
+                "[isph rank {}] {}: {}",
+                self.rank,
+                record.level().as_str().to_lowercase(),
+                record.args()
+            )
         };
         match BAR.lock().ok().and_then(|bar| bar.clone()) {
             Some(bar) => bar.suspend(|| eprintln!("{line}")),
@@ -43,7 +52,9 @@ impl log::Log for Logger {
 /// Installs the logger (once per process; later calls are ignored). `ISPH_LOG=debug`
 /// raises the verbosity.
 pub fn init_logging(rank: i32) {
-    let verbose = std::env::var("ISPH_LOG").map(|v| v.eq_ignore_ascii_case("debug")).unwrap_or(false);
+    let verbose = std::env::var("ISPH_LOG")
+        .map(|v| v.eq_ignore_ascii_case("debug"))
+        .unwrap_or(false);
     let level = match (rank, verbose) {
         (_, true) => log::LevelFilter::Debug,
         (0, false) => log::LevelFilter::Info,
@@ -71,13 +82,21 @@ impl Progress {
         let bar = (enabled && std::io::stderr().is_terminal()).then(|| {
             let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
             bar.set_style(
-                ProgressStyle::with_template("{bar:30.cyan/blue} {percent:>3}% {msg} [{elapsed_precise}, ETA {eta}]")
-                    .expect("valid template"),
+                ProgressStyle::with_template(
+                    "{bar:30.cyan/blue} {percent:>3}% {msg} [{elapsed_precise}, ETA {eta}]",
+                )
+                .expect("valid template"),
             );
             *BAR.lock().unwrap() = Some(bar.clone());
             bar
         });
-        Progress { bar, enabled, end, started: Instant::now(), last_line: Instant::now() }
+        Progress {
+            bar,
+            enabled,
+            end,
+            started: Instant::now(),
+            last_line: Instant::now(),
+        }
     }
 
     /// Reports the state after a step.
@@ -85,8 +104,13 @@ impl Progress {
         if !self.enabled {
             return;
         }
-        let iterations = ksp_iterations.map(|n| format!(", KSP {n} its")).unwrap_or_default();
-        let message = format!("t = {time:.4}/{:.4}, step {step}, dt = {dt:.3e}{iterations}", self.end);
+        let iterations = ksp_iterations
+            .map(|n| format!(", KSP {n} its"))
+            .unwrap_or_default();
+        let message = format!(
+            "t = {time:.4}/{:.4}, step {step}, dt = {dt:.3e}{iterations}",
+            self.end
+        );
         let fraction = (time / self.end).clamp(0.0, 1.0);
         match &self.bar {
             Some(bar) => {
@@ -96,8 +120,15 @@ impl Progress {
             None if self.last_line.elapsed() >= LOG_EVERY => {
                 self.last_line = Instant::now();
                 let elapsed = self.started.elapsed().as_secs_f64();
-                let eta = if fraction > 0.0 { elapsed * (1.0 - fraction) / fraction } else { f64::NAN };
-                log::info!("{message} ({:.0}%, {elapsed:.0} s elapsed, ETA {eta:.0} s)", fraction * 100.0);
+                let eta = if fraction > 0.0 {
+                    elapsed * (1.0 - fraction) / fraction
+                } else {
+                    f64::NAN
+                };
+                log::info!(
+                    "{message} ({:.0}%, {elapsed:.0} s elapsed, ETA {eta:.0} s)",
+                    fraction * 100.0
+                );
             }
             None => {}
         }

@@ -4,7 +4,9 @@ use crate::case::Case;
 use crate::comm;
 use crate::decomp::{Decomposition, Halo};
 use crate::diagnostics::{flow_diagnostics, FlowDiagnostics};
-use crate::io::{gather_snapshot, DiagnosticsCsv, DiagnosticsRow, OutputPaths, PhaseSeconds, VtkHdfWriter};
+use crate::io::{
+    gather_snapshot, DiagnosticsCsv, DiagnosticsRow, OutputPaths, PhaseSeconds, VtkHdfWriter,
+};
 use crate::kernel::GaussianKernel;
 use crate::neighbors::NeighborList;
 use crate::particles::Particles;
@@ -70,8 +72,9 @@ impl Output {
     pub fn create(comm: &SimpleCommunicator, paths: OutputPaths) -> anyhow::Result<Output> {
         let local = if comm.rank() == 0 {
             (|| -> anyhow::Result<_> {
-                std::fs::create_dir_all(&paths.dir)
-                    .with_context(|| format!("cannot create output directory {}", paths.dir.display()))?;
+                std::fs::create_dir_all(&paths.dir).with_context(|| {
+                    format!("cannot create output directory {}", paths.dir.display())
+                })?;
                 let csv = DiagnosticsCsv::create(&paths.diagnostics())
                     .with_context(|| format!("cannot write {}", paths.diagnostics().display()))?;
                 let writer = VtkHdfWriter::create(&paths.particles())
@@ -94,14 +97,20 @@ impl Output {
     ) -> anyhow::Result<()> {
         let snapshot = gather_snapshot(comm, particles, time);
         let local = match (&mut self.writer, snapshot) {
-            (Some(writer), Some(snapshot)) => writer.append(&snapshot).context("cannot append snapshot"),
+            (Some(writer), Some(snapshot)) => {
+                writer.append(&snapshot).context("cannot append snapshot")
+            }
             _ => Ok(()),
         };
         comm::agree(comm, local)
     }
 
     /// Appends a diagnostics line (rank 0).
-    pub fn diagnostics(&mut self, comm: &SimpleCommunicator, row: &DiagnosticsRow) -> anyhow::Result<()> {
+    pub fn diagnostics(
+        &mut self,
+        comm: &SimpleCommunicator,
+        row: &DiagnosticsRow,
+    ) -> anyhow::Result<()> {
         let local = match &mut self.csv {
             Some(csv) => csv.write(row).context("cannot write diagnostics.csv"),
             None => Ok(()),
@@ -124,7 +133,15 @@ pub struct RunTotals {
     pub particles: usize,
 }
 
-fn row(step: usize, time: f64, dt: f64, flow: &FlowDiagnostics, report: &StepReport, seconds: f64, limit: &str) -> DiagnosticsRow {
+fn row(
+    step: usize,
+    time: f64,
+    dt: f64,
+    flow: &FlowDiagnostics,
+    report: &StepReport,
+    seconds: f64,
+    limit: &str,
+) -> DiagnosticsRow {
     let solve = report.solve.as_ref();
     DiagnosticsRow {
         step,
@@ -160,14 +177,17 @@ pub fn run<const D: usize>(
     let mut clock = Clock::new(case.time.end, case.output.interval, case.time.max_steps);
     let mut flow = flow_diagnostics(comm, particles);
     totals.particles = flow.particles;
-    output.diagnostics(comm, &row(0, 0.0, 0.0, &flow, &StepReport::default(), 0.0, "-"))?;
+    output.diagnostics(
+        comm,
+        &row(0, 0.0, 0.0, &flow, &StepReport::default(), 0.0, "-"),
+    )?;
     output.snapshot(comm, particles, 0.0)?;
     let mut max_acceleration = 0.0;
     while !clock.finished() {
         let step_started = Instant::now();
         let started = Instant::now();
         particles.drop_ghosts();
-        if clock.step % case.parallel.rebalance_interval == 0 {
+        if clock.step.is_multiple_of(case.parallel.rebalance_interval) {
             decomposition.rebalance(comm, particles);
         }
         decomposition.migrate(comm, particles);
@@ -177,27 +197,44 @@ pub fn run<const D: usize>(
         totals.seconds.decomposition += started.elapsed().as_secs_f64();
 
         let started = Instant::now();
-        let neighbors = NeighborList::build(decomposition.grid(), &context.kernel, &particles.position, particles.owned());
+        let neighbors = NeighborList::build(
+            decomposition.grid(),
+            &context.kernel,
+            &particles.position,
+            particles.owned(),
+        );
         totals.seconds.neighbors += started.elapsed().as_secs_f64();
 
         let (stable_dt, limit) = context.limits.dt(flow.vmax, max_acceleration);
         let dt = clock.clip(stable_dt);
-        let view = StepView { halo: &halo, neighbors: &neighbors };
+        let view = StepView {
+            halo: &halo,
+            neighbors: &neighbors,
+        };
         let started = Instant::now();
         let report = match scheme.advance(context, particles, &view, dt) {
             Ok(report) => report,
             Err(error) => {
                 particles.drop_ghosts();
-                log::error!("step {} at t = {:.6} failed; writing the state at its start", clock.step + 1, clock.time);
+                log::error!(
+                    "step {} at t = {:.6} failed; writing the state at its start",
+                    clock.step + 1,
+                    clock.time
+                );
                 output.snapshot(comm, particles, clock.time)?;
-                return Err(error.context(format!("step {} (t = {:.6}, dt = {dt:.3e})", clock.step + 1, clock.time)));
+                return Err(error.context(format!(
+                    "step {} (t = {:.6}, dt = {dt:.3e})",
+                    clock.step + 1,
+                    clock.time
+                )));
             }
         };
         let scheme_seconds = started.elapsed().as_secs_f64();
         totals.seconds.assembly += report.assembly_seconds;
         totals.seconds.preconditioner_setup += report.setup_seconds;
         totals.seconds.ksp_solve += report.solve_seconds;
-        totals.seconds.rest += scheme_seconds - report.assembly_seconds - report.setup_seconds - report.solve_seconds;
+        totals.seconds.rest +=
+            scheme_seconds - report.assembly_seconds - report.setup_seconds - report.solve_seconds;
         max_acceleration = report.max_acceleration;
         if let Some(solve) = &report.solve {
             totals.ksp_iterations.push(solve.iterations);
@@ -209,17 +246,37 @@ pub fn run<const D: usize>(
         flow = flow_diagnostics(comm, particles);
         if !(flow.vmax.is_finite()) {
             output.snapshot(comm, particles, clock.time)?;
-            anyhow::bail!("the flow blew up at step {} (t = {:.6}): non-finite velocity", clock.step, clock.time);
+            anyhow::bail!(
+                "the flow blew up at step {} (t = {:.6}): non-finite velocity",
+                clock.step,
+                clock.time
+            );
         }
         let seconds = step_started.elapsed().as_secs_f64();
-        output.diagnostics(comm, &row(clock.step, clock.time, dt, &flow, &report, seconds, &format!("{limit:?}").to_lowercase()))?;
+        output.diagnostics(
+            comm,
+            &row(
+                clock.step,
+                clock.time,
+                dt,
+                &flow,
+                &report,
+                seconds,
+                &format!("{limit:?}").to_lowercase(),
+            ),
+        )?;
         if snapshot_due {
             output.snapshot(comm, particles, clock.time)?;
         }
         totals.seconds.output += started.elapsed().as_secs_f64();
         totals.steps = clock.step;
         totals.time = clock.time;
-        progress.update(clock.time, clock.step, dt, report.solve.as_ref().map(|s| s.iterations));
+        progress.update(
+            clock.time,
+            clock.step,
+            dt,
+            report.solve.as_ref().map(|s| s.iterations),
+        );
     }
     Ok(())
 }

@@ -64,7 +64,14 @@ pub struct Clock {
 
 impl Clock {
     pub fn new(end: f64, interval: f64, max_steps: Option<usize>) -> Self {
-        Clock { time: 0.0, step: 0, end, interval, next_snapshot: interval.min(end), max_steps }
+        Clock {
+            time: 0.0,
+            step: 0,
+            end,
+            interval,
+            next_snapshot: interval.min(end),
+            max_steps,
+        }
     }
 
     /// True once the end time (or the step limit) is reached.
@@ -72,15 +79,14 @@ impl Clock {
         self.time >= self.end * (1.0 - 1e-12) || self.max_steps.is_some_and(|m| self.step >= m)
     }
 
-    /// `dt`, shortened so the step does not pass the next snapshot time; a step that
-    /// would leave a sliver of less than a tenth of `dt` is stretched to it instead.
+    /// `dt`, shortened so that a whole number of equal steps reaches the next snapshot
+    /// time: the interval left is split into ⌈left/dt⌉ equal parts. Time steps thus
+    /// change smoothly instead of ending each interval with one short step, which the
+    /// projection would answer with a pressure spike.
     pub fn clip(&self, dt: f64) -> f64 {
         let remaining = self.next_snapshot - self.time;
-        if remaining <= dt * 1.1 {
-            remaining
-        } else {
-            dt
-        }
+        let parts = (remaining / dt * (1.0 - 1e-12)).ceil().max(1.0);
+        remaining / parts
     }
 
     /// Advances by `dt`; returns true if a snapshot is due now.
@@ -111,13 +117,22 @@ mod tests {
 
     #[test]
     fn criteria() {
-        let limits = StabilityLimits { h: 0.2, nu: 0.01, cfl: 0.125, sound_speed: None, fixed: None };
+        let limits = StabilityLimits {
+            h: 0.2,
+            nu: 0.01,
+            cfl: 0.125,
+            sound_speed: None,
+            fixed: None,
+        };
         let (dt, limit) = limits.dt(0.5, 0.0);
         assert_eq!(limit, Limit::Convective);
         assert!((dt - 0.125 * 0.4).abs() < 1e-15);
         let (_, limit) = limits.dt(0.5, 100.0);
         assert_eq!(limit, Limit::Acceleration);
-        let sound = StabilityLimits { sound_speed: Some(5.0), ..limits };
+        let sound = StabilityLimits {
+            sound_speed: Some(5.0),
+            ..limits
+        };
         assert_eq!(sound.dt(0.5, 0.0).1, Limit::Sound);
     }
 

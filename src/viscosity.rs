@@ -2,8 +2,9 @@
 //! ISPH and WCSPH schemes. Each returns the pair's contribution to the viscous
 //! acceleration Πₐ (dvₐ/dt = ... + Πₐ); Πₐ is the sum over neighbours.
 //!
-//! μ = ρν with the kinematic viscosity ν = Γ/Re. In the denominators rₐᵦ² is regularised
-//! to rₐᵦ² + η², η² = 0.01h² (Monaghan 1992), which only matters for near-coincident pairs.
+//! μ = ρν with the kinematic viscosity ν = Γ/Re. The 1/rₐᵦ² factors are used as printed,
+//! without the usual η² = 0.01h² regularisation (it costs about 1% accuracy on the ring
+//! lattice); a coincident pair (rₐᵦ = 0) contributes nothing.
 use crate::kernel::GaussianKernel;
 use crate::neighbors::NeighborList;
 use crate::operators::{sum_over_pairs, Pair};
@@ -31,9 +32,12 @@ pub struct ViscosityParams<const D: usize> {
     pub nu: f64,
 }
 
-impl<const D: usize> ViscosityParams<D> {
-    fn eta2(&self) -> f64 {
-        0.01 * self.kernel.h() * self.kernel.h()
+/// 1/r², or 0 for a coincident pair.
+fn inverse_square(r2: f64) -> f64 {
+    if r2 > 0.0 {
+        1.0 / r2
+    } else {
+        0.0
     }
 }
 
@@ -51,29 +55,41 @@ pub fn monaghan_cleary_gingold<const D: usize>(
     let (a, b) = (pair.a, pair.b);
     let mu = particles.density[a] * params.nu;
     let v_ab = particles.velocity[a] - particles.velocity[b];
-    let factor = 2.0 * (D as f64 + 2.0) * mu / particles.density[a] * particles.mass[b] / particles.density[b]
+    let factor = 2.0 * (D as f64 + 2.0) * mu / particles.density[a] * particles.mass[b]
+        / particles.density[b]
         * v_ab.dot(&pair.r_ab)
-        / (pair.r_ab.norm_squared() + params.eta2());
+        * inverse_square(pair.r_ab.norm_squared());
     pair.kernel_gradient() * factor
 }
 
 /// Eq. (11), Morris et al. (1997):
 /// Πₐ = Σᵦ mᵦ (μₐ + μᵦ)/(ρₐρᵦ) vₐᵦ (rₐᵦ·∇ₐWₐᵦ)/rₐᵦ².
-pub fn morris<const D: usize>(particles: &Particles<D>, pair: &Pair<D>, params: &ViscosityParams<D>) -> SVector<f64, D> {
+pub fn morris<const D: usize>(
+    particles: &Particles<D>,
+    pair: &Pair<D>,
+    params: &ViscosityParams<D>,
+) -> SVector<f64, D> {
     let (a, b) = (pair.a, pair.b);
     let (rho_a, rho_b) = (particles.density[a], particles.density[b]);
     let mu_sum = (rho_a + rho_b) * params.nu;
-    let r2 = pair.r_ab.norm_squared();
     let v_ab = particles.velocity[a] - particles.velocity[b];
-    v_ab * (particles.mass[b] * mu_sum / (rho_a * rho_b) * pair.gradient_factor * r2 / (r2 + params.eta2()))
+    // (rₐᵦ·∇ₐWₐᵦ)/rₐᵦ² = G(rₐᵦ).
+    v_ab * (particles.mass[b] * mu_sum / (rho_a * rho_b) * pair.gradient_factor)
 }
 
 /// Eq. (13), Takeda et al. (1994), with G = W'/r:
 /// Πₐ = -(μ/ρₐ) Σᵦ (mᵦ/ρᵦ) { (r G' + d G) vₐᵦ + ⅓ [G vₐᵦ + G' (rₐᵦ·vₐᵦ/r) rₐᵦ] },
 /// where r G' + d G = ∇²W (the paper's "2" is d for its 2D case).
-pub fn takeda<const D: usize>(particles: &Particles<D>, pair: &Pair<D>, params: &ViscosityParams<D>) -> SVector<f64, D> {
+pub fn takeda<const D: usize>(
+    particles: &Particles<D>,
+    pair: &Pair<D>,
+    params: &ViscosityParams<D>,
+) -> SVector<f64, D> {
     let (a, b) = (pair.a, pair.b);
     let r = pair.r_ab.norm();
+    if r == 0.0 {
+        return SVector::zeros();
+    }
     let g = pair.gradient_factor;
     let dg = params.kernel.gradient_factor_derivative(r);
     let v_ab = particles.velocity[a] - particles.velocity[b];
@@ -105,13 +121,101 @@ impl ViscosityModel {
         neighbors: &NeighborList,
         params: &ViscosityParams<D>,
     ) -> Vec<SVector<f64, D>> {
-        let mut acceleration =
-            sum_over_pairs(particles, neighbors, SVector::zeros(), |pair| self.pair_term(particles, pair, params));
+        let mut acceleration = sum_over_pairs(particles, neighbors, SVector::zeros(), |pair| {
+            self.pair_term(particles, pair, params)
+        });
         for (a, value) in acceleration.iter_mut().enumerate() {
             if particles.boundary[a] {
                 *value = SVector::zeros();
             }
         }
         acceleration
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::neighbors::CellGrid;
+    use crate::particles::Particle;
+
+    /// Square lattice with a smooth velocity field; returns the particles, list, kernel.
+    fn square(
+        h_over_dx: f64,
+        field: impl Fn(SVector<f64, 2>) -> SVector<f64, 2>,
+    ) -> (Particles<2>, NeighborList, ViscosityParams<2>) {
+        let dp = 0.05;
+        let n = 60;
+        let particles = Particles::from_particles((0..n * n).map(|k| {
+            let position =
+                SVector::<f64, 2>::new((k % n) as f64 * dp - 1.5, (k / n) as f64 * dp - 1.5);
+            Particle {
+                position,
+                velocity: field(position),
+                density: 1.0,
+                mass: dp * dp,
+                pressure: 0.0,
+                id: k as u64,
+                boundary: false,
+                row: k as u64,
+            }
+        }));
+        let kernel = GaussianKernel::<2>::new(h_over_dx * dp);
+        let grid = CellGrid::new(
+            SVector::<f64, 2>::repeat(-1.6),
+            SVector::<f64, 2>::repeat(1.6),
+            kernel.support_radius(),
+        );
+        let neighbors = NeighborList::build(&grid, &kernel, &particles.position, particles.owned());
+        (particles, neighbors, ViscosityParams { kernel, nu: 0.1 })
+    }
+
+    #[test]
+    fn every_model_gives_nu_laplacian_of_a_divergence_free_field() {
+        // v = (sin y, 0)·... : a shear field with ν∇²v = -ν (sin y, 0) and ∇·v = 0.
+        for (h_over_dx, tolerance) in [(1.33, 0.07), (2.0, 0.025)] {
+            let (particles, neighbors, params) =
+                square(h_over_dx, |x| SVector::<f64, 2>::new(x[1].sin(), 0.0));
+            let centre = (0..particles.owned())
+                .min_by(|&a, &b| {
+                    let da = (particles.position[a] - SVector::<f64, 2>::new(0.0, 0.5)).norm();
+                    let db = (particles.position[b] - SVector::<f64, 2>::new(0.0, 0.5)).norm();
+                    da.partial_cmp(&db).unwrap()
+                })
+                .unwrap();
+            let exact = -params.nu * particles.position[centre][1].sin();
+            for model in [
+                ViscosityModel::Morris,
+                ViscosityModel::MonaghanCleary,
+                ViscosityModel::Takeda,
+            ] {
+                let acceleration = model.acceleration(&particles, &neighbors, &params)[centre];
+                let error = (acceleration[0] - exact).abs() / exact.abs();
+                eprintln!("{model:?} h/dx {h_over_dx}: relative error {error:.4}");
+                assert!(
+                    error < tolerance,
+                    "{model:?}: {} vs {exact}",
+                    acceleration[0]
+                );
+                assert!(
+                    acceleration[1].abs() < 1e-3 * exact.abs(),
+                    "{model:?}: spurious y {}",
+                    acceleration[1]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn uniform_motion_feels_no_viscosity() {
+        let (particles, neighbors, params) = square(1.33, |_| SVector::<f64, 2>::new(0.3, -0.2));
+        for model in [
+            ViscosityModel::Morris,
+            ViscosityModel::MonaghanCleary,
+            ViscosityModel::Takeda,
+        ] {
+            let acceleration = model.acceleration(&particles, &neighbors, &params);
+            assert!(acceleration.iter().all(|a| a.norm() < 1e-12), "{model:?}");
+        }
     }
 }

@@ -29,10 +29,18 @@ pub fn gather_snapshot<const D: usize>(
         local.push(comm.rank() as f64);
         local.push(particles.boundary[i] as u8 as f64);
         for axis in 0..3 {
-            local.push(if axis < D { particles.position[i][axis] } else { 0.0 });
+            local.push(if axis < D {
+                particles.position[i][axis]
+            } else {
+                0.0
+            });
         }
         for axis in 0..3 {
-            local.push(if axis < D { particles.velocity[i][axis] } else { 0.0 });
+            local.push(if axis < D {
+                particles.velocity[i][axis]
+            } else {
+                0.0
+            });
         }
         local.push(particles.pressure[i]);
         local.push(particles.density[i]);
@@ -54,7 +62,10 @@ pub fn gather_snapshot<const D: usize>(
     }
     let mut records: Vec<&[f64]> = all.chunks_exact(WORDS).collect();
     records.sort_unstable_by_key(|r| r[0].to_bits());
-    let mut snapshot = Snapshot { time, ..Default::default() };
+    let mut snapshot = Snapshot {
+        time,
+        ..Default::default()
+    };
     for r in records {
         snapshot.id.push(r[0].to_bits() as i64);
         snapshot.rank.push(r[1] as i32);

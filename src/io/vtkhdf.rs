@@ -42,9 +42,15 @@ pub struct VtkHdfWriter {
 fn appendable<T: H5Type>(group: &Group, name: &str, width: usize) -> hdf5::Result<Dataset> {
     let builder = group.new_dataset::<T>();
     if width == 1 {
-        builder.chunk(CHUNK_ROWS).shape(SimpleExtents::resizable([0])).create(name)
+        builder
+            .chunk(CHUNK_ROWS)
+            .shape(SimpleExtents::resizable([0]))
+            .create(name)
     } else {
-        builder.chunk((CHUNK_ROWS, width)).shape(SimpleExtents::resizable([0, width])).create(name)
+        builder
+            .chunk((CHUNK_ROWS, width))
+            .shape(SimpleExtents::resizable([0, width]))
+            .create(name)
     }
 }
 
@@ -67,18 +73,35 @@ fn append_rows<T: H5Type + Copy>(group: &Group, name: &str, rows: &[[T; 3]]) -> 
 }
 
 /// Point arrays written for every particle: (name, components).
-const POINT_ARRAYS: [(&str, usize); 6] =
-    [("velocity", 3), ("pressure", 1), ("density", 1), ("boundary", 1), ("id", 1), ("rank", 1)];
+const POINT_ARRAYS: [(&str, usize); 6] = [
+    ("velocity", 3),
+    ("pressure", 1),
+    ("density", 1),
+    ("boundary", 1),
+    ("id", 1),
+    ("rank", 1),
+];
 
 impl VtkHdfWriter {
     /// Creates (truncates) the file and writes the empty time-series layout.
     pub fn create(path: &Path) -> hdf5::Result<Self> {
         let file = File::create(path)?;
         let root = file.create_group("VTKHDF")?;
-        root.new_attr::<i64>().shape(2).create("Version")?.write(&[2i64, 2])?;
+        root.new_attr::<i64>()
+            .shape(2)
+            .create("Version")?
+            .write(&[2i64, 2])?;
         let kind = FixedAscii::<16>::from_ascii(b"UnstructuredGrid").expect("ASCII");
-        root.new_attr::<FixedAscii<16>>().create("Type")?.write_scalar(&kind)?;
-        for name in ["NumberOfPoints", "NumberOfCells", "NumberOfConnectivityIds", "Connectivity", "Offsets"] {
+        root.new_attr::<FixedAscii<16>>()
+            .create("Type")?
+            .write_scalar(&kind)?;
+        for name in [
+            "NumberOfPoints",
+            "NumberOfCells",
+            "NumberOfConnectivityIds",
+            "Connectivity",
+            "Offsets",
+        ] {
             appendable::<i64>(&root, name, 1)?;
         }
         appendable::<u8>(&root, "Types", 1)?;
@@ -91,9 +114,18 @@ impl VtkHdfWriter {
         appendable::<i64>(&point_data, "id", 1)?;
         appendable::<i32>(&point_data, "rank", 1)?;
         let steps = root.create_group("Steps")?;
-        steps.new_attr::<i64>().create("NSteps")?.write_scalar(&0i64)?;
+        steps
+            .new_attr::<i64>()
+            .create("NSteps")?
+            .write_scalar(&0i64)?;
         appendable::<f64>(&steps, "Values", 1)?;
-        for name in ["PartOffsets", "NumberOfParts", "PointOffsets", "CellOffsets", "ConnectivityIdOffsets"] {
+        for name in [
+            "PartOffsets",
+            "NumberOfParts",
+            "PointOffsets",
+            "CellOffsets",
+            "ConnectivityIdOffsets",
+        ] {
             appendable::<i64>(&steps, name, 1)?;
         }
         let offsets = steps.create_group("PointDataOffsets")?;
@@ -101,7 +133,13 @@ impl VtkHdfWriter {
             appendable::<i64>(&offsets, name, 1)?;
         }
         file.flush()?;
-        Ok(VtkHdfWriter { file, root, steps, snapshots: 0, points_before: 0 })
+        Ok(VtkHdfWriter {
+            file,
+            root,
+            steps,
+            snapshots: 0,
+            points_before: 0,
+        })
     }
 
     /// Appends one snapshot as a new time step and flushes the file.
@@ -142,7 +180,9 @@ impl VtkHdfWriter {
         }
         self.snapshots += 1;
         self.points_before += n_i64;
-        steps.attr("NSteps")?.write_scalar(&(self.snapshots as i64))?;
+        steps
+            .attr("NSteps")?
+            .write_scalar(&(self.snapshots as i64))?;
         self.file.flush()
     }
 

@@ -7,7 +7,11 @@ use std::os::raw::c_char;
 #[derive(Debug, thiserror::Error)]
 pub enum PetscError {
     #[error("PETSc {call} failed with error {code}: {message}")]
-    Call { call: &'static str, code: i32, message: String },
+    Call {
+        call: &'static str,
+        code: i32,
+        message: String,
+    },
     #[error("invalid argument for PETSc: {0}")]
     Invalid(String),
     #[error(transparent)]
@@ -37,5 +41,9 @@ pub(crate) fn check(call: &'static str, code: ffi::PetscErrorCode) -> Result<()>
             "unknown PETSc error".to_string()
         }
     };
-    Err(PetscError::Call { call, code, message })
+    Err(PetscError::Call {
+        call,
+        code,
+        message,
+    })
 }

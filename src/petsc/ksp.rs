@@ -79,10 +79,10 @@ pub fn reason_name(reason: i32) -> &'static str {
 
 impl Ksp {
     /// Creates the solver on `comm`, applies `params`, then `KSPSetFromOptions`.
-    pub fn new(comm: ffi::MPI_Comm, params: &SolveParams) -> Result<Ksp> {
+    pub fn new(comm: super::Comm, params: &SolveParams) -> Result<Ksp> {
         let mut raw: ffi::KSP = std::ptr::null_mut();
         // SAFETY: `raw` receives a new KSP owned by the returned guard.
-        check("KSPCreate", unsafe { ffi::KSPCreate(comm, &mut raw) })?;
+        check("KSPCreate", unsafe { ffi::KSPCreate(comm.raw(), &mut raw) })?;
         let ksp = Ksp { raw };
         let ksp_type = c_string(&params.ksp_type)?;
         let pc_type = c_string(&params.pc_type)?;
@@ -102,10 +102,22 @@ impl Ksp {
             check("KSPSetType", ffi::KSPSetType(ksp.raw, ksp_type.as_ptr()))?;
             check(
                 "KSPSetTolerances",
-                ffi::KSPSetTolerances(ksp.raw, params.rtol, params.atol, 1e50, params.max_iterations as Index),
+                ffi::KSPSetTolerances(
+                    ksp.raw,
+                    params.rtol,
+                    params.atol,
+                    1e50,
+                    params.max_iterations as Index,
+                ),
             )?;
-            check("KSPSetInitialGuessNonzero", ffi::KSPSetInitialGuessNonzero(ksp.raw, guess))?;
-            check("KSPSetReusePreconditioner", ffi::KSPSetReusePreconditioner(ksp.raw, reuse))?;
+            check(
+                "KSPSetInitialGuessNonzero",
+                ffi::KSPSetInitialGuessNonzero(ksp.raw, guess),
+            )?;
+            check(
+                "KSPSetReusePreconditioner",
+                ffi::KSPSetReusePreconditioner(ksp.raw, reuse),
+            )?;
             let mut pc: ffi::PC = std::ptr::null_mut();
             check("KSPGetPC", ffi::KSPGetPC(ksp.raw, &mut pc))?;
             check("PCSetType", ffi::PCSetType(pc, pc_type.as_ptr()))?;
@@ -125,7 +137,9 @@ impl Ksp {
             check("KSPReset", unsafe { ffi::KSPReset(self.raw) })?;
         }
         // SAFETY: KSP takes its own reference to the matrix, so it may be dropped after.
-        check("KSPSetOperators", unsafe { ffi::KSPSetOperators(self.raw, matrix.raw, matrix.raw) })
+        check("KSPSetOperators", unsafe {
+            ffi::KSPSetOperators(self.raw, matrix.raw, matrix.raw)
+        })
     }
 
     /// Builds the preconditioner for the current operator (KSPSetUp), so its cost can be
@@ -144,9 +158,18 @@ impl Ksp {
         // SAFETY: vectors and KSP are valid with matching layouts; outputs are writable.
         unsafe {
             check("KSPSolve", ffi::KSPSolve(self.raw, b.raw, x.raw))?;
-            check("KSPGetConvergedReason", ffi::KSPGetConvergedReason(self.raw, &mut reason))?;
-            check("KSPGetIterationNumber", ffi::KSPGetIterationNumber(self.raw, &mut iterations))?;
-            check("KSPGetResidualNorm", ffi::KSPGetResidualNorm(self.raw, &mut residual))?;
+            check(
+                "KSPGetConvergedReason",
+                ffi::KSPGetConvergedReason(self.raw, &mut reason),
+            )?;
+            check(
+                "KSPGetIterationNumber",
+                ffi::KSPGetIterationNumber(self.raw, &mut iterations),
+            )?;
+            check(
+                "KSPGetResidualNorm",
+                ffi::KSPGetResidualNorm(self.raw, &mut residual),
+            )?;
         }
         let reason = reason.0;
         let info = SolveInfo {
@@ -211,7 +234,9 @@ unsafe fn pc_type_name(pc: ffi::PC) -> Result<String> {
         return Ok("unset".to_string());
     }
     // SAFETY: non-null, NUL-terminated PETSc string.
-    Ok(unsafe { CStr::from_ptr(kind) }.to_string_lossy().into_owned())
+    Ok(unsafe { CStr::from_ptr(kind) }
+        .to_string_lossy()
+        .into_owned())
 }
 
 impl Drop for Ksp {

@@ -13,14 +13,16 @@ impl Matrix {
     /// this rank, `off_diagonal_nonzeros[i]` in columns owned by others. Inserting beyond
     /// that is an error (MAT_NEW_NONZERO_ALLOCATION_ERR), never a silent reallocation.
     pub fn new_aij(
-        comm: ffi::MPI_Comm,
+        comm: super::Comm,
         local_rows: usize,
         global_rows: usize,
         diagonal_nonzeros: &[Index],
         off_diagonal_nonzeros: &[Index],
     ) -> Result<Matrix> {
         if diagonal_nonzeros.len() != local_rows || off_diagonal_nonzeros.len() != local_rows {
-            return Err(PetscError::invalid("preallocation arrays must have one entry per local row"));
+            return Err(PetscError::invalid(
+                "preallocation arrays must have one entry per local row",
+            ));
         }
         let mut raw: ffi::Mat = std::ptr::null_mut();
         let (n, big_n) = (local_rows as Index, global_rows as Index);
@@ -28,7 +30,7 @@ impl Matrix {
         // call; `raw` receives a new matrix owned by the returned guard.
         let code = unsafe {
             ffi::MatCreateAIJ(
-                comm,
+                comm.raw(),
                 n,
                 n,
                 big_n,
@@ -78,20 +80,30 @@ impl Matrix {
     pub fn assemble(&mut self) -> Result<()> {
         let final_assembly = ffi::MatAssemblyType::MAT_FINAL_ASSEMBLY;
         // SAFETY: `self.raw` is valid; begin/end are paired.
-        check("MatAssemblyBegin", unsafe { ffi::MatAssemblyBegin(self.raw, final_assembly) })?;
+        check("MatAssemblyBegin", unsafe {
+            ffi::MatAssemblyBegin(self.raw, final_assembly)
+        })?;
         // SAFETY: as above.
-        check("MatAssemblyEnd", unsafe { ffi::MatAssemblyEnd(self.raw, final_assembly) })
+        check("MatAssemblyEnd", unsafe {
+            ffi::MatAssemblyEnd(self.raw, final_assembly)
+        })
     }
 
     /// Attaches the constant vector as the matrix's null space (MatSetNullSpace).
-    pub fn set_constant_null_space(&mut self, comm: ffi::MPI_Comm) -> Result<()> {
+    pub fn set_constant_null_space(&mut self, comm: super::Comm) -> Result<()> {
         let mut space: ffi::MatNullSpace = std::ptr::null_mut();
         // SAFETY: creates a null space holding only the constant; the matrix takes its
         // own reference, so ours is destroyed right after.
         unsafe {
             check(
                 "MatNullSpaceCreate",
-                ffi::MatNullSpaceCreate(comm, ffi::PetscBool::PETSC_TRUE, 0, std::ptr::null(), &mut space),
+                ffi::MatNullSpaceCreate(
+                    comm.raw(),
+                    ffi::PetscBool::PETSC_TRUE,
+                    0,
+                    std::ptr::null(),
+                    &mut space,
+                ),
             )?;
             let attached = check("MatSetNullSpace", ffi::MatSetNullSpace(self.raw, space));
             ffi::MatNullSpaceDestroy(&mut space);
@@ -103,7 +115,9 @@ impl Matrix {
     pub fn local_rows(&self) -> Result<Index> {
         let (mut rows, mut columns) = (0, 0);
         // SAFETY: `self.raw` is valid; outputs are writable.
-        check("MatGetLocalSize", unsafe { ffi::MatGetLocalSize(self.raw, &mut rows, &mut columns) })?;
+        check("MatGetLocalSize", unsafe {
+            ffi::MatGetLocalSize(self.raw, &mut rows, &mut columns)
+        })?;
         Ok(rows)
     }
 

@@ -38,11 +38,21 @@ use std::os::raw::c_char;
 /// PETSc's global index type (32-bit in the Debian build).
 pub type Index = ffi::PetscInt;
 
-/// Converts an rsmpi communicator into the communicator handle PETSc expects.
+/// An MPI communicator handle as PETSc takes it, made only from a live rsmpi communicator.
 ///
 /// Both crates declare OpenMPI's `ompi_communicator_t*` separately; the pointer is the same.
-pub fn raw_comm<C: mpi::raw::AsRaw<Raw = mpi::ffi::MPI_Comm>>(comm: &C) -> ffi::MPI_Comm {
-    comm.as_raw().0 as ffi::MPI_Comm
+#[derive(Debug, Clone, Copy)]
+pub struct Comm(ffi::MPI_Comm);
+
+impl Comm {
+    /// The handle of `comm`, which must outlive the PETSc objects created on it.
+    pub fn new<C: mpi::raw::AsRaw<Raw = mpi::ffi::MPI_Comm>>(comm: &C) -> Comm {
+        Comm(comm.as_raw().0 as ffi::MPI_Comm)
+    }
+
+    pub(crate) fn raw(self) -> ffi::MPI_Comm {
+        self.0
+    }
 }
 
 /// Guard for an initialised PETSc: `PetscFinalize` runs on drop.
@@ -62,7 +72,10 @@ impl Petsc {
     pub fn initialize(args: &[String]) -> Result<Petsc> {
         let args: Vec<CString> = args
             .iter()
-            .map(|a| CString::new(a.as_str()).map_err(|_| PetscError::invalid("argument holds a NUL byte")))
+            .map(|a| {
+                CString::new(a.as_str())
+                    .map_err(|_| PetscError::invalid("argument holds a NUL byte"))
+            })
             .collect::<Result<_>>()?;
         let mut argv: Vec<*mut c_char> = args.iter().map(|a| a.as_ptr() as *mut c_char).collect();
         argv.push(std::ptr::null_mut());
@@ -80,7 +93,10 @@ impl Petsc {
             ffi::PetscPushErrorHandler(Some(ffi::PetscReturnErrorHandler), std::ptr::null_mut())
         };
         error::check("PetscPushErrorHandler", code)?;
-        Ok(Petsc { _args: args, _argv: argv })
+        Ok(Petsc {
+            _args: args,
+            _argv: argv,
+        })
     }
 
     /// The PETSc version string, e.g. "Petsc Release Version 3.18.5, ...".
@@ -90,7 +106,9 @@ impl Petsc {
         let code = unsafe { ffi::PetscGetVersion(buffer.as_mut_ptr(), buffer.len()) };
         error::check("PetscGetVersion", code)?;
         // SAFETY: PETSc NUL-terminates within the given length.
-        Ok(unsafe { CStr::from_ptr(buffer.as_ptr()) }.to_string_lossy().into_owned())
+        Ok(unsafe { CStr::from_ptr(buffer.as_ptr()) }
+            .to_string_lossy()
+            .into_owned())
     }
 
     /// True if `name` (e.g. "-sub_pc_type") is in the options database.
@@ -99,7 +117,12 @@ impl Petsc {
         let mut found = ffi::PetscBool::PETSC_FALSE;
         // SAFETY: a NULL options object means the global database; `found` is writable.
         let code = unsafe {
-            ffi::PetscOptionsHasName(std::ptr::null_mut(), std::ptr::null(), name.as_ptr(), &mut found)
+            ffi::PetscOptionsHasName(
+                std::ptr::null_mut(),
+                std::ptr::null(),
+                name.as_ptr(),
+                &mut found,
+            )
         };
         error::check("PetscOptionsHasName", code)?;
         Ok(found == ffi::PetscBool::PETSC_TRUE)

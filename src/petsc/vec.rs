@@ -9,10 +9,11 @@ pub struct Vector {
 
 impl Vector {
     /// Creates a vector with `local` entries here and `global` in all (collective).
-    pub fn new(comm: ffi::MPI_Comm, local: usize, global: usize) -> Result<Vector> {
+    pub fn new(comm: super::Comm, local: usize, global: usize) -> Result<Vector> {
         let mut raw: ffi::Vec = std::ptr::null_mut();
         // SAFETY: `raw` receives a new vector owned by the returned guard.
-        let code = unsafe { ffi::VecCreateMPI(comm, local as Index, global as Index, &mut raw) };
+        let code =
+            unsafe { ffi::VecCreateMPI(comm.raw(), local as Index, global as Index, &mut raw) };
         check("VecCreateMPI", code)?;
         Ok(Vector { raw })
     }
@@ -21,7 +22,9 @@ impl Vector {
     pub fn local_len(&self) -> Result<usize> {
         let mut n: Index = 0;
         // SAFETY: `self.raw` is a valid vector; `n` is writable.
-        check("VecGetLocalSize", unsafe { ffi::VecGetLocalSize(self.raw, &mut n) })?;
+        check("VecGetLocalSize", unsafe {
+            ffi::VecGetLocalSize(self.raw, &mut n)
+        })?;
         Ok(n as usize)
     }
 
@@ -30,7 +33,9 @@ impl Vector {
         let len = self.local_len()?;
         let mut data: *mut f64 = std::ptr::null_mut();
         // SAFETY: `self.raw` is valid; PETSc returns a pointer to `len` contiguous scalars.
-        check("VecGetArray", unsafe { ffi::VecGetArray(self.raw, &mut data) })?;
+        check("VecGetArray", unsafe {
+            ffi::VecGetArray(self.raw, &mut data)
+        })?;
         let slice: &mut [f64] = if len == 0 {
             &mut []
         } else {
@@ -40,7 +45,9 @@ impl Vector {
         };
         let result = f(slice);
         // SAFETY: returns the array obtained above.
-        check("VecRestoreArray", unsafe { ffi::VecRestoreArray(self.raw, &mut data) })?;
+        check("VecRestoreArray", unsafe {
+            ffi::VecRestoreArray(self.raw, &mut data)
+        })?;
         Ok(result)
     }
 

@@ -1,0 +1,374 @@
+//! End-to-end tests of the `isph` binary under `mpirun` (one integration-test binary).
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::Duration;
+
+const BINARY: &str = env!("CARGO_BIN_EXE_isph");
+
+fn case(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("cases")
+        .join(name)
+}
+
+/// Runs `isph args...` on `ranks` MPI ranks with a time limit (no test may hang).
+fn isph(ranks: usize, args: &[&str]) -> Output {
+    isph_with_env(ranks, args, &[])
+}
+
+fn isph_with_env(ranks: usize, args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut command = Command::new("timeout");
+    command
+        .arg("300")
+        .args([
+            "mpirun",
+            "--oversubscribe",
+            "-n",
+            &ranks.to_string(),
+            BINARY,
+        ])
+        .args(args);
+    command
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1");
+    command.env("OMPI_MCA_rmaps_base_oversubscribe", "1");
+    for (key, value) in env {
+        command.env(key, value);
+    }
+    let output = command.output().expect("cannot start mpirun");
+    assert_ne!(output.status.code(), Some(124), "isph timed out: {args:?}");
+    output
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+fn assert_success(output: &Output) {
+    assert!(output.status.success(), "isph failed:\n{}", stderr(output));
+}
+
+/// Last snapshot of a run: (ids, velocity rows, pressure), sorted by id.
+fn last_snapshot(dir: &Path) -> (Vec<i64>, Vec<[f64; 3]>, Vec<f64>) {
+    let file = hdf5::File::open(dir.join("particles.vtkhdf")).unwrap();
+    let root = file.group("VTKHDF").unwrap();
+    let counts: Vec<i64> = root.dataset("NumberOfPoints").unwrap().read_raw().unwrap();
+    let offsets: Vec<i64> = root
+        .dataset("Steps/PointOffsets")
+        .unwrap()
+        .read_raw()
+        .unwrap();
+    let (start, n) = (
+        *offsets.last().unwrap() as usize,
+        *counts.last().unwrap() as usize,
+    );
+    let ids: Vec<i64> = root.dataset("PointData/id").unwrap().read_raw().unwrap();
+    let velocity: Vec<f64> = root
+        .dataset("PointData/velocity")
+        .unwrap()
+        .read_raw()
+        .unwrap();
+    let pressure: Vec<f64> = root
+        .dataset("PointData/pressure")
+        .unwrap()
+        .read_raw()
+        .unwrap();
+    let rows = (start..start + n)
+        .map(|i| [velocity[3 * i], velocity[3 * i + 1], velocity[3 * i + 2]])
+        .collect();
+    (
+        ids[start..start + n].to_vec(),
+        rows,
+        pressure[start..start + n].to_vec(),
+    )
+}
+
+/// Columns of diagnostics.csv by name.
+fn diagnostics(dir: &Path, column: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(dir.join("diagnostics.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let index = header
+        .iter()
+        .position(|h| *h == column)
+        .unwrap_or_else(|| panic!("no column {column}"));
+    lines
+        .map(|line| line.split(',').nth(index).unwrap().parse().unwrap())
+        .collect()
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn check_prints_the_resolved_configuration() {
+    let output = isph(
+        1,
+        &[case("lamb_oseen_dipole.toml").to_str().unwrap(), "--check"],
+    );
+    assert_success(&output);
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert!(text.contains("particles = 50273"), "{text}");
+    assert!(
+        text.contains("h = 0.211111") && text.contains("estimated dt"),
+        "{text}"
+    );
+    let nr590 = isph(
+        1,
+        &[
+            case("lamb_oseen_dipole.toml").to_str().unwrap(),
+            "--check",
+            "--set",
+            "domain.rings=590",
+        ],
+    );
+    assert!(String::from_utf8_lossy(&nr590.stdout).contains("particles = 1095444"));
+}
+
+#[test]
+fn bad_input_is_one_line_error_on_every_rank_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        path.to_str().unwrap().to_string()
+    };
+    let base = std::fs::read_to_string(case("lamb_oseen_dipole.toml")).unwrap();
+    let malformed = write("malformed.toml", "name = \"x\"\nscheme = \n");
+    let unknown = write("unknown.toml", &base.replace("rings = 126", "rimgs = 126"));
+    let good = case("lamb_oseen_dipole.toml").to_str().unwrap().to_string();
+    let blocker = write("not_a_dir", "a file where a directory should be");
+    let unwritable = format!("{blocker}/out");
+    let scenarios: Vec<(Vec<String>, &str)> = vec![
+        (vec![malformed], "line 2"),
+        (
+            vec![unknown, "--set".into(), "time.end=0.1".into()],
+            "rimgs",
+        ),
+        (
+            vec![good.clone(), "--set".into(), "flow.reynolds=-100".into()],
+            "flow.reynolds",
+        ),
+        (
+            vec![good.clone(), "--set".into(), "sph.h_over_dx=0.8".into()],
+            "sph.h_over_dx",
+        ),
+        (
+            vec![dir.path().join("missing.toml").to_str().unwrap().into()],
+            "cannot read case file",
+        ),
+        (
+            vec![
+                good.clone(),
+                "--set".into(),
+                "domain.rings=10".into(),
+                "-o".into(),
+                unwritable,
+            ],
+            "cannot create output directory",
+        ),
+    ];
+    for ranks in [1, 2] {
+        for (args, expected) in &scenarios {
+            let args: Vec<&str> = args.iter().map(String::as_str).collect();
+            let output = isph(ranks, &args);
+            let text = stderr(&output);
+            assert!(!output.status.success(), "{args:?} succeeded");
+            assert!(!text.contains("panicked"), "{args:?} panicked:\n{text}");
+            let errors: Vec<&str> = text.lines().filter(|l| l.starts_with("error:")).collect();
+            assert_eq!(errors.len(), 1, "{args:?} on {ranks} ranks:\n{text}");
+            assert!(errors[0].contains(expected), "{args:?}: {}", errors[0]);
+        }
+    }
+}
+
+/// Runs the small dipole on `ranks` ranks into a fresh directory.
+fn small_dipole(ranks: usize, dir: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        case("lamb_oseen_dipole.toml").to_str().unwrap().to_string(),
+        "-o".into(),
+        dir.to_str().unwrap().into(),
+        "--set".into(),
+        "domain.rings=32".into(),
+        "--set".into(),
+        "time.end=0.8".into(),
+        "--set".into(),
+        "output.interval=0.4".into(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    isph(ranks, &args)
+}
+
+#[test]
+fn dipole_gives_the_same_particles_on_one_two_and_three_ranks() {
+    let dirs: Vec<tempfile::TempDir> = (0..3).map(|_| tempfile::tempdir().unwrap()).collect();
+    for (k, dir) in dirs.iter().enumerate() {
+        assert_success(&small_dipole(k + 1, dir.path(), &[]));
+    }
+    let (ids, reference, reference_p) = last_snapshot(dirs[0].path());
+    let scale = reference
+        .iter()
+        .flatten()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    let p_scale = reference_p.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for dir in &dirs[1..] {
+        let (other_ids, velocity, pressure) = last_snapshot(dir.path());
+        assert_eq!(ids, other_ids);
+        let dv = reference
+            .iter()
+            .flatten()
+            .zip(velocity.iter().flatten())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        let dp = reference_p
+            .iter()
+            .zip(&pressure)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        // CG to rtol 1e-13 with different block preconditioners and summation orders:
+        // differences stay many orders of magnitude below the flow's scale.
+        assert!(dv < 1e-8 * scale, "velocity differs by {dv:e}");
+        assert!(dp < 1e-7 * p_scale, "pressure differs by {dp:e}");
+    }
+    let times = diagnostics(dirs[1].path(), "time");
+    assert_eq!(*times.last().unwrap(), 0.8);
+    assert_eq!(summary(dirs[1].path())["preconditioner"], "bjacobi+icc");
+    assert_eq!(summary(dirs[0].path())["preconditioner"], "icc");
+}
+
+#[test]
+fn dipole_centroid_descends_monotonically_after_the_first_time_unit() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = isph(
+        2,
+        &[
+            case("lamb_oseen_dipole.toml").to_str().unwrap(),
+            "-o",
+            dir.path().to_str().unwrap(),
+            "--set",
+            "domain.rings=40",
+            "--set",
+            "time.end=4",
+        ],
+    );
+    assert_success(&output);
+    let (time, y_v) = (
+        diagnostics(dir.path(), "time"),
+        diagnostics(dir.path(), "y_v"),
+    );
+    let after: Vec<f64> = time
+        .iter()
+        .zip(&y_v)
+        .filter(|(t, _)| **t >= 1.0)
+        .map(|(_, y)| *y)
+        .collect();
+    assert!(after.len() > 10);
+    assert!(
+        after.windows(2).all(|w| w[1] < w[0]),
+        "y_v not decreasing: {after:?}"
+    );
+    assert!(*after.last().unwrap() < -0.3);
+    let reasons = std::fs::read_to_string(dir.path().join("diagnostics.csv")).unwrap();
+    assert!(reasons.lines().skip(2).all(|l| l.contains("CONVERGED")));
+}
+
+#[test]
+fn lamb_oseen_vortex_decays_as_the_exact_solution_with_morris() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = isph(
+        2,
+        &[
+            case("lamb_oseen_vortex.toml").to_str().unwrap(),
+            "-o",
+            dir.path().to_str().unwrap(),
+            "--set",
+            "domain.radius=10",
+            "--set",
+            "domain.rings=60",
+            "--set",
+            "time.end=2",
+            "--set",
+            "sph.viscosity=morris",
+        ],
+    );
+    assert_success(&output);
+    let vmax = *diagnostics(dir.path(), "vmax").last().unwrap();
+    let nu = std::f64::consts::PI / 100.0;
+    let exact = isph::init::lamb_oseen_exact_vmax(0.5, nu, 2.0);
+    let error = (vmax - exact).abs() / exact;
+    assert!(
+        error < 0.02,
+        "vmax {vmax} vs exact {exact}: {:.2}%",
+        100.0 * error
+    );
+}
+
+#[test]
+fn petsc_options_from_the_command_line_and_environment_win() {
+    let dir = tempfile::tempdir().unwrap();
+    assert_success(&small_dipole(
+        1,
+        dir.path(),
+        &["--set", "time.end=0.2", "--", "-pc_type", "jacobi"],
+    ));
+    assert_eq!(summary(dir.path())["preconditioner"], "jacobi");
+    let env_dir = tempfile::tempdir().unwrap();
+    let mut args = vec![case("lamb_oseen_dipole.toml").to_str().unwrap().to_string()];
+    for extra in [
+        "-o",
+        env_dir.path().to_str().unwrap(),
+        "--set",
+        "domain.rings=20",
+        "--set",
+        "time.end=0.2",
+    ] {
+        args.push(extra.into());
+    }
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let output = isph_with_env(1, &args, &[("PETSC_OPTIONS", "-pc_type none -ksp_monitor")]);
+    assert_success(&output);
+    assert_eq!(summary(env_dir.path())["preconditioner"], "none");
+    assert!(String::from_utf8_lossy(&output.stdout).contains("KSP Residual norm"));
+}
+
+#[test]
+fn a_failed_pressure_solve_stops_with_a_message_after_writing_the_state() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = small_dipole(2, dir.path(), &["--set", "solver.max_iterations=3"]);
+    assert!(!output.status.success());
+    let text = stderr(&output);
+    let error = text
+        .lines()
+        .find(|l| l.starts_with("error:"))
+        .unwrap_or_else(|| panic!("{text}"));
+    assert!(
+        error.contains("DIVERGED_ITS") && error.contains("step 1"),
+        "{error}"
+    );
+    let summary = summary(dir.path());
+    assert_eq!(summary["completed"], false);
+    // The initial snapshot and the state at the start of the failed step.
+    let file = hdf5::File::open(dir.path().join("particles.vtkhdf")).unwrap();
+    let steps: Vec<f64> = file
+        .dataset("VTKHDF/Steps/Values")
+        .unwrap()
+        .read_raw()
+        .unwrap();
+    assert_eq!(steps, vec![0.0, 0.0]);
+}
+
+#[test]
+fn runs_last_step_reaches_every_snapshot_time() {
+    let dir = tempfile::tempdir().unwrap();
+    assert_success(&small_dipole(2, dir.path(), &[]));
+    let file = hdf5::File::open(dir.path().join("particles.vtkhdf")).unwrap();
+    let steps: Vec<f64> = file
+        .dataset("VTKHDF/Steps/Values")
+        .unwrap()
+        .read_raw()
+        .unwrap();
+    assert_eq!(steps, vec![0.0, 0.4, 0.8]);
+    let _ = Duration::from_secs(0);
+}
