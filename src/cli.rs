@@ -1,5 +1,5 @@
 //! Command line: `isph [OPTIONS] <CASE.toml> [-- <PETSc options>]`, run under `mpirun`.
-use crate::case::{Case, Scheme as SchemeKind};
+use crate::case::{Case, CaseError, Scheme as SchemeKind};
 use crate::decomp::Decomposition;
 use crate::init;
 use crate::io::{OutputPaths, Summary};
@@ -11,6 +11,7 @@ use crate::progress::{self, Progress};
 use crate::simulation::{self, Context, Output, RunTotals, Scheme};
 use crate::timestep::StabilityLimits;
 use crate::viscosity::ViscosityParams;
+use crate::wcsph::{TaitEquationOfState, Wcsph};
 use anyhow::Context as _;
 use clap::Parser;
 use mpi::topology::SimpleCommunicator;
@@ -88,6 +89,33 @@ fn resolve(case: &Case) -> Resolved {
     }
 }
 
+/// WCSPH's numerical sound speed: `wcsph.sound_speed`, or 10 × the initial maximum speed;
+/// a Mach number above 0.3 is refused unless `wcsph.force`.
+fn wcsph_sound_speed(case: &Case, initial_vmax: f64) -> Result<f64, CaseError> {
+    let speed = match case.wcsph.sound_speed {
+        Some(c) => c,
+        None if initial_vmax > 0.0 => 10.0 * initial_vmax,
+        None => {
+            return Err(CaseError::Invalid {
+                key: "wcsph.sound_speed".into(),
+                value: "unset".into(),
+                allowed: "required when the initial flow is at rest".into(),
+            })
+        }
+    };
+    let mach = initial_vmax / speed;
+    if mach > 0.3 && !case.wcsph.force {
+        return Err(CaseError::Invalid {
+            key: "wcsph.sound_speed".into(),
+            value: speed.to_string(),
+            allowed: format!(
+                "initial Mach number {mach:.3} > 0.3; raise the sound speed or set wcsph.force = true"
+            ),
+        });
+    }
+    Ok(speed)
+}
+
 fn threads_per_rank(case: &Case, world: &SimpleCommunicator) -> usize {
     case.parallel.threads.unwrap_or_else(|| {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -111,15 +139,19 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         .build_global();
     let resolved = resolve(&case);
     let kernel = GaussianKernel::<2>::new(resolved.h);
+    let mut particles = init::initial_particles(&case, rank, ranks);
+    let initial = crate::diagnostics::flow_diagnostics(world, &particles);
+    let sound_speed = match case.scheme {
+        SchemeKind::Isph => None,
+        SchemeKind::Wcsph => Some(wcsph_sound_speed(&case, initial.vmax)?),
+    };
     let limits = StabilityLimits {
         h: resolved.h,
         nu: resolved.nu,
         cfl: case.time.cfl,
-        sound_speed: None,
+        sound_speed,
         fixed: case.time.dt,
     };
-    let mut particles = init::initial_particles(&case, rank, ranks);
-    let initial = crate::diagnostics::flow_diagnostics(world, &particles);
 
     if args.check {
         let (dt, limit) = limits.dt(initial.vmax, 0.0);
@@ -143,14 +175,20 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
                 "estimated dt = {dt:.6e} ({limit:?}), steps to t = {} about {steps}",
                 case.time.end
             );
-            println!(
-                "solver: ksp = {}, pc = {:?} (PETSc type {}), rtol = {:e}, reference = {:?}",
-                case.solver.ksp,
-                case.solver.pc,
-                crate::isph::petsc_preconditioner(case.solver.pc, ranks).0,
-                case.solver.rtol,
-                case.solver.pressure_reference
-            );
+            match sound_speed {
+                Some(c) => println!(
+                    "sound speed = {c:.6}, initial Mach number = {:.4}, Tait gamma = 7",
+                    initial.vmax / c
+                ),
+                None => println!(
+                    "solver: ksp = {}, pc = {:?} (PETSc type {}), rtol = {:e}, reference = {:?}",
+                    case.solver.ksp,
+                    case.solver.pc,
+                    crate::isph::petsc_preconditioner(case.solver.pc, ranks).0,
+                    case.solver.rtol,
+                    case.solver.pressure_reference
+                ),
+            }
             println!(
                 "ranks = {ranks}, threads per rank = {threads}, output = {}",
                 case.output_dir().display()
@@ -173,7 +211,14 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
             },
             solver: PressureSolver::new(&petsc, world, &case.solver, ranks)?,
         }),
-        SchemeKind::Wcsph => anyhow::bail!("scheme = \"wcsph\" is not available yet (see issue 3)"),
+        SchemeKind::Wcsph => Box::new(Wcsph::new(
+            case.sph.viscosity,
+            ViscosityParams {
+                kernel,
+                nu: resolved.nu,
+            },
+            TaitEquationOfState::new(case.flow.density, sound_speed.expect("set for WCSPH")),
+        )),
     };
 
     let margin = kernel.support_radius();
@@ -249,13 +294,19 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
     let written = crate::comm::agree(world, written);
     result?;
     written?;
+    let solver = if iterations.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "; mean KSP iterations {:.1} ({})",
+            summary.mean_ksp_iterations, summary.preconditioner
+        )
+    };
     log::info!(
-        "done: {} steps to t = {:.4} in {:.1} s; mean KSP iterations {:.1} ({}); output in {}",
+        "done: {} steps to t = {:.4} in {:.1} s{solver}; output in {}",
         totals.steps,
         totals.time,
         wall_seconds,
-        summary.mean_ksp_iterations,
-        summary.preconditioner,
         output.paths.dir.display()
     );
     Ok(())

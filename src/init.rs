@@ -163,6 +163,8 @@ pub fn initial_particles(
                     id: site.id,
                     boundary: site.boundary,
                     row: 0,
+                    acceleration: SVector::<f64, 2>::zeros(),
+                    density_rate: 0.0,
                 }
             }),
     )

@@ -131,7 +131,10 @@ pub fn petsc_preconditioner(
         Preconditioner::Icc if ranks == 1 => ("icc", vec![("-pc_factor_mat_ordering_type", "rcm")]),
         Preconditioner::Icc => (
             "bjacobi",
-            vec![("-sub_pc_type", "icc"), ("-sub_pc_factor_mat_ordering_type", "rcm")],
+            vec![
+                ("-sub_pc_type", "icc"),
+                ("-sub_pc_factor_mat_ordering_type", "rcm"),
+            ],
         ),
         Preconditioner::Gamg => ("gamg", vec![]),
         Preconditioner::Hypre => ("hypre", vec![("-pc_hypre_type", "boomeramg")]),
@@ -354,6 +357,8 @@ mod tests {
             id: site.id,
             boundary: site.boundary,
             row: site.id,
+            acceleration: SVector::<f64, 2>::zeros(),
+            density_rate: 0.0,
         }));
         let kernel = GaussianKernel::<2>::new(h_over_dx * dp);
         let extent = SVector::<f64, 2>::repeat(5.0 + kernel.support_radius());

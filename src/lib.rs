@@ -18,3 +18,4 @@ pub mod progress;
 pub mod simulation;
 pub mod timestep;
 pub mod viscosity;
+pub mod wcsph;

@@ -73,14 +73,20 @@ pub fn divergence<const D: usize>(
     })
 }
 
-/// Continuity equation (3), SPH form: dρₐ/dt = Σᵦ mᵦ vₐᵦ·∇ₐWₐᵦ.
+/// One pair's term of the continuity equation (3) in SPH form,
+/// dρₐ/dt = Σᵦ mᵦ vₐᵦ·∇ₐWₐᵦ.
+pub fn continuity_term<const D: usize>(particles: &Particles<D>, pair: &Pair<D>) -> f64 {
+    particles.mass[pair.b]
+        * (particles.velocity[pair.a] - particles.velocity[pair.b]).dot(&pair.kernel_gradient())
+}
+
+/// dρ/dt of every owned particle, eq. (3).
 pub fn density_rate<const D: usize>(
     particles: &Particles<D>,
     neighbors: &NeighborList,
 ) -> Vec<f64> {
     sum_over_pairs(particles, neighbors, 0.0, |pair| {
-        particles.mass[pair.b]
-            * (particles.velocity[pair.a] - particles.velocity[pair.b]).dot(&pair.kernel_gradient())
+        continuity_term(particles, pair)
     })
 }
 
@@ -99,18 +105,16 @@ pub fn pressure_gradient_difference<const D: usize>(
     })
 }
 
-/// Symmetric (momentum-conserving) pressure acceleration,
+/// One pair's term of the symmetric (momentum-conserving) pressure acceleration,
 /// -(1/ρₐ)∇pₐ = -Σᵦ mᵦ (pₐ/ρₐ² + pᵦ/ρᵦ²) ∇ₐWₐᵦ, used by WCSPH.
-pub fn pressure_acceleration_symmetric<const D: usize>(
+pub fn pressure_acceleration_term<const D: usize>(
     particles: &Particles<D>,
-    neighbors: &NeighborList,
-) -> Vec<SVector<f64, D>> {
+    pair: &Pair<D>,
+) -> SVector<f64, D> {
     let (p, rho) = (&particles.pressure, &particles.density);
-    sum_over_pairs(particles, neighbors, SVector::zeros(), |pair| {
-        let (a, b) = (pair.a, pair.b);
-        let coefficient = particles.mass[b] * (p[a] / (rho[a] * rho[a]) + p[b] / (rho[b] * rho[b]));
-        pair.kernel_gradient() * -coefficient
-    })
+    let (a, b) = (pair.a, pair.b);
+    let coefficient = particles.mass[b] * (p[a] / (rho[a] * rho[a]) + p[b] / (rho[b] * rho[b]));
+    pair.kernel_gradient() * -coefficient
 }
 
 /// Weight of the pair a–b in the SPH Laplacian of eq. (9):

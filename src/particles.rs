@@ -18,6 +18,10 @@ pub struct Particles<const D: usize> {
     pub boundary: Vec<bool>,
     /// Global row of the particle in the pressure matrix (valid after a halo exchange).
     pub row: Vec<u64>,
+    /// dv/dt of the last step (the WCSPH leapfrog's half-step kick uses it).
+    pub acceleration: Vec<SVector<f64, D>>,
+    /// dρ/dt of the last step (WCSPH continuity equation).
+    pub density_rate: Vec<f64>,
     owned: usize,
 }
 
@@ -32,16 +36,19 @@ pub struct Particle<const D: usize> {
     pub id: u64,
     pub boundary: bool,
     pub row: u64,
+    pub acceleration: SVector<f64, D>,
+    pub density_rate: f64,
 }
 
 impl<const D: usize> Particle<D> {
     /// Number of f64 words in the packed form.
-    pub const PACKED_LEN: usize = 2 * D + 6;
+    pub const PACKED_LEN: usize = 3 * D + 7;
 
     /// Appends the particle to `buffer` as f64 words (integers by bit pattern).
     pub fn pack(&self, buffer: &mut Vec<f64>) {
         buffer.extend_from_slice(self.position.as_slice());
         buffer.extend_from_slice(self.velocity.as_slice());
+        buffer.extend_from_slice(self.acceleration.as_slice());
         buffer.extend_from_slice(&[
             self.density,
             self.mass,
@@ -49,6 +56,7 @@ impl<const D: usize> Particle<D> {
             f64::from_bits(self.id),
             if self.boundary { 1.0 } else { 0.0 },
             f64::from_bits(self.row),
+            self.density_rate,
         ]);
     }
 
@@ -56,7 +64,8 @@ impl<const D: usize> Particle<D> {
     pub fn unpack(words: &[f64]) -> Self {
         let position = SVector::<f64, D>::from_column_slice(&words[..D]);
         let velocity = SVector::<f64, D>::from_column_slice(&words[D..2 * D]);
-        let rest = &words[2 * D..];
+        let acceleration = SVector::<f64, D>::from_column_slice(&words[2 * D..3 * D]);
+        let rest = &words[3 * D..];
         Particle {
             position,
             velocity,
@@ -66,6 +75,8 @@ impl<const D: usize> Particle<D> {
             id: rest[3].to_bits(),
             boundary: rest[4] != 0.0,
             row: rest[5].to_bits(),
+            acceleration,
+            density_rate: rest[6],
         }
     }
 }
@@ -110,6 +121,8 @@ impl<const D: usize> Particles<D> {
             id: self.id[i],
             boundary: self.boundary[i],
             row: self.row[i],
+            acceleration: self.acceleration[i],
+            density_rate: self.density_rate[i],
         }
     }
 
@@ -122,6 +135,8 @@ impl<const D: usize> Particles<D> {
         self.id.push(p.id);
         self.boundary.push(p.boundary);
         self.row.push(p.row);
+        self.acceleration.push(p.acceleration);
+        self.density_rate.push(p.density_rate);
     }
 
     /// Appends particles received from other ranks as owned (no ghosts may be present).
@@ -154,6 +169,8 @@ impl<const D: usize> Particles<D> {
         self.id.truncate(n);
         self.boundary.truncate(n);
         self.row.truncate(n);
+        self.acceleration.truncate(n);
+        self.density_rate.truncate(n);
     }
 
     /// Keeps the owned particles for which `keep[i]` holds, in order (no ghosts present).
@@ -177,6 +194,8 @@ impl<const D: usize> Particles<D> {
         gather(&mut self.id, order);
         gather(&mut self.boundary, order);
         gather(&mut self.row, order);
+        gather(&mut self.acceleration, order);
+        gather(&mut self.density_rate, order);
         self.owned = order.len();
     }
 }
@@ -195,6 +214,8 @@ mod tests {
             id,
             boundary: id % 2 == 1,
             row: 7,
+            acceleration: SVector::<f64, 2>::new(-1.0, 2.0),
+            density_rate: 0.5,
         }
     }
 

@@ -1,7 +1,6 @@
 //! End-to-end tests of the `isph` binary under `mpirun` (one integration-test binary).
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::time::Duration;
 
 const BINARY: &str = env!("CARGO_BIN_EXE_isph");
 
@@ -370,5 +369,140 @@ fn runs_last_step_reaches_every_snapshot_time() {
         .read_raw()
         .unwrap();
     assert_eq!(steps, vec![0.0, 0.4, 0.8]);
-    let _ = Duration::from_secs(0);
+}
+
+/// Runs `case` with `overrides` on `ranks` ranks into `dir`; panics on failure.
+fn run_case(ranks: usize, case_file: &str, dir: &Path, overrides: &[&str]) {
+    let mut args = vec![
+        case(case_file).to_str().unwrap().to_string(),
+        "-o".into(),
+        dir.to_str().unwrap().into(),
+    ];
+    for o in overrides {
+        args.push("--set".into());
+        args.push(o.to_string());
+    }
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    assert_success(&isph(ranks, &args));
+}
+
+#[test]
+fn still_fluid_stays_still_in_both_schemes() {
+    for scheme in ["isph", "wcsph"] {
+        let dir = tempfile::tempdir().unwrap();
+        let scheme_key = format!("scheme={scheme}");
+        run_case(
+            2,
+            "lamb_oseen_dipole.toml",
+            dir.path(),
+            &[
+                &scheme_key,
+                "flow.kind=still",
+                "wcsph.sound_speed=2.0",
+                "domain.rings=30",
+                "time.end=1000",
+                "time.max_steps=300",
+            ],
+        );
+        let vmax = diagnostics(dir.path(), "vmax");
+        assert_eq!(vmax.len(), 301);
+        // Bound: no motion at all beyond round-off.
+        assert!(
+            vmax.iter().all(|v| *v < 1e-12),
+            "{scheme}: max speed {:e}",
+            vmax.iter().cloned().fold(0.0, f64::max)
+        );
+    }
+}
+
+#[test]
+fn wcsph_lamb_oseen_vortex_decays_as_the_exact_solution() {
+    let nu = std::f64::consts::PI / 100.0;
+    let exact = isph::init::lamb_oseen_exact_vmax(0.5, nu, 2.0);
+    for model in ["morris", "monaghan_cleary", "takeda"] {
+        let dir = tempfile::tempdir().unwrap();
+        let model_key = format!("sph.viscosity={model}");
+        run_case(
+            2,
+            "lamb_oseen_vortex.toml",
+            dir.path(),
+            &[
+                "scheme=wcsph",
+                "domain.radius=10",
+                "domain.rings=60",
+                "time.end=2",
+                &model_key,
+            ],
+        );
+        let vmax = *diagnostics(dir.path(), "vmax").last().unwrap();
+        let error = (vmax - exact).abs() / exact;
+        // Measured: Morris 0.6%, Monaghan-Cleary 0.06%, Takeda 0.2%.
+        assert!(
+            error < 0.015,
+            "{model}: vmax {vmax} vs exact {exact} ({:.2}%)",
+            100.0 * error
+        );
+    }
+}
+
+#[test]
+fn wcsph_dipole_agrees_on_one_two_three_ranks_and_only_dissipates() {
+    let dirs: Vec<tempfile::TempDir> = (0..3).map(|_| tempfile::tempdir().unwrap()).collect();
+    for (k, dir) in dirs.iter().enumerate() {
+        run_case(
+            k + 1,
+            "lamb_oseen_dipole_wcsph.toml",
+            dir.path(),
+            &["domain.rings=32", "time.end=1.0", "output.interval=0.5"],
+        );
+    }
+    let (ids, reference, _) = last_snapshot(dirs[0].path());
+    let scale = reference
+        .iter()
+        .flatten()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    for dir in &dirs[1..] {
+        let (other_ids, velocity, _) = last_snapshot(dir.path());
+        assert_eq!(ids, other_ids);
+        let dv = reference
+            .iter()
+            .flatten()
+            .zip(velocity.iter().flatten())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        // Explicit scheme: only the order of floating-point sums differs between rank
+        // counts (ghosts come after owned particles); over ~130 steps that stays at 1e-12.
+        assert!(dv < 1e-10 * scale, "velocity differs by {dv:e}");
+    }
+    let energy = diagnostics(dirs[1].path(), "kinetic_energy");
+    // Viscous flow only dissipates; WCSPH may trade a little with compression: bound 1e-4.
+    assert!(
+        energy.iter().all(|e| *e <= energy[0] * (1.0 + 1e-4)),
+        "kinetic energy grew: {energy:?}"
+    );
+    assert!(*energy.last().unwrap() < energy[0]);
+    assert_eq!(summary(dirs[1].path())["scheme"], "wcsph");
+}
+
+#[test]
+fn wcsph_refuses_a_sound_speed_with_mach_above_0_3() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = isph(
+        1,
+        &[
+            case("lamb_oseen_dipole_wcsph.toml").to_str().unwrap(),
+            "-o",
+            dir.path().to_str().unwrap(),
+            "--set",
+            "domain.rings=20",
+            "--set",
+            "wcsph.sound_speed=1.0",
+        ],
+    );
+    assert!(!output.status.success());
+    assert!(
+        stderr(&output).contains("wcsph.sound_speed"),
+        "{}",
+        stderr(&output)
+    );
 }

@@ -1,0 +1,149 @@
+//! Weakly compressible SPH (section V): density from the continuity equation (3),
+//! pressure from the Tait equation of state (16), the symmetric SPH pressure gradient and
+//! the same viscous terms as ISPH, integrated with a second-order leapfrog.
+//!
+//! Leapfrog (kick-drift-kick, with the closing kick of one step merged into the opening
+//! kick of the next so that there is one force evaluation per step):
+//!
+//! 1. pressure pᵢ = p(ρᵢⁿ) for every particle, eq. (16);
+//! 2. rates at tⁿ from (xⁿ, vⁿ, ρⁿ): aₐ = -(1/ρₐ)∇pₐ + Πₐ and dρₐ/dt, eq. (3);
+//! 3. kick: v^{n+½} = v^{n-½} + ½(Δt_prev + Δt) aⁿ, ρ^{n+½} likewise with dρ/dt, where
+//!    v^{n-½} = vⁿ - ½Δt_prev a^{n-1} (at the start v^{-½} = v⁰);
+//! 4. drift: x^{n+1} = xⁿ + Δt v^{n+½};
+//! 5. the velocity and density kept on the particles (and written out) are the
+//!    synchronised predictions v^{n+1} = v^{n+½} + ½Δt aⁿ, ρ^{n+1} likewise.
+//!
+//! Dummy boundary particles evolve their density by continuity like fluid, but keep zero
+//! velocity and never move.
+use crate::comm;
+use crate::operators::{self, sum_over_pairs};
+use crate::particles::Particles;
+use crate::simulation::{Context, Scheme, StepReport, StepView};
+use crate::viscosity::{ViscosityModel, ViscosityParams};
+use nalgebra::SVector;
+
+/// Tait equation of state, eq. (16): p = ρ₀c²/γ ((ρ/ρ₀)^γ - 1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaitEquationOfState {
+    pub rest_density: f64,
+    pub sound_speed: f64,
+    pub gamma: f64,
+}
+
+impl TaitEquationOfState {
+    /// The paper's γ = 7.
+    pub fn new(rest_density: f64, sound_speed: f64) -> Self {
+        TaitEquationOfState {
+            rest_density,
+            sound_speed,
+            gamma: 7.0,
+        }
+    }
+
+    pub fn pressure(&self, density: f64) -> f64 {
+        let c2 = self.sound_speed * self.sound_speed;
+        self.rest_density * c2 / self.gamma * ((density / self.rest_density).powf(self.gamma) - 1.0)
+    }
+}
+
+/// Time derivatives of one particle.
+#[derive(Debug, Clone, Copy)]
+struct Rates<const D: usize> {
+    acceleration: SVector<f64, D>,
+    density_rate: f64,
+}
+
+impl<const D: usize> std::ops::AddAssign for Rates<D> {
+    fn add_assign(&mut self, other: Self) {
+        self.acceleration += other.acceleration;
+        self.density_rate += other.density_rate;
+    }
+}
+
+/// The WCSPH scheme: viscosity model, equation of state and the leapfrog's last step.
+pub struct Wcsph<const D: usize> {
+    pub viscosity: ViscosityModel,
+    pub params: ViscosityParams<D>,
+    pub eos: TaitEquationOfState,
+    previous_dt: f64,
+}
+
+impl<const D: usize> Wcsph<D> {
+    pub fn new(
+        viscosity: ViscosityModel,
+        params: ViscosityParams<D>,
+        eos: TaitEquationOfState,
+    ) -> Self {
+        Wcsph {
+            viscosity,
+            params,
+            eos,
+            previous_dt: 0.0,
+        }
+    }
+}
+
+impl<const D: usize> Scheme<D> for Wcsph<D> {
+    fn advance(
+        &mut self,
+        context: &Context<D>,
+        particles: &mut Particles<D>,
+        view: &StepView,
+        dt: f64,
+    ) -> anyhow::Result<StepReport> {
+        // 1. Equation of state for owned particles and ghosts alike.
+        for (pressure, &density) in particles.pressure.iter_mut().zip(&particles.density) {
+            *pressure = self.eos.pressure(density);
+        }
+        // 2. Rates at tⁿ, every pairwise term in one pass over the neighbours.
+        let zero = Rates {
+            acceleration: SVector::zeros(),
+            density_rate: 0.0,
+        };
+        let rates = sum_over_pairs(particles, view.neighbors, zero, |pair| Rates {
+            acceleration: operators::pressure_acceleration_term(particles, pair)
+                + self.viscosity.pair_term(particles, pair, &self.params),
+            density_rate: operators::continuity_term(particles, pair),
+        });
+        // 3.-5. Kick, drift, synchronised prediction.
+        let (previous, kick) = (self.previous_dt, 0.5 * (self.previous_dt + dt));
+        let mut max_acceleration = 0.0f64;
+        for (a, rate) in rates.iter().enumerate() {
+            let half_density = particles.density[a] - 0.5 * previous * particles.density_rate[a];
+            let density = half_density + kick * rate.density_rate;
+            particles.density[a] = density + 0.5 * dt * rate.density_rate;
+            particles.density_rate[a] = rate.density_rate;
+            if particles.boundary[a] {
+                continue;
+            }
+            let half_velocity =
+                particles.velocity[a] - particles.acceleration[a] * (0.5 * previous);
+            let velocity = half_velocity + rate.acceleration * kick;
+            particles.position[a] += velocity * dt;
+            particles.velocity[a] = velocity + rate.acceleration * (0.5 * dt);
+            particles.acceleration[a] = rate.acceleration;
+            max_acceleration = max_acceleration.max(rate.acceleration.norm());
+        }
+        self.previous_dt = dt;
+        Ok(StepReport {
+            max_acceleration: comm::max(context.comm, max_acceleration),
+            ..StepReport::default()
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tait_pressure() {
+        let eos = TaitEquationOfState::new(1.0, 5.0);
+        assert_eq!(eos.pressure(1.0), 0.0);
+        let p = eos.pressure(1.01);
+        assert!((p - 25.0 / 7.0 * (1.01f64.powi(7) - 1.0)).abs() < 1e-12);
+        // Linearised: dp/dρ = c² at ρ₀.
+        let slope = (eos.pressure(1.0 + 1e-7) - eos.pressure(1.0 - 1e-7)) / 2e-7;
+        assert!((slope - 25.0).abs() < 1e-5);
+    }
+}
