@@ -78,6 +78,11 @@ impl<const D: usize> GaussianKernel<D> {
         4.0 * r * self.inverse_h2 * self.inverse_h2 * self.value(r)
     }
 
+    /// dG/dr from an already known G(r): dG/dr = -2 r G / h² (no exponential).
+    pub fn gradient_factor_derivative_from(&self, r: f64, gradient_factor: f64) -> f64 {
+        -2.0 * r * self.inverse_h2 * gradient_factor
+    }
+
     /// dW/dr.
     pub fn derivative(&self, r: f64) -> f64 {
         r * self.gradient_factor(r)
@@ -148,6 +153,8 @@ mod tests {
         let r = 0.6;
         let fd = (kernel.gradient_factor(r + eps) - kernel.gradient_factor(r - eps)) / (2.0 * eps);
         assert!((fd - kernel.gradient_factor_derivative(r)).abs() < 1e-6);
+        let from_g = kernel.gradient_factor_derivative_from(r, kernel.gradient_factor(r));
+        assert!((from_g - kernel.gradient_factor_derivative(r)).abs() < 1e-12);
         assert_eq!(kernel.value(1.5), 0.0);
     }
 }

@@ -127,11 +127,22 @@ pub struct NeighborList {
     gradient_factors: Vec<f64>,
 }
 
-/// Rows handled by one rayon task when filling the lists.
-const ROWS_PER_TASK: usize = 512;
+/// Rows handled by one rayon task when searching.
+const ROWS_PER_TASK: usize = 1024;
+
+/// What one task found for its block of rows.
+#[derive(Default)]
+struct Block {
+    counts: Vec<usize>,
+    neighbors: Vec<u32>,
+    gradient_factors: Vec<f64>,
+}
 
 impl NeighborList {
     /// Neighbours of particles `0..rows` among all of `positions` (owned and ghosts).
+    ///
+    /// Blocks of rows are searched in parallel, each into its own buffers; the blocks are
+    /// then copied, also in parallel, into the compressed rows.
     pub fn build<const D: usize>(
         grid: &CellGrid<D>,
         kernel: &GaussianKernel<D>,
@@ -140,63 +151,50 @@ impl NeighborList {
     ) -> Self {
         let cells = CellList::new(grid, positions);
         let radius2 = kernel.support_radius().powi(2);
-        let visit = |a: usize, f: &mut dyn FnMut(u32, f64)| {
-            let xa = positions[a];
-            for neighbour_cell in grid.stencil(grid.cell_of(&xa)) {
-                for &b in cells.particles_in(grid.linear(neighbour_cell)) {
-                    if b as usize == a {
-                        continue;
-                    }
-                    let r2 = (xa - positions[b as usize]).norm_squared();
-                    if r2 < radius2 {
-                        f(b, r2);
-                    }
-                }
-            }
-        };
-        let counts: Vec<usize> = (0..rows)
+        let blocks: Vec<Block> = (0..rows.div_ceil(ROWS_PER_TASK))
             .into_par_iter()
-            .map(|a| {
-                let mut count = 0;
-                visit(a, &mut |_, _| count += 1);
-                count
+            .map(|block| {
+                let range = block * ROWS_PER_TASK..((block + 1) * ROWS_PER_TASK).min(rows);
+                let mut found = Block { counts: Vec::with_capacity(range.len()), ..Block::default() };
+                for a in range {
+                    let before = found.neighbors.len();
+                    let xa = positions[a];
+                    for neighbour_cell in grid.stencil(grid.cell_of(&xa)) {
+                        for &b in cells.particles_in(grid.linear(neighbour_cell)) {
+                            let r2 = (xa - positions[b as usize]).norm_squared();
+                            if r2 < radius2 && b as usize != a {
+                                found.neighbors.push(b);
+                                found.gradient_factors.push(kernel.gradient_factor(r2.sqrt()));
+                            }
+                        }
+                    }
+                    found.counts.push(found.neighbors.len() - before);
+                }
+                found
             })
             .collect();
         let mut offsets = Vec::with_capacity(rows + 1);
         offsets.push(0);
-        for count in &counts {
+        for count in blocks.iter().flat_map(|block| &block.counts) {
             offsets.push(offsets.last().unwrap() + count);
         }
         let total = *offsets.last().unwrap();
         let mut neighbors = vec![0u32; total];
         let mut gradient_factors = vec![0.0; total];
-        // Split the output into disjoint per-task slices, then fill them in parallel.
-        let mut tasks = Vec::new();
+        let mut targets = Vec::with_capacity(blocks.len());
         let (mut rest_n, mut rest_g) = (&mut neighbors[..], &mut gradient_factors[..]);
-        for first in (0..rows).step_by(ROWS_PER_TASK) {
-            let last = (first + ROWS_PER_TASK).min(rows);
-            let len = offsets[last] - offsets[first];
-            let (n, tail_n) = rest_n.split_at_mut(len);
-            let (g, tail_g) = rest_g.split_at_mut(len);
-            tasks.push((first..last, n, g));
+        for block in &blocks {
+            let (n, tail_n) = rest_n.split_at_mut(block.neighbors.len());
+            let (g, tail_g) = rest_g.split_at_mut(block.neighbors.len());
+            targets.push((block, n, g));
             rest_n = tail_n;
             rest_g = tail_g;
         }
-        tasks.into_par_iter().for_each(|(range, n, g)| {
-            let mut k = 0;
-            for a in range {
-                visit(a, &mut |b, r2| {
-                    n[k] = b;
-                    g[k] = kernel.gradient_factor(r2.sqrt());
-                    k += 1;
-                });
-            }
+        targets.into_par_iter().for_each(|(block, n, g)| {
+            n.copy_from_slice(&block.neighbors);
+            g.copy_from_slice(&block.gradient_factors);
         });
-        NeighborList {
-            offsets,
-            neighbors,
-            gradient_factors,
-        }
+        NeighborList { offsets, neighbors, gradient_factors }
     }
 
     /// Number of rows (owned particles).

@@ -91,7 +91,7 @@ pub fn takeda<const D: usize>(
         return SVector::zeros();
     }
     let g = pair.gradient_factor;
-    let dg = params.kernel.gradient_factor_derivative(r);
+    let dg = params.kernel.gradient_factor_derivative_from(r, g);
     let v_ab = particles.velocity[a] - particles.velocity[b];
     let mu = particles.density[a] * params.nu;
     let shear = v_ab * (r * dg + D as f64 * g);
