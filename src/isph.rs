@@ -109,9 +109,9 @@ pub struct PressureSolution {
 
 /// The KSP (CG) and PC for the pressure Poisson equation, kept across steps.
 pub struct PressureSolver {
-    ksp: Ksp,
-    /// Local rows of the previous operator, if any.
-    previous_rows: Option<usize>,
+    params: SolveParams,
+    /// The KSP of the last solve (kept for reporting its PC).
+    ksp: Option<Ksp>,
     reference: PressureReference,
     initial_guess: InitialGuess,
 }
@@ -168,10 +168,11 @@ impl PressureSolver {
             initial_guess_nonzero: solver.initial_guess == InitialGuess::Previous,
             reuse_preconditioner: false,
         };
+        // Fail early, on every rank alike, if the options are unusable.
         let ksp = Ksp::new(petsc::Comm::new(comm), &params)?;
         Ok(PressureSolver {
-            ksp,
-            previous_rows: None,
+            params,
+            ksp: Some(ksp),
             reference: solver.pressure_reference,
             initial_guess: solver.initial_guess,
         })
@@ -180,7 +181,8 @@ impl PressureSolver {
     /// The PC in use, e.g. "icc" or "bjacobi+icc" (after the first solve).
     pub fn preconditioner_description(&self) -> String {
         self.ksp
-            .preconditioner_description()
+            .as_ref()
+            .map_or(Ok("-".to_string()), Ksp::preconditioner_description)
             .unwrap_or_else(|e| format!("unknown ({e})"))
     }
 
@@ -237,15 +239,17 @@ impl PressureSolver {
             x.set_local(&particles.pressure[..owned])?;
         }
         let assembly_seconds = started.elapsed().as_secs_f64();
-        let resized = self.previous_rows.is_some_and(|rows| rows != owned);
-        let resized_anywhere = comm::max(comm, resized as u8 as f64) > 0.0;
-        self.previous_rows = Some(owned);
-        self.ksp.set_operator(&matrix, resized_anywhere)?;
+        // Every step has a new matrix (particles moved, migrated and were reordered, so
+        // local sizes change): a fresh KSP each step, since GAMG keeps coarse-level solvers
+        // sized for the old matrix even through KSPReset (PETSc 3.18).
+        self.ksp = None;
+        let ksp = self.ksp.insert(Ksp::new(raw, &self.params)?);
+        ksp.set_operator(&matrix)?;
         let started = Instant::now();
-        self.ksp.set_up()?;
+        ksp.set_up()?;
         let setup_seconds = started.elapsed().as_secs_f64();
         let started = Instant::now();
-        let info = self.ksp.solve(&b, &mut x)?;
+        let info = ksp.solve(&b, &mut x)?;
         let solve_seconds = started.elapsed().as_secs_f64();
         Ok(PressureSolution {
             pressure: x.to_local_vec()?,

@@ -155,7 +155,10 @@ impl NeighborList {
             .into_par_iter()
             .map(|block| {
                 let range = block * ROWS_PER_TASK..((block + 1) * ROWS_PER_TASK).min(rows);
-                let mut found = Block { counts: Vec::with_capacity(range.len()), ..Block::default() };
+                let mut found = Block {
+                    counts: Vec::with_capacity(range.len()),
+                    ..Block::default()
+                };
                 for a in range {
                     let before = found.neighbors.len();
                     let xa = positions[a];
@@ -164,7 +167,9 @@ impl NeighborList {
                             let r2 = (xa - positions[b as usize]).norm_squared();
                             if r2 < radius2 && b as usize != a {
                                 found.neighbors.push(b);
-                                found.gradient_factors.push(kernel.gradient_factor(r2.sqrt()));
+                                found
+                                    .gradient_factors
+                                    .push(kernel.gradient_factor(r2.sqrt()));
                             }
                         }
                     }
@@ -194,7 +199,11 @@ impl NeighborList {
             n.copy_from_slice(&block.neighbors);
             g.copy_from_slice(&block.gradient_factors);
         });
-        NeighborList { offsets, neighbors, gradient_factors }
+        NeighborList {
+            offsets,
+            neighbors,
+            gradient_factors,
+        }
     }
 
     /// Number of rows (owned particles).

@@ -96,6 +96,37 @@ fn diagnostics(dir: &Path, column: &str) -> Vec<f64> {
         .collect()
 }
 
+/// Largest absolute difference between two equally long sequences.
+fn max_difference<'a>(
+    a: impl IntoIterator<Item = &'a f64>,
+    b: impl IntoIterator<Item = &'a f64>,
+) -> f64 {
+    a.into_iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Largest absolute value.
+fn max_magnitude<'a>(values: impl IntoIterator<Item = &'a f64>) -> f64 {
+    values.into_iter().fold(0.0f64, |m, v| m.max(v.abs()))
+}
+
+/// Runs `case_file` with `--set` overrides on `ranks` ranks into `dir`; panics on failure.
+fn run_case(ranks: usize, case_file: &str, dir: &Path, overrides: &[&str]) {
+    let mut args = vec![
+        case(case_file).to_str().unwrap().to_string(),
+        "-o".into(),
+        dir.to_str().unwrap().into(),
+    ];
+    for o in overrides {
+        args.push("--set".into());
+        args.push(o.to_string());
+    }
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    assert_success(&isph(ranks, &args));
+}
+
 fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
@@ -200,36 +231,44 @@ fn small_dipole(ranks: usize, dir: &Path, extra: &[&str]) -> Output {
     isph(ranks, &args)
 }
 
-#[test]
-fn dipole_gives_the_same_particles_on_one_two_and_three_ranks() {
+/// Runs a case on 1, 2 and 3 ranks; returns the run directories and, for 2 and 3 ranks,
+/// the largest velocity and pressure differences from the 1-rank run relative to its
+/// largest values (particles matched by id).
+fn compare_rank_counts(
+    case_file: &str,
+    overrides: &[&str],
+) -> (Vec<tempfile::TempDir>, Vec<(f64, f64)>) {
     let dirs: Vec<tempfile::TempDir> = (0..3).map(|_| tempfile::tempdir().unwrap()).collect();
     for (k, dir) in dirs.iter().enumerate() {
-        assert_success(&small_dipole(k + 1, dir.path(), &[]));
+        run_case(k + 1, case_file, dir.path(), overrides);
     }
     let (ids, reference, reference_p) = last_snapshot(dirs[0].path());
-    let scale = reference
+    let scale = max_magnitude(reference.iter().flatten());
+    let p_scale = max_magnitude(&reference_p).max(f64::MIN_POSITIVE);
+    let differences = dirs[1..]
         .iter()
-        .flatten()
-        .fold(0.0f64, |m, v| m.max(v.abs()));
-    let p_scale = reference_p.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    for dir in &dirs[1..] {
-        let (other_ids, velocity, pressure) = last_snapshot(dir.path());
-        assert_eq!(ids, other_ids);
-        let dv = reference
-            .iter()
-            .flatten()
-            .zip(velocity.iter().flatten())
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
-        let dp = reference_p
-            .iter()
-            .zip(&pressure)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+        .map(|dir| {
+            let (other_ids, velocity, pressure) = last_snapshot(dir.path());
+            assert_eq!(ids, other_ids);
+            let dv = max_difference(reference.iter().flatten(), velocity.iter().flatten());
+            (
+                dv / scale,
+                max_difference(&reference_p, &pressure) / p_scale,
+            )
+        })
+        .collect();
+    (dirs, differences)
+}
+
+#[test]
+fn dipole_gives_the_same_particles_on_one_two_and_three_ranks() {
+    let overrides = ["domain.rings=32", "time.end=0.8", "output.interval=0.4"];
+    let (dirs, differences) = compare_rank_counts("lamb_oseen_dipole.toml", &overrides);
+    for (dv, dp) in differences {
         // CG to rtol 1e-13 with different block preconditioners and summation orders:
         // differences stay many orders of magnitude below the flow's scale.
-        assert!(dv < 1e-8 * scale, "velocity differs by {dv:e}");
-        assert!(dp < 1e-7 * p_scale, "pressure differs by {dp:e}");
+        assert!(dv < 1e-8, "velocity differs by {dv:e} (relative)");
+        assert!(dp < 1e-7, "pressure differs by {dp:e} (relative)");
     }
     let times = diagnostics(dirs[1].path(), "time");
     assert_eq!(*times.last().unwrap(), 0.8);
@@ -240,19 +279,12 @@ fn dipole_gives_the_same_particles_on_one_two_and_three_ranks() {
 #[test]
 fn dipole_centroid_descends_monotonically_after_the_first_time_unit() {
     let dir = tempfile::tempdir().unwrap();
-    let output = isph(
+    run_case(
         2,
-        &[
-            case("lamb_oseen_dipole.toml").to_str().unwrap(),
-            "-o",
-            dir.path().to_str().unwrap(),
-            "--set",
-            "domain.rings=40",
-            "--set",
-            "time.end=4",
-        ],
+        "lamb_oseen_dipole.toml",
+        dir.path(),
+        &["domain.rings=40", "time.end=4"],
     );
-    assert_success(&output);
     let (time, y_v) = (
         diagnostics(dir.path(), "time"),
         diagnostics(dir.path(), "y_v"),
@@ -276,23 +308,13 @@ fn dipole_centroid_descends_monotonically_after_the_first_time_unit() {
 #[test]
 fn lamb_oseen_vortex_decays_as_the_exact_solution_with_morris() {
     let dir = tempfile::tempdir().unwrap();
-    let output = isph(
-        2,
-        &[
-            case("lamb_oseen_vortex.toml").to_str().unwrap(),
-            "-o",
-            dir.path().to_str().unwrap(),
-            "--set",
-            "domain.radius=10",
-            "--set",
-            "domain.rings=60",
-            "--set",
-            "time.end=2",
-            "--set",
-            "sph.viscosity=morris",
-        ],
-    );
-    assert_success(&output);
+    let overrides = [
+        "domain.radius=10",
+        "domain.rings=60",
+        "time.end=2",
+        "sph.viscosity=morris",
+    ];
+    run_case(2, "lamb_oseen_vortex.toml", dir.path(), &overrides);
     let vmax = *diagnostics(dir.path(), "vmax").last().unwrap();
     let nu = std::f64::consts::PI / 100.0;
     let exact = isph::init::lamb_oseen_exact_vmax(0.5, nu, 2.0);
@@ -371,21 +393,6 @@ fn runs_last_step_reaches_every_snapshot_time() {
     assert_eq!(steps, vec![0.0, 0.4, 0.8]);
 }
 
-/// Runs `case` with `overrides` on `ranks` ranks into `dir`; panics on failure.
-fn run_case(ranks: usize, case_file: &str, dir: &Path, overrides: &[&str]) {
-    let mut args = vec![
-        case(case_file).to_str().unwrap().to_string(),
-        "-o".into(),
-        dir.to_str().unwrap().into(),
-    ];
-    for o in overrides {
-        args.push("--set".into());
-        args.push(o.to_string());
-    }
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    assert_success(&isph(ranks, &args));
-}
-
 #[test]
 fn still_fluid_stays_still_in_both_schemes() {
     for scheme in ["isph", "wcsph"] {
@@ -447,32 +454,15 @@ fn wcsph_lamb_oseen_vortex_decays_as_the_exact_solution() {
 
 #[test]
 fn wcsph_dipole_agrees_on_one_two_three_ranks_and_only_dissipates() {
-    let dirs: Vec<tempfile::TempDir> = (0..3).map(|_| tempfile::tempdir().unwrap()).collect();
-    for (k, dir) in dirs.iter().enumerate() {
-        run_case(
-            k + 1,
-            "lamb_oseen_dipole_wcsph.toml",
-            dir.path(),
-            &["domain.rings=32", "time.end=1.0", "output.interval=0.5"],
-        );
-    }
-    let (ids, reference, _) = last_snapshot(dirs[0].path());
-    let scale = reference
-        .iter()
-        .flatten()
-        .fold(0.0f64, |m, v| m.max(v.abs()));
-    for dir in &dirs[1..] {
-        let (other_ids, velocity, _) = last_snapshot(dir.path());
-        assert_eq!(ids, other_ids);
-        let dv = reference
-            .iter()
-            .flatten()
-            .zip(velocity.iter().flatten())
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+    let overrides = ["domain.rings=32", "time.end=1.0", "output.interval=0.5"];
+    let (dirs, differences) = compare_rank_counts("lamb_oseen_dipole_wcsph.toml", &overrides);
+    for (dv, dp) in differences {
         // Explicit scheme: only the order of floating-point sums differs between rank
-        // counts (ghosts come after owned particles); over ~130 steps that stays at 1e-12.
-        assert!(dv < 1e-10 * scale, "velocity differs by {dv:e}");
+        // counts (ghosts come after owned particles); over ~130 steps that stays near 1e-13.
+        assert!(
+            dv < 1e-10 && dp < 1e-10,
+            "relative differences {dv:e} (velocity), {dp:e} (pressure)"
+        );
     }
     let energy = diagnostics(dirs[1].path(), "kinetic_energy");
     // Viscous flow only dissipates; WCSPH may trade a little with compression: bound 1e-4.

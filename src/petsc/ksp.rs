@@ -126,27 +126,25 @@ impl Ksp {
         Ok(ksp)
     }
 
-    /// Uses `matrix` as operator and preconditioning matrix for the next solves.
-    ///
-    /// KSP cannot change the vector sizes of its operator; `reset` (KSPReset, which keeps
-    /// type and options) must be true on every rank whenever any rank's local size
-    /// changed, since the reset is collective.
-    pub fn set_operator(&mut self, matrix: &Matrix, reset: bool) -> Result<()> {
-        if reset {
-            // SAFETY: `self.raw` is valid; the reset drops its references to old operators.
-            check("KSPReset", unsafe { ffi::KSPReset(self.raw) })?;
-        }
+    /// Uses `matrix` as operator and preconditioning matrix for the next solves. A KSP
+    /// cannot change the local sizes of its operator: create a new one for that.
+    pub fn set_operator(&mut self, matrix: &Matrix) -> Result<()> {
         // SAFETY: KSP takes its own reference to the matrix, so it may be dropped after.
         check("KSPSetOperators", unsafe {
             ffi::KSPSetOperators(self.raw, matrix.raw, matrix.raw)
         })
     }
 
-    /// Builds the preconditioner for the current operator (KSPSetUp), so its cost can be
+    /// Builds the preconditioner for the current operator (KSPSetUp, and KSPSetUpOnBlocks
+    /// so that block preconditioners factor their blocks here too), so its cost can be
     /// timed apart from the iterations.
     pub fn set_up(&mut self) -> Result<()> {
         // SAFETY: `self.raw` is valid and has operators.
-        check("KSPSetUp", unsafe { ffi::KSPSetUp(self.raw) })
+        check("KSPSetUp", unsafe { ffi::KSPSetUp(self.raw) })?;
+        // SAFETY: as above, after KSPSetUp.
+        check("KSPSetUpOnBlocks", unsafe {
+            ffi::KSPSetUpOnBlocks(self.raw)
+        })
     }
 
     /// Solves A x = b; `x` holds the initial guess if nonzero guesses are enabled.

@@ -87,12 +87,15 @@ impl Petsc {
             ffi::PetscInitialize(&mut argc, &mut argv_ptr, std::ptr::null(), std::ptr::null())
         };
         error::check("PetscInitialize", code)?;
-        // SAFETY: installs PETSc's own "return the code" handler so errors come back to us
-        // as codes instead of being printed as tracebacks; PETSc is initialised.
-        let code = unsafe {
-            ffi::PetscPushErrorHandler(Some(ffi::PetscReturnErrorHandler), std::ptr::null_mut())
-        };
-        error::check("PetscPushErrorHandler", code)?;
+        // PETSc's tracebacks are kept only on request (ISPH_PETSC_TRACEBACK=1), for debugging.
+        if std::env::var_os("ISPH_PETSC_TRACEBACK").is_none() {
+            // SAFETY: installs PETSc's own "return the code" handler so errors come back to
+            // us as codes instead of being printed as tracebacks; PETSc is initialised.
+            let code = unsafe {
+                ffi::PetscPushErrorHandler(Some(ffi::PetscReturnErrorHandler), std::ptr::null_mut())
+            };
+            error::check("PetscPushErrorHandler", code)?;
+        }
         Ok(Petsc {
             _args: args,
             _argv: argv,
