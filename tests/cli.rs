@@ -305,23 +305,31 @@ fn dipole_centroid_descends_monotonically_after_the_first_time_unit() {
     assert!(reasons.lines().skip(2).all(|l| l.contains("CONVERGED")));
 }
 
-#[test]
-fn lamb_oseen_vortex_decays_as_the_exact_solution_with_morris() {
+/// Relative error of vmax at t = 2 against the exact decay of an isolated Lamb-Oseen
+/// vortex (R = 10, nr = 60, 2 ranks).
+fn vortex_decay_error(scheme: &str, model: &str) -> f64 {
     let dir = tempfile::tempdir().unwrap();
+    let (scheme, model) = (format!("scheme={scheme}"), format!("sph.viscosity={model}"));
     let overrides = [
         "domain.radius=10",
         "domain.rings=60",
         "time.end=2",
-        "sph.viscosity=morris",
+        &scheme,
+        &model,
     ];
     run_case(2, "lamb_oseen_vortex.toml", dir.path(), &overrides);
     let vmax = *diagnostics(dir.path(), "vmax").last().unwrap();
-    let nu = std::f64::consts::PI / 100.0;
-    let exact = isph::init::lamb_oseen_exact_vmax(0.5, nu, 2.0);
-    let error = (vmax - exact).abs() / exact;
+    let exact = isph::init::lamb_oseen_exact_vmax(0.5, std::f64::consts::PI / 100.0, 2.0);
+    (vmax - exact).abs() / exact
+}
+
+#[test]
+fn lamb_oseen_vortex_decays_as_the_exact_solution_with_morris() {
+    let error = vortex_decay_error("isph", "morris");
+    // Measured 0.6%.
     assert!(
         error < 0.02,
-        "vmax {vmax} vs exact {exact}: {:.2}%",
+        "ISPH Morris vmax off by {:.2}%",
         100.0 * error
     );
 }
@@ -424,29 +432,12 @@ fn still_fluid_stays_still_in_both_schemes() {
 
 #[test]
 fn wcsph_lamb_oseen_vortex_decays_as_the_exact_solution() {
-    let nu = std::f64::consts::PI / 100.0;
-    let exact = isph::init::lamb_oseen_exact_vmax(0.5, nu, 2.0);
     for model in ["morris", "monaghan_cleary", "takeda"] {
-        let dir = tempfile::tempdir().unwrap();
-        let model_key = format!("sph.viscosity={model}");
-        run_case(
-            2,
-            "lamb_oseen_vortex.toml",
-            dir.path(),
-            &[
-                "scheme=wcsph",
-                "domain.radius=10",
-                "domain.rings=60",
-                "time.end=2",
-                &model_key,
-            ],
-        );
-        let vmax = *diagnostics(dir.path(), "vmax").last().unwrap();
-        let error = (vmax - exact).abs() / exact;
+        let error = vortex_decay_error("wcsph", model);
         // Measured: Morris 0.6%, Monaghan-Cleary 0.06%, Takeda 0.2%.
         assert!(
             error < 0.015,
-            "{model}: vmax {vmax} vs exact {exact} ({:.2}%)",
+            "WCSPH {model}: vmax off by {:.2}%",
             100.0 * error
         );
     }
