@@ -223,7 +223,11 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
 
     let margin = kernel.support_radius();
     let extent = SVector::<f64, 2>::repeat(case.domain.radius + margin);
-    let grid = CellGrid::new(-extent, extent, kernel.support_radius());
+    let grid = CellGrid::new(
+        -extent,
+        extent,
+        kernel.support_radius() + scheme.neighbor_skin(),
+    );
     let mut decomposition = Decomposition::new(grid, world);
     let mut output = Output::create(
         world,

@@ -149,8 +149,23 @@ impl NeighborList {
         positions: &[SVector<f64, D>],
         rows: usize,
     ) -> Self {
+        Self::build_with_skin(grid, kernel, positions, rows, 0.0)
+    }
+
+    /// As [`NeighborList::build`], listing every pair closer than 3h + `skin`, so the list
+    /// stays complete while no particle has moved more than `skin`/2 (pairs beyond 3h
+    /// carry G = 0 until [`NeighborList::refresh`] finds them inside). The grid's cells
+    /// must be at least 3h + `skin` wide.
+    pub fn build_with_skin<const D: usize>(
+        grid: &CellGrid<D>,
+        kernel: &GaussianKernel<D>,
+        positions: &[SVector<f64, D>],
+        rows: usize,
+        skin: f64,
+    ) -> Self {
+        debug_assert!(grid.cell_size() >= kernel.support_radius() + skin);
         let cells = CellList::new(grid, positions);
-        let radius2 = kernel.support_radius().powi(2);
+        let radius2 = (kernel.support_radius() + skin).powi(2);
         let blocks: Vec<Block> = (0..rows.div_ceil(ROWS_PER_TASK))
             .into_par_iter()
             .map(|block| {
@@ -206,6 +221,33 @@ impl NeighborList {
         }
     }
 
+    /// Recomputes G(rₐᵦ) of every listed pair for the current `positions` (same pairs).
+    pub fn refresh<const D: usize>(
+        &mut self,
+        kernel: &GaussianKernel<D>,
+        positions: &[SVector<f64, D>],
+    ) {
+        let rows = self.rows();
+        let mut tasks = Vec::with_capacity(rows.div_ceil(ROWS_PER_TASK));
+        let mut rest = &mut self.gradient_factors[..];
+        for first in (0..rows).step_by(ROWS_PER_TASK) {
+            let last = (first + ROWS_PER_TASK).min(rows);
+            let (block, tail) = rest.split_at_mut(self.offsets[last] - self.offsets[first]);
+            tasks.push((first..last, block));
+            rest = tail;
+        }
+        let (offsets, neighbors) = (&self.offsets, &self.neighbors);
+        tasks.into_par_iter().for_each(|(range, block)| {
+            let base = offsets[range.start];
+            for a in range {
+                for k in offsets[a]..offsets[a + 1] {
+                    let r = (positions[a] - positions[neighbors[k] as usize]).norm();
+                    block[k - base] = kernel.gradient_factor(r);
+                }
+            }
+        });
+    }
+
     /// Number of rows (owned particles).
     pub fn rows(&self) -> usize {
         self.offsets.len().saturating_sub(1)
@@ -259,6 +301,53 @@ mod tests {
                 })
                 .collect();
             assert_eq!(found, expected, "particle {a}");
+        }
+    }
+
+    #[test]
+    fn a_list_with_skin_refreshed_after_small_moves_matches_a_new_one() {
+        let kernel = GaussianKernel::<2>::new(0.13);
+        let mut positions: Vec<SVector<f64, 2>> = (0..600)
+            .map(|i| {
+                let t = i as f64;
+                SVector::<f64, 2>::new(
+                    (t * 0.7548776662).fract() * 3.0 - 1.5,
+                    (t * 0.5698402910).fract() * 2.0,
+                )
+            })
+            .collect();
+        let skin = 0.05;
+        let grid = CellGrid::new(
+            SVector::<f64, 2>::new(-1.6, -0.1),
+            SVector::<f64, 2>::new(1.6, 2.1),
+            kernel.support_radius() + skin,
+        );
+        let mut list = NeighborList::build_with_skin(&grid, &kernel, &positions, 400, skin);
+        for (i, x) in positions.iter_mut().enumerate() {
+            let angle = i as f64;
+            *x += SVector::<f64, 2>::new(angle.cos(), angle.sin()) * (0.49 * skin);
+        }
+        list.refresh(&kernel, &positions);
+        let fresh = NeighborList::build(&grid, &kernel, &positions, 400);
+        for a in 0..400 {
+            let mut with_skin: Vec<(u32, u64)> = list
+                .of(a)
+                .0
+                .iter()
+                .zip(list.of(a).1)
+                .filter(|(_, g)| **g != 0.0)
+                .map(|(b, g)| (*b, g.to_bits()))
+                .collect();
+            let mut new: Vec<(u32, u64)> = fresh
+                .of(a)
+                .0
+                .iter()
+                .zip(fresh.of(a).1)
+                .map(|(b, g)| (*b, g.to_bits()))
+                .collect();
+            with_skin.sort();
+            new.sort();
+            assert_eq!(with_skin, new, "particle {a}");
         }
     }
 

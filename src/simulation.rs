@@ -16,6 +16,7 @@ use crate::timestep::{Clock, StabilityLimits};
 use anyhow::Context as _;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
+use nalgebra::SVector;
 use std::time::Instant;
 
 /// What every part of a run reads and nobody changes.
@@ -53,6 +54,12 @@ pub trait Scheme<const D: usize> {
         view: &StepView,
         dt: f64,
     ) -> anyhow::Result<StepReport>;
+
+    /// Extra search radius beyond 3h that lets neighbour lists and halos be reused over
+    /// several steps (0: rebuild every step).
+    fn neighbor_skin(&self) -> f64 {
+        0.0
+    }
 
     /// The linear-solver preconditioner in use ("-" for explicit schemes).
     fn preconditioner(&self) -> String {
@@ -123,6 +130,106 @@ impl Output {
     }
 }
 
+/// The halo and neighbour lists of the current step.
+pub struct Lists {
+    pub halo: Halo,
+    pub neighbors: NeighborList,
+}
+
+/// Keeps halo and neighbour lists across steps while no particle has moved more than half
+/// the skin since they were built; rebuilds them (migration, curve order, matrix rows,
+/// halo, lists) otherwise. With no skin they are rebuilt every step.
+struct Neighborhood<const D: usize> {
+    skin: f64,
+    lists: Option<Lists>,
+    /// Owned positions when the lists were built.
+    built_at: Vec<SVector<f64, D>>,
+    builds: usize,
+}
+
+impl<const D: usize> Neighborhood<D> {
+    fn new(skin: f64) -> Self {
+        Neighborhood {
+            skin,
+            lists: None,
+            built_at: Vec::new(),
+            builds: 0,
+        }
+    }
+
+    /// Largest distance an owned particle of any rank moved since the last build (collective).
+    fn moved(&self, comm: &SimpleCommunicator, particles: &Particles<D>) -> f64 {
+        let local = self
+            .built_at
+            .iter()
+            .zip(&particles.position)
+            .map(|(old, new)| (new - old).norm())
+            .fold(0.0, f64::max);
+        comm::max(comm, local)
+    }
+
+    /// Lists valid for the particles' current positions (collective).
+    fn prepare(
+        &mut self,
+        context: &Context<D>,
+        decomposition: &mut Decomposition<D>,
+        particles: &mut Particles<D>,
+        seconds: &mut PhaseSeconds,
+    ) -> &Lists {
+        let comm = context.comm;
+        let moved = if self.lists.is_some() && self.skin > 0.0 {
+            self.moved(comm, particles)
+        } else {
+            f64::INFINITY
+        };
+        let reusable = 2.0 * moved < self.skin;
+        log::debug!(
+            "neighbour lists: moved {moved:.3e}, skin {:.3e}, reuse {reusable}",
+            self.skin
+        );
+        if reusable {
+            let lists = self.lists.as_mut().expect("checked");
+            let started = Instant::now();
+            lists.halo.update_vectors(comm, &mut particles.position);
+            lists.halo.update_vectors(comm, &mut particles.velocity);
+            lists.halo.update_scalars(comm, &mut particles.density);
+            seconds.decomposition += started.elapsed().as_secs_f64();
+            let started = Instant::now();
+            lists
+                .neighbors
+                .refresh(&context.kernel, &particles.position);
+            seconds.neighbors += started.elapsed().as_secs_f64();
+            return lists;
+        }
+        let started = Instant::now();
+        self.lists = None;
+        particles.drop_ghosts();
+        if self
+            .builds
+            .is_multiple_of(context.case.parallel.rebalance_interval)
+        {
+            decomposition.rebalance(comm, particles);
+        }
+        decomposition.migrate(comm, particles);
+        decomposition.sort_along_curve(particles);
+        Decomposition::assign_rows(comm, particles);
+        let halo = decomposition.exchange_halo(comm, particles);
+        seconds.decomposition += started.elapsed().as_secs_f64();
+        let started = Instant::now();
+        let neighbors = NeighborList::build_with_skin(
+            decomposition.grid(),
+            &context.kernel,
+            &particles.position,
+            particles.owned(),
+            self.skin,
+        );
+        seconds.neighbors += started.elapsed().as_secs_f64();
+        self.built_at = particles.position[..particles.owned()].to_vec();
+        self.builds += 1;
+        self.lists.insert(Lists { halo, neighbors })
+    }
+}
+
 /// Totals of a finished (or failed) run.
 #[derive(Debug, Clone, Default)]
 pub struct RunTotals {
@@ -183,33 +290,15 @@ pub fn run<const D: usize>(
     )?;
     output.snapshot(comm, particles, 0.0)?;
     let mut max_acceleration = 0.0;
+    let mut neighborhood = Neighborhood::new(scheme.neighbor_skin());
     while !clock.finished() {
         let step_started = Instant::now();
-        let started = Instant::now();
-        particles.drop_ghosts();
-        if clock.step.is_multiple_of(case.parallel.rebalance_interval) {
-            decomposition.rebalance(comm, particles);
-        }
-        decomposition.migrate(comm, particles);
-        decomposition.sort_along_curve(particles);
-        Decomposition::assign_rows(comm, particles);
-        let halo = decomposition.exchange_halo(comm, particles);
-        totals.seconds.decomposition += started.elapsed().as_secs_f64();
-
-        let started = Instant::now();
-        let neighbors = NeighborList::build(
-            decomposition.grid(),
-            &context.kernel,
-            &particles.position,
-            particles.owned(),
-        );
-        totals.seconds.neighbors += started.elapsed().as_secs_f64();
-
+        let lists = neighborhood.prepare(context, decomposition, particles, &mut totals.seconds);
         let (stable_dt, limit) = context.limits.dt(flow.vmax, max_acceleration);
         let dt = clock.clip(stable_dt);
         let view = StepView {
-            halo: &halo,
-            neighbors: &neighbors,
+            halo: &lists.halo,
+            neighbors: &lists.neighbors,
         };
         let started = Instant::now();
         let report = match scheme.advance(context, particles, &view, dt) {
@@ -242,7 +331,6 @@ pub fn run<const D: usize>(
 
         let started = Instant::now();
         let snapshot_due = clock.advance(dt);
-        particles.drop_ghosts();
         flow = flow_diagnostics(comm, particles);
         if !(flow.vmax.is_finite()) {
             output.snapshot(comm, particles, clock.time)?;

@@ -130,7 +130,16 @@ impl<const D: usize> Scheme<D> for Wcsph<D> {
             ..StepReport::default()
         })
     }
+
+    /// 0.2h: a WCSPH step moves particles by at most CFL·h·v/(c + v) ≈ h/90, so the lists
+    /// last about nine steps.
+    fn neighbor_skin(&self) -> f64 {
+        NEIGHBOR_SKIN_IN_H * self.params.kernel.h()
+    }
 }
+
+/// Skin of the reusable WCSPH neighbour lists, in units of h.
+pub const NEIGHBOR_SKIN_IN_H: f64 = 0.2;
 
 #[cfg(test)]
 mod tests {
