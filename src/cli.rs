@@ -281,6 +281,7 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         },
         max_ksp_iterations: iterations.iter().copied().max().unwrap_or(0),
         preconditioner: scheme.preconditioner(),
+        pressure_matrix_nonzeros: totals.matrix_nonzeros,
         petsc_version,
         h: resolved.h,
         spacing: resolved.spacing,

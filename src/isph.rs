@@ -105,6 +105,8 @@ pub struct PressureSolution {
     pub assembly_seconds: f64,
     pub setup_seconds: f64,
     pub solve_seconds: f64,
+    /// Nonzeros of the assembled matrix over all ranks.
+    pub nonzeros: usize,
 }
 
 /// The KSP (CG) and PC for the pressure Poisson equation, kept across steps.
@@ -200,6 +202,7 @@ impl PressureSolver {
         let started = Instant::now();
         let pinned = (self.reference == PressureReference::PinCenter).then_some(PINNED_PARTICLE);
         let rows = assemble_poisson_rows(particles, neighbors, pinned);
+        let nonzeros = comm::sum(comm, rows.columns.len() as f64) as usize;
         let mut matrix = Matrix::new_aij(
             raw,
             owned,
@@ -257,6 +260,7 @@ impl PressureSolver {
             assembly_seconds,
             setup_seconds,
             solve_seconds,
+            nonzeros,
         })
     }
 }
@@ -326,6 +330,7 @@ impl<const D: usize> Scheme<D> for Isph<D> {
             assembly_seconds: solution.assembly_seconds,
             setup_seconds: solution.setup_seconds,
             solve_seconds: solution.solve_seconds,
+            matrix_nonzeros: solution.nonzeros,
             max_acceleration: comm::max(comm, max_acceleration),
         })
     }

@@ -40,6 +40,8 @@ pub struct StepReport {
     pub assembly_seconds: f64,
     pub setup_seconds: f64,
     pub solve_seconds: f64,
+    /// Nonzeros of the pressure matrix (ISPH).
+    pub matrix_nonzeros: usize,
     /// Largest particle acceleration over all ranks (for the next step's Δt).
     pub max_acceleration: f64,
 }
@@ -238,6 +240,8 @@ pub struct RunTotals {
     pub seconds: PhaseSeconds,
     pub ksp_iterations: Vec<usize>,
     pub particles: usize,
+    /// Nonzeros of the last pressure matrix (ISPH).
+    pub matrix_nonzeros: usize,
 }
 
 fn row(
@@ -327,6 +331,7 @@ pub fn run<const D: usize>(
         max_acceleration = report.max_acceleration;
         if let Some(solve) = &report.solve {
             totals.ksp_iterations.push(solve.iterations);
+            totals.matrix_nonzeros = report.matrix_nonzeros;
         }
 
         let started = Instant::now();

@@ -170,6 +170,8 @@ pub struct Summary {
     pub mean_ksp_iterations: f64,
     pub max_ksp_iterations: usize,
     pub preconditioner: String,
+    /// Nonzeros of the last pressure matrix (ISPH; 0 for WCSPH).
+    pub pressure_matrix_nonzeros: usize,
     pub petsc_version: String,
     pub h: f64,
     pub spacing: f64,
