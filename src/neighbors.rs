@@ -272,10 +272,9 @@ impl NeighborList {
 mod tests {
     use super::*;
 
-    #[test]
-    fn matches_brute_force() {
-        let kernel = GaussianKernel::<2>::new(0.13);
-        let positions: Vec<SVector<f64, 2>> = (0..700)
+    /// `n` quasi-random points in [-1.5, 1.5] × [0, 2] (additive recurrence).
+    fn scattered_positions(n: usize) -> Vec<SVector<f64, 2>> {
+        (0..n)
             .map(|i| {
                 let t = i as f64;
                 SVector::<f64, 2>::new(
@@ -283,7 +282,13 @@ mod tests {
                     (t * 0.5698402910).fract() * 2.0,
                 )
             })
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn matches_brute_force() {
+        let kernel = GaussianKernel::<2>::new(0.13);
+        let positions = scattered_positions(700);
         let grid = CellGrid::new(
             SVector::<f64, 2>::new(-1.5, 0.0),
             SVector::<f64, 2>::new(1.5, 2.0),
@@ -307,15 +312,7 @@ mod tests {
     #[test]
     fn a_list_with_skin_refreshed_after_small_moves_matches_a_new_one() {
         let kernel = GaussianKernel::<2>::new(0.13);
-        let mut positions: Vec<SVector<f64, 2>> = (0..600)
-            .map(|i| {
-                let t = i as f64;
-                SVector::<f64, 2>::new(
-                    (t * 0.7548776662).fract() * 3.0 - 1.5,
-                    (t * 0.5698402910).fract() * 2.0,
-                )
-            })
-            .collect();
+        let mut positions = scattered_positions(600);
         let skin = 0.05;
         let grid = CellGrid::new(
             SVector::<f64, 2>::new(-1.6, -0.1),

@@ -80,16 +80,6 @@ pub fn continuity_term<const D: usize>(particles: &Particles<D>, pair: &Pair<D>)
         * (particles.velocity[pair.a] - particles.velocity[pair.b]).dot(&pair.kernel_gradient())
 }
 
-/// dρ/dt of every owned particle, eq. (3).
-pub fn density_rate<const D: usize>(
-    particles: &Particles<D>,
-    neighbors: &NeighborList,
-) -> Vec<f64> {
-    sum_over_pairs(particles, neighbors, 0.0, |pair| {
-        continuity_term(particles, pair)
-    })
-}
-
 /// Pressure gradient in difference form, ∇pₐ = Σᵦ Vᵦ (pᵦ - pₐ) ∇ₐWₐᵦ.
 ///
 /// Used by the ISPH projection: it is blind to a constant added to p, as the Neumann

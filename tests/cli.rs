@@ -47,31 +47,26 @@ fn assert_success(output: &Output) {
     assert!(output.status.success(), "isph failed:\n{}", stderr(output));
 }
 
-/// Last snapshot of a run: (ids, velocity rows, pressure), sorted by id.
-fn last_snapshot(dir: &Path) -> (Vec<i64>, Vec<[f64; 3]>, Vec<f64>) {
+/// One whole dataset of `particles.vtkhdf`, e.g. "PointData/id".
+fn read_dataset<T: hdf5::H5Type>(dir: &Path, name: &str) -> Vec<T> {
     let file = hdf5::File::open(dir.join("particles.vtkhdf")).unwrap();
-    let root = file.group("VTKHDF").unwrap();
-    let counts: Vec<i64> = root.dataset("NumberOfPoints").unwrap().read_raw().unwrap();
-    let offsets: Vec<i64> = root
-        .dataset("Steps/PointOffsets")
+    file.dataset(&format!("VTKHDF/{name}"))
         .unwrap()
         .read_raw()
-        .unwrap();
+        .unwrap()
+}
+
+/// Last snapshot of a run: (ids, velocity rows, pressure), sorted by id.
+fn last_snapshot(dir: &Path) -> (Vec<i64>, Vec<[f64; 3]>, Vec<f64>) {
+    let counts: Vec<i64> = read_dataset(dir, "NumberOfPoints");
+    let offsets: Vec<i64> = read_dataset(dir, "Steps/PointOffsets");
     let (start, n) = (
         *offsets.last().unwrap() as usize,
         *counts.last().unwrap() as usize,
     );
-    let ids: Vec<i64> = root.dataset("PointData/id").unwrap().read_raw().unwrap();
-    let velocity: Vec<f64> = root
-        .dataset("PointData/velocity")
-        .unwrap()
-        .read_raw()
-        .unwrap();
-    let pressure: Vec<f64> = root
-        .dataset("PointData/pressure")
-        .unwrap()
-        .read_raw()
-        .unwrap();
+    let ids: Vec<i64> = read_dataset(dir, "PointData/id");
+    let velocity: Vec<f64> = read_dataset(dir, "PointData/velocity");
+    let pressure: Vec<f64> = read_dataset(dir, "PointData/pressure");
     let rows = (start..start + n)
         .map(|i| [velocity[3 * i], velocity[3 * i + 1], velocity[3 * i + 2]])
         .collect();
@@ -379,12 +374,7 @@ fn a_failed_pressure_solve_stops_with_a_message_after_writing_the_state() {
     let summary = summary(dir.path());
     assert_eq!(summary["completed"], false);
     // The initial snapshot and the state at the start of the failed step.
-    let file = hdf5::File::open(dir.path().join("particles.vtkhdf")).unwrap();
-    let steps: Vec<f64> = file
-        .dataset("VTKHDF/Steps/Values")
-        .unwrap()
-        .read_raw()
-        .unwrap();
+    let steps: Vec<f64> = read_dataset(dir.path(), "Steps/Values");
     assert_eq!(steps, vec![0.0, 0.0]);
 }
 
@@ -392,12 +382,7 @@ fn a_failed_pressure_solve_stops_with_a_message_after_writing_the_state() {
 fn runs_last_step_reaches_every_snapshot_time() {
     let dir = tempfile::tempdir().unwrap();
     assert_success(&small_dipole(2, dir.path(), &[]));
-    let file = hdf5::File::open(dir.path().join("particles.vtkhdf")).unwrap();
-    let steps: Vec<f64> = file
-        .dataset("VTKHDF/Steps/Values")
-        .unwrap()
-        .read_raw()
-        .unwrap();
+    let steps: Vec<f64> = read_dataset(dir.path(), "Steps/Values");
     assert_eq!(steps, vec![0.0, 0.4, 0.8]);
 }
 
