@@ -602,43 +602,38 @@ mod tests {
         .unwrap();
         assert_eq!((case.domain.rings, case.time.end), (60, 2.0));
         assert_eq!(case.sph.viscosity, ViscosityModel::Takeda);
-        let error = load(MINIMAL, &["domain.rings=many"])
-            .unwrap_err()
-            .to_string();
+        let error = error_of(MINIMAL, &["domain.rings=many"]);
         assert!(
             error.contains("`domain.rings`") && error.contains("many"),
             "{error}"
         );
     }
 
+    /// The one-line message of a case that must fail.
+    fn error_of(text: &str, overrides: &[&str]) -> String {
+        load(text, overrides).unwrap_err().to_string()
+    }
+
     #[test]
     fn errors_name_the_key() {
-        let unknown = load(&format!("{MINIMAL}[domain]\nrimgs = 3\n"), &[])
-            .unwrap_err()
-            .to_string();
+        let unknown = error_of(&format!("{MINIMAL}[domain]\nrimgs = 3\n"), &[]);
         assert!(
             unknown.contains("rimgs") && !unknown.contains('\n'),
             "{unknown}"
         );
-        let negative = load(MINIMAL, &["flow.reynolds=-5"])
-            .unwrap_err()
-            .to_string();
+        let negative = error_of(MINIMAL, &["flow.reynolds=-5"]);
         assert!(
             negative.contains("flow.reynolds") && negative.contains("-5"),
             "{negative}"
         );
-        let small_h = load(MINIMAL, &["sph.h_over_dx=0.9"])
-            .unwrap_err()
-            .to_string();
+        let small_h = error_of(MINIMAL, &["sph.h_over_dx=0.9"]);
         assert!(small_h.contains("sph.h_over_dx"), "{small_h}");
-        let malformed = load("name = \n", &[]).unwrap_err().to_string();
+        let malformed = error_of("name = \n", &[]);
         assert!(
             malformed.contains("line 1") && !malformed.contains('\n'),
             "{malformed}"
         );
-        let kind = load(MINIMAL, &["flow.kind=vortex"])
-            .unwrap_err()
-            .to_string();
+        let kind = error_of(MINIMAL, &["flow.kind=vortex"]);
         assert!(kind.contains("flow.kind"), "{kind}");
     }
 }

@@ -202,21 +202,19 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
     petsc_args.extend(args.petsc.iter().cloned());
     let petsc = Petsc::initialize(&petsc_args).context("PETSc initialisation failed")?;
     let petsc_version = petsc.version().unwrap_or_default();
+    let viscosity = ViscosityParams {
+        kernel,
+        nu: resolved.nu,
+    };
     let mut scheme: Box<dyn Scheme<2>> = match case.scheme {
         SchemeKind::Isph => Box::new(Isph {
             viscosity: case.sph.viscosity,
-            params: ViscosityParams {
-                kernel,
-                nu: resolved.nu,
-            },
+            params: viscosity,
             solver: PressureSolver::new(&petsc, world, &case.solver, ranks)?,
         }),
         SchemeKind::Wcsph => Box::new(Wcsph::new(
             case.sph.viscosity,
-            ViscosityParams {
-                kernel,
-                nu: resolved.nu,
-            },
+            viscosity,
             TaitEquationOfState::new(case.flow.density, sound_speed.expect("set for WCSPH")),
         )),
     };

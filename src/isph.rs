@@ -168,7 +168,6 @@ impl PressureSolver {
             atol: solver.atol,
             max_iterations: solver.max_iterations,
             initial_guess_nonzero: solver.initial_guess == InitialGuess::Previous,
-            reuse_preconditioner: false,
         };
         // Fail early, on every rank alike, if the options are unusable.
         let ksp = Ksp::new(petsc::Comm::new(comm), &params)?;

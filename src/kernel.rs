@@ -83,11 +83,6 @@ impl<const D: usize> GaussianKernel<D> {
         -2.0 * r * self.inverse_h2 * gradient_factor
     }
 
-    /// dW/dr.
-    pub fn derivative(&self, r: f64) -> f64 {
-        r * self.gradient_factor(r)
-    }
-
     /// ∇ₐW(rₐ - rᵦ) for the separation `r_ab = rₐ - rᵦ`.
     pub fn gradient(&self, r_ab: &SVector<f64, D>) -> SVector<f64, D> {
         r_ab * self.gradient_factor(r_ab.norm())

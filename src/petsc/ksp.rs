@@ -16,8 +16,6 @@ pub struct SolveParams {
     pub max_iterations: usize,
     /// Start from the vector passed in instead of zero.
     pub initial_guess_nonzero: bool,
-    /// Keep the current preconditioner when the operator changes.
-    pub reuse_preconditioner: bool,
 }
 
 /// Outcome of a converged solve.
@@ -91,11 +89,6 @@ impl Ksp {
         } else {
             ffi::PetscBool::PETSC_FALSE
         };
-        let reuse = if params.reuse_preconditioner {
-            ffi::PetscBool::PETSC_TRUE
-        } else {
-            ffi::PetscBool::PETSC_FALSE
-        };
         // SAFETY: `ksp.raw` is valid; strings are NUL-terminated and outlive the calls;
         // KSPGetPC returns a PC owned by the KSP (not destroyed by us).
         unsafe {
@@ -113,10 +106,6 @@ impl Ksp {
             check(
                 "KSPSetInitialGuessNonzero",
                 ffi::KSPSetInitialGuessNonzero(ksp.raw, guess),
-            )?;
-            check(
-                "KSPSetReusePreconditioner",
-                ffi::KSPSetReusePreconditioner(ksp.raw, reuse),
             )?;
             let mut pc: ffi::PC = std::ptr::null_mut();
             check("KSPGetPC", ffi::KSPGetPC(ksp.raw, &mut pc))?;

@@ -110,22 +110,6 @@ impl Matrix {
             attached
         }
     }
-
-    /// Number of rows stored on this rank.
-    pub fn local_rows(&self) -> Result<Index> {
-        let (mut rows, mut columns) = (0, 0);
-        // SAFETY: `self.raw` is valid; outputs are writable.
-        check("MatGetLocalSize", unsafe {
-            ffi::MatGetLocalSize(self.raw, &mut rows, &mut columns)
-        })?;
-        Ok(rows)
-    }
-
-    /// y = A x.
-    pub fn multiply(&self, x: &super::Vector, y: &mut super::Vector) -> Result<()> {
-        // SAFETY: all three objects are valid and have compatible layouts by construction.
-        check("MatMult", unsafe { ffi::MatMult(self.raw, x.raw, y.raw) })
-    }
 }
 
 impl Drop for Matrix {
