@@ -176,6 +176,10 @@ pub struct Solver {
     pub pressure_reference: PressureReference,
     #[serde(default = "defaults::initial_guess")]
     pub initial_guess: InitialGuess,
+    /// Build the preconditioner at most every this many steps and reuse it in between
+    /// (KSPSetReusePreconditioner); 1 builds it every step.
+    #[serde(default = "defaults::reuse_preconditioner_steps")]
+    pub reuse_preconditioner_steps: usize,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -292,6 +296,9 @@ mod defaults {
     pub fn initial_guess() -> InitialGuess {
         InitialGuess::Zero
     }
+    pub fn reuse_preconditioner_steps() -> usize {
+        1
+    }
     pub fn interval() -> f64 {
         1.0
     }
@@ -332,6 +339,7 @@ mod defaults {
             max_iterations: max_iterations(),
             pressure_reference: pressure_reference(),
             initial_guess: initial_guess(),
+            reuse_preconditioner_steps: reuse_preconditioner_steps(),
         }
     }
     pub fn output() -> Output {
@@ -545,6 +553,13 @@ impl Case {
         }
         if self.solver.max_iterations == 0 {
             return Err(invalid("solver.max_iterations", 0, "at least 1"));
+        }
+        if self.solver.reuse_preconditioner_steps == 0 {
+            return Err(invalid(
+                "solver.reuse_preconditioner_steps",
+                0,
+                "at least 1 (1: a new preconditioner every step)",
+            ));
         }
         positive("output.interval", self.output.interval)?;
         if self.parallel.threads == Some(0) {

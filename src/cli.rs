@@ -207,11 +207,13 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         nu: resolved.nu,
     };
     let mut scheme: Box<dyn Scheme<2>> = match case.scheme {
-        SchemeKind::Isph => Box::new(Isph {
-            viscosity: case.sph.viscosity,
-            params: viscosity,
-            solver: PressureSolver::new(&petsc, world, &case.solver, ranks)?,
-        }),
+        SchemeKind::Isph => Box::new(Isph::new(
+            case.sph.viscosity,
+            viscosity,
+            PressureSolver::new(&petsc, world, &case.solver, ranks)?,
+            case.solver.reuse_preconditioner_steps,
+            case.time.cfl,
+        )),
         SchemeKind::Wcsph => Box::new(Wcsph::new(
             case.sph.viscosity,
             viscosity,
@@ -280,6 +282,8 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         max_ksp_iterations: iterations.iter().copied().max().unwrap_or(0),
         preconditioner: scheme.preconditioner(),
         pressure_matrix_nonzeros: totals.matrix_nonzeros,
+        preconditioner_setups: totals.preconditioner_setups,
+        neighbor_list_builds: totals.list_builds,
         petsc_version,
         h: resolved.h,
         spacing: resolved.spacing,

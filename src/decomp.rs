@@ -16,6 +16,49 @@ use mpi::traits::*;
 use nalgebra::SVector;
 use rayon::prelude::*;
 
+/// How the owned particles of a rank are ordered in memory (and so in the rows of the
+/// pressure matrix).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ParticleOrder {
+    /// Along the Hilbert curve of the cells: compact blocks, the best memory locality
+    /// for the neighbour loops.
+    Curve,
+    /// By the coordinate along the longest side of the rank's bounding box: a front
+    /// sweeping across the rank, as reverse Cuthill-McKee would number a lattice. ICC(0)
+    /// in this order needs ~30% fewer CG iterations than in curve order (nr = 186:
+    /// 205 instead of 300), as many as in reverse Cuthill-McKee order, without PETSc
+    /// reordering the matrix every step; the neighbour loops stay local (the front is a
+    /// few thousand particles).
+    Sweep,
+}
+
+/// The axis along which `positions` spread the most (0 if empty).
+fn longest_axis<const D: usize>(positions: &[SVector<f64, D>]) -> usize {
+    let mut lower = SVector::<f64, D>::repeat(f64::INFINITY);
+    let mut upper = SVector::<f64, D>::repeat(f64::NEG_INFINITY);
+    for x in positions {
+        lower = lower.inf(x);
+        upper = upper.sup(x);
+    }
+    let extent = upper - lower;
+    (0..D)
+        .max_by(|&i, &j| extent[i].total_cmp(&extent[j]))
+        .filter(|_| !positions.is_empty())
+        .unwrap_or(0)
+}
+
+/// The order of [`ParticleOrder::Sweep`]: indices of `positions` sorted by the coordinate
+/// along their longest axis, ties by id.
+fn sweep_permutation<const D: usize>(positions: &[SVector<f64, D>], ids: &[u64]) -> Vec<usize> {
+    let axis = longest_axis(positions);
+    let mut keyed: Vec<(f64, u64, usize)> = (0..positions.len())
+        .into_par_iter()
+        .map(|i| (positions[i][axis], ids[i], i))
+        .collect();
+    keyed.par_sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+    keyed.into_iter().map(|(_, _, i)| i).collect()
+}
+
 /// Index of a cell along the D-dimensional Hilbert curve of side 2^`bits`
 /// (Skilling, "Programming the Hilbert curve", AIP Conf. Proc. 707, 2004).
 pub fn hilbert_index<const D: usize>(cell: [usize; D], bits: u32) -> u64 {
@@ -196,16 +239,24 @@ impl<const D: usize> Decomposition<D> {
         left
     }
 
-    /// Orders the owned particles along the Hilbert curve (memory locality of the
-    /// neighbour loops); ties keep their id order, so the order is reproducible.
-    pub fn sort_along_curve(&self, particles: &mut Particles<D>) {
-        let mut keyed: Vec<(u64, u64, usize)> = (0..particles.owned())
-            .into_par_iter()
-            .map(|i| (self.curve_key(&particles.position[i]), particles.id[i], i))
-            .collect();
-        keyed.par_sort_unstable();
-        let order: Vec<usize> = keyed.into_iter().map(|(_, _, i)| i).collect();
-        particles.reorder(&order);
+    /// Orders the owned particles as `order` says; ties keep their id order, so the
+    /// order is reproducible.
+    pub fn sort(&self, particles: &mut Particles<D>, order: ParticleOrder) {
+        let owned = particles.owned();
+        let permutation: Vec<usize> = match order {
+            ParticleOrder::Curve => {
+                let mut keyed: Vec<(u64, u64, usize)> = (0..owned)
+                    .into_par_iter()
+                    .map(|i| (self.curve_key(&particles.position[i]), particles.id[i], i))
+                    .collect();
+                keyed.par_sort_unstable();
+                keyed.into_iter().map(|(_, _, i)| i).collect()
+            }
+            ParticleOrder::Sweep => {
+                sweep_permutation(&particles.position[..owned], &particles.id[..owned])
+            }
+        };
+        particles.reorder(&permutation);
     }
 
     /// Numbers the owned particles' pressure-matrix rows consecutively after those of the
@@ -323,6 +374,32 @@ impl Halo {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sweep_order_follows_the_longest_side() {
+        // A 4 x 1 strip of points, stored in a scrambled order.
+        let positions: Vec<SVector<f64, 2>> = (0..40)
+            .map(|i| {
+                let k = (i * 17) % 40;
+                SVector::<f64, 2>::new(0.1 * k as f64, 0.025 * ((k * 7) % 40) as f64)
+            })
+            .collect();
+        assert_eq!(longest_axis(&positions), 0);
+        let ids: Vec<u64> = (0..40).rev().collect();
+        let order = sweep_permutation(&positions, &ids);
+        assert!(order
+            .windows(2)
+            .all(|w| positions[w[0]][0] <= positions[w[1]][0]));
+        let mut visited = order.clone();
+        visited.sort();
+        assert_eq!(visited, (0..40).collect::<Vec<usize>>());
+        // Along y when the strip stands upright.
+        let upright: Vec<SVector<f64, 2>> = positions
+            .iter()
+            .map(|x| SVector::<f64, 2>::new(x[1], x[0]))
+            .collect();
+        assert_eq!(longest_axis(&upright), 1);
+    }
 
     #[test]
     fn hilbert_curve_visits_every_cell_through_neighbours() {

@@ -14,6 +14,7 @@
 //! (eqs. (5)-(8)).
 use crate::case::{InitialGuess, Preconditioner, PressureReference, Solver};
 use crate::comm;
+use crate::decomp::ParticleOrder;
 use crate::neighbors::NeighborList;
 use crate::operators::{self, Pair};
 use crate::particles::Particles;
@@ -44,7 +45,8 @@ pub struct PoissonRows {
 
 /// Assembles [`PoissonRows`] for the owned particles. With `pinned = Some(id)` the row
 /// and column of that particle are eliminated symmetrically (as MatZeroRowsColumns with
-/// p = 0 would): its row keeps only its diagonal, other rows drop its column.
+/// p = 0 would): its row keeps only its diagonal, other rows drop its column. Listed
+/// pairs beyond the kernel support (lists with a skin) are left out.
 pub fn assemble_poisson_rows<const D: usize>(
     particles: &Particles<D>,
     neighbors: &NeighborList,
@@ -68,6 +70,9 @@ pub fn assemble_poisson_rows<const D: usize>(
         let mut diagonal = 0.0;
         let (others, factors) = neighbors.of(a);
         for (&b, &gradient_factor) in others.iter().zip(factors) {
+            if gradient_factor == 0.0 {
+                continue;
+            }
             let b = b as usize;
             let pair = Pair {
                 a,
@@ -107,15 +112,22 @@ pub struct PressureSolution {
     pub solve_seconds: f64,
     /// Nonzeros of the assembled matrix over all ranks.
     pub nonzeros: usize,
+    /// The preconditioner was built for this step's matrix (not reused).
+    pub preconditioner_built: bool,
 }
 
-/// The KSP (CG) and PC for the pressure Poisson equation, kept across steps.
+/// The KSP (CG) and PC for the pressure Poisson equation.
 pub struct PressureSolver {
     params: SolveParams,
-    /// The KSP of the last solve (kept for reporting its PC).
+    /// The KSP of the last solve, with its preconditioner.
     ksp: Option<Ksp>,
     reference: PressureReference,
     initial_guess: InitialGuess,
+    /// Solves one preconditioner may serve (`solver.reuse_preconditioner_steps`).
+    reuse_steps: usize,
+    /// The list generation the preconditioner was built in, and the solves it has served.
+    built_in: Option<usize>,
+    served: usize,
 }
 
 /// PETSc PC type for a case's choice on `ranks` ranks, and the default sub-options.
@@ -126,18 +138,15 @@ pub fn petsc_preconditioner(
     match pc {
         Preconditioner::None => ("none", vec![]),
         Preconditioner::Jacobi => ("jacobi", vec![]),
-        // ICC(0) factors in reverse Cuthill-McKee order: on the ring lattice this needs
-        // ~30% fewer CG iterations than the Hilbert-curve order of the particles
-        // (nr = 126: 145 instead of 210). Dropping small entries from the matrix the
-        // factor is built from was tried too: it costs more iterations than it saves.
-        Preconditioner::Icc if ranks == 1 => ("icc", vec![("-pc_factor_mat_ordering_type", "rcm")]),
-        Preconditioner::Icc => (
-            "bjacobi",
-            vec![
-                ("-sub_pc_type", "icc"),
-                ("-sub_pc_factor_mat_ordering_type", "rcm"),
-            ],
-        ),
+        // ICC(0) factors in the rows' own order: the ISPH scheme numbers them in sweep
+        // order (`ParticleOrder::Sweep`), for ICC(0) as good as reverse Cuthill-McKee and
+        // cheaper to set up (no reordering each step), and ~30% fewer CG iterations than
+        // the Hilbert-curve order (nr = 186: 205 instead of 300). Tried and rejected:
+        // dropping small entries from the matrix the factor is built from (costs more
+        // iterations than it saves), ICC(1) and ICC(2) (fewer, but dearer, iterations),
+        // SBAIJ storage (PETSc's symmetric product is 15-35% slower here than AIJ's).
+        Preconditioner::Icc if ranks == 1 => ("icc", vec![]),
+        Preconditioner::Icc => ("bjacobi", vec![("-sub_pc_type", "icc")]),
         Preconditioner::Gamg => ("gamg", vec![]),
         Preconditioner::Hypre => ("hypre", vec![("-pc_hypre_type", "boomeramg")]),
     }
@@ -176,6 +185,9 @@ impl PressureSolver {
             ksp: Some(ksp),
             reference: solver.pressure_reference,
             initial_guess: solver.initial_guess,
+            reuse_steps: solver.reuse_preconditioner_steps,
+            built_in: None,
+            served: 0,
         })
     }
 
@@ -187,12 +199,15 @@ impl PressureSolver {
             .unwrap_or_else(|e| format!("unknown ({e})"))
     }
 
-    /// Solves A p = rhs for the owned particles (collective).
+    /// Solves A p = rhs for the owned particles (collective). `generation` identifies the
+    /// particle-to-row numbering (see [`StepView::generation`]): the preconditioner of an
+    /// earlier step is reused only within the same numbering.
     pub fn solve<const D: usize>(
         &mut self,
         comm: &SimpleCommunicator,
         particles: &Particles<D>,
         neighbors: &NeighborList,
+        generation: usize,
         rhs: &[f64],
     ) -> petsc::Result<PressureSolution> {
         let raw = petsc::Comm::new(comm);
@@ -241,15 +256,31 @@ impl PressureSolver {
             x.set_local(&particles.pressure[..owned])?;
         }
         let assembly_seconds = started.elapsed().as_secs_f64();
-        // Every step has a new matrix (particles moved, migrated and were reordered, so
-        // local sizes change): a fresh KSP each step, since GAMG keeps coarse-level solvers
-        // sized for the old matrix even through KSPReset (PETSc 3.18).
-        self.ksp = None;
-        let ksp = self.ksp.insert(Ksp::new(raw, &self.params)?);
-        ksp.set_operator(&matrix)?;
+        // The preconditioner of an earlier step still fits while the rows mean the same
+        // particles (same list generation): it is then applied to this step's matrix. A
+        // new one gets a fresh KSP, since local sizes may have changed and GAMG keeps
+        // coarse-level solvers sized for the old matrix even through KSPReset (PETSc 3.18).
+        let reuse = self.ksp.is_some()
+            && self.built_in == Some(generation)
+            && self.served < self.reuse_steps;
         let started = Instant::now();
-        ksp.set_up()?;
-        let setup_seconds = started.elapsed().as_secs_f64();
+        let mut setup_seconds = 0.0;
+        let ksp = if reuse {
+            let ksp = self.ksp.as_mut().expect("checked");
+            ksp.set_operator(&matrix)?;
+            ksp
+        } else {
+            self.ksp = None;
+            let ksp = self.ksp.insert(Ksp::new(raw, &self.params)?);
+            ksp.set_reuse_preconditioner(self.reuse_steps > 1)?;
+            ksp.set_operator(&matrix)?;
+            ksp.set_up()?;
+            self.built_in = Some(generation);
+            self.served = 0;
+            setup_seconds = started.elapsed().as_secs_f64();
+            ksp
+        };
+        self.served += 1;
         let started = Instant::now();
         let info = ksp.solve(&b, &mut x)?;
         let solve_seconds = started.elapsed().as_secs_f64();
@@ -260,15 +291,49 @@ impl PressureSolver {
             setup_seconds,
             solve_seconds,
             nonzeros,
+            preconditioner_built: !reuse,
         })
     }
 }
 
-/// The ISPH scheme: viscosity model, pressure solver and reference density.
+/// The ISPH scheme: viscosity model, pressure solver and neighbour-list skin.
 pub struct Isph<const D: usize> {
     pub viscosity: ViscosityModel,
     pub params: ViscosityParams<D>,
     pub solver: PressureSolver,
+    /// Skin of the neighbour lists (0: rebuilt every step).
+    pub skin: f64,
+    /// Steps one build of the lists (and so one preconditioner) serves at most.
+    pub lifetime: usize,
+}
+
+impl<const D: usize> Isph<D> {
+    /// A preconditioner is only reusable while particles keep their rows, i.e. while the
+    /// neighbour lists are. To reuse one over `reuse_steps` steps the lists need a skin
+    /// of twice the distance a particle may travel meanwhile: CFL on h bounds it by
+    /// `cfl` h per step (10% margin, since vmax is that of the step's start). The lists
+    /// then live `reuse_steps` steps, so each rebuild of theirs is one of the
+    /// preconditioner's.
+    pub fn new(
+        viscosity: ViscosityModel,
+        params: ViscosityParams<D>,
+        solver: PressureSolver,
+        reuse_steps: usize,
+        cfl: f64,
+    ) -> Self {
+        let skin = if reuse_steps > 1 {
+            2.0 * 1.1 * reuse_steps as f64 * cfl * params.kernel.h()
+        } else {
+            0.0
+        };
+        Isph {
+            viscosity,
+            params,
+            solver,
+            skin,
+            lifetime: reuse_steps,
+        }
+    }
 }
 
 impl<const D: usize> Scheme<D> for Isph<D> {
@@ -298,16 +363,20 @@ impl<const D: usize> Scheme<D> for Isph<D> {
         let rhs: Vec<f64> = (0..owned)
             .map(|a| -particles.density[a] / dt * divergence[a])
             .collect();
-        let solution = match self.solver.solve(comm, particles, view.neighbors, &rhs) {
-            Ok(solution) => solution,
-            // Non-convergence is seen alike by every rank: stop cleanly.
-            Err(petsc::PetscError::NotConverged(reason)) => return Err(reason.into()),
-            // A failed PETSc call may leave other ranks inside a collective: abort them all.
-            Err(error) => {
-                log::error!("pressure solve failed: {error}; aborting all ranks");
-                comm.abort(3)
-            }
-        };
+        let solution =
+            match self
+                .solver
+                .solve(comm, particles, view.neighbors, view.generation, &rhs)
+            {
+                Ok(solution) => solution,
+                // Non-convergence is seen alike by every rank: stop cleanly.
+                Err(petsc::PetscError::NotConverged(reason)) => return Err(reason.into()),
+                // A failed PETSc call may leave other ranks inside a collective: abort them all.
+                Err(error) => {
+                    log::error!("pressure solve failed: {error}; aborting all ranks");
+                    comm.abort(3)
+                }
+            };
         particles.pressure[..owned].copy_from_slice(&solution.pressure);
         view.halo.update_scalars(comm, &mut particles.pressure);
 
@@ -330,8 +399,22 @@ impl<const D: usize> Scheme<D> for Isph<D> {
             setup_seconds: solution.setup_seconds,
             solve_seconds: solution.solve_seconds,
             matrix_nonzeros: solution.nonzeros,
+            preconditioner_built: solution.preconditioner_built,
             max_acceleration: comm::max(comm, max_acceleration),
         })
+    }
+
+    fn neighbor_skin(&self) -> f64 {
+        self.skin
+    }
+
+    fn neighbor_list_lifetime(&self) -> usize {
+        self.lifetime
+    }
+
+    /// Sweep order: rows numbered in an order good for incomplete Cholesky.
+    fn particle_order(&self) -> ParticleOrder {
+        ParticleOrder::Sweep
     }
 
     fn preconditioner(&self) -> String {

@@ -73,6 +73,16 @@ impl<const D: usize> GaussianKernel<D> {
         -2.0 * self.inverse_h2 * self.value(r)
     }
 
+    /// G from the squared distance r² (no square root; what neighbour searches have).
+    pub fn gradient_factor_from_squared(&self, r2: f64) -> f64 {
+        let q2 = r2 * self.inverse_h2;
+        if q2 >= SUPPORT_IN_H * SUPPORT_IN_H {
+            0.0
+        } else {
+            -2.0 * self.inverse_h2 * self.normalisation * (-q2).exp()
+        }
+    }
+
     /// dG/dr = 4 r W / h⁴, needed by Takeda's viscosity, eq. (13).
     pub fn gradient_factor_derivative(&self, r: f64) -> f64 {
         4.0 * r * self.inverse_h2 * self.inverse_h2 * self.value(r)
@@ -126,6 +136,20 @@ mod tests {
         let kernel = GaussianKernel::<2>::new(h);
         let expected = 1.0 / (std::f64::consts::PI * h * h * (1.0 - (-9.0f64).exp()));
         assert!((kernel.value(0.0) / expected - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn gradient_factor_from_the_squared_distance_is_the_same() {
+        let kernel = GaussianKernel::<2>::new(0.4);
+        for k in 0..200 {
+            let r = 0.007 * k as f64;
+            let (direct, squared) = (
+                kernel.gradient_factor(r),
+                kernel.gradient_factor_from_squared(r * r),
+            );
+            assert!((direct - squared).abs() <= 1e-14 * direct.abs(), "r = {r}");
+        }
+        assert_eq!(kernel.gradient_factor_from_squared(1.21 * 1.21), 0.0);
     }
 
     #[test]

@@ -118,13 +118,28 @@ impl CellList {
     }
 }
 
+/// Which pairs a [`NeighborList`] holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PairSet {
+    /// Every neighbour b of each owned a: each pair of owned particles twice.
+    #[default]
+    Both,
+    /// Only neighbours b > a (ghosts come after the owned particles, so all of those):
+    /// each pair once, for a sum that evaluates a pair from both sides and computes G
+    /// itself from the current positions ([`crate::operators::sum_over_pairs_once`]), so
+    /// no G is stored and [`NeighborList::refresh`] has nothing to do.
+    Once,
+}
+
 /// For each owned particle a, every particle b ≠ a with |rₐ - rᵦ| < 3h, stored as
-/// compressed rows together with G(rₐᵦ) = W'(rₐᵦ)/rₐᵦ, so ∇ₐWₐᵦ = G rₐᵦ.
+/// compressed rows together with G(rₐᵦ) = W'(rₐᵦ)/rₐᵦ, so ∇ₐWₐᵦ = G rₐᵦ; or, with
+/// [`PairSet::Once`], those with b > a and no G.
 #[derive(Debug, Clone, Default)]
 pub struct NeighborList {
     offsets: Vec<usize>,
     neighbors: Vec<u32>,
     gradient_factors: Vec<f64>,
+    pairs: PairSet,
 }
 
 /// Rows handled by one rayon task when searching.
@@ -149,7 +164,7 @@ impl NeighborList {
         positions: &[SVector<f64, D>],
         rows: usize,
     ) -> Self {
-        Self::build_with_skin(grid, kernel, positions, rows, 0.0)
+        Self::build_with_skin(grid, kernel, positions, rows, 0.0, PairSet::Both)
     }
 
     /// As [`NeighborList::build`], listing every pair closer than 3h + `skin`, so the list
@@ -162,6 +177,7 @@ impl NeighborList {
         positions: &[SVector<f64, D>],
         rows: usize,
         skin: f64,
+        pairs: PairSet,
     ) -> Self {
         debug_assert!(grid.cell_size() >= kernel.support_radius() + skin);
         let cells = CellList::new(grid, positions);
@@ -179,12 +195,18 @@ impl NeighborList {
                     let xa = positions[a];
                     for neighbour_cell in grid.stencil(grid.cell_of(&xa)) {
                         for &b in cells.particles_in(grid.linear(neighbour_cell)) {
+                            let listed = match pairs {
+                                PairSet::Both => b as usize != a,
+                                PairSet::Once => b as usize > a,
+                            };
                             let r2 = (xa - positions[b as usize]).norm_squared();
-                            if r2 < radius2 && b as usize != a {
+                            if r2 < radius2 && listed {
                                 found.neighbors.push(b);
-                                found
-                                    .gradient_factors
-                                    .push(kernel.gradient_factor(r2.sqrt()));
+                                if pairs == PairSet::Both {
+                                    found
+                                        .gradient_factors
+                                        .push(kernel.gradient_factor_from_squared(r2));
+                                }
                             }
                         }
                     }
@@ -199,13 +221,14 @@ impl NeighborList {
             offsets.push(offsets.last().unwrap() + count);
         }
         let total = *offsets.last().unwrap();
+        let stored_factors = if pairs == PairSet::Both { total } else { 0 };
         let mut neighbors = vec![0u32; total];
-        let mut gradient_factors = vec![0.0; total];
+        let mut gradient_factors = vec![0.0; stored_factors];
         let mut targets = Vec::with_capacity(blocks.len());
         let (mut rest_n, mut rest_g) = (&mut neighbors[..], &mut gradient_factors[..]);
         for block in &blocks {
             let (n, tail_n) = rest_n.split_at_mut(block.neighbors.len());
-            let (g, tail_g) = rest_g.split_at_mut(block.neighbors.len());
+            let (g, tail_g) = rest_g.split_at_mut(block.gradient_factors.len());
             targets.push((block, n, g));
             rest_n = tail_n;
             rest_g = tail_g;
@@ -218,15 +241,20 @@ impl NeighborList {
             offsets,
             neighbors,
             gradient_factors,
+            pairs,
         }
     }
 
-    /// Recomputes G(rₐᵦ) of every listed pair for the current `positions` (same pairs).
+    /// Recomputes the stored G(rₐᵦ) of every listed pair for the current `positions`
+    /// (same pairs; nothing to do for [`PairSet::Once`], which stores none).
     pub fn refresh<const D: usize>(
         &mut self,
         kernel: &GaussianKernel<D>,
         positions: &[SVector<f64, D>],
     ) {
+        if self.pairs == PairSet::Once {
+            return;
+        }
         let rows = self.rows();
         let mut tasks = Vec::with_capacity(rows.div_ceil(ROWS_PER_TASK));
         let mut rest = &mut self.gradient_factors[..];
@@ -241,11 +269,16 @@ impl NeighborList {
             let base = offsets[range.start];
             for a in range {
                 for k in offsets[a]..offsets[a + 1] {
-                    let r = (positions[a] - positions[neighbors[k] as usize]).norm();
-                    block[k - base] = kernel.gradient_factor(r);
+                    let r2 = (positions[a] - positions[neighbors[k] as usize]).norm_squared();
+                    block[k - base] = kernel.gradient_factor_from_squared(r2);
                 }
             }
         });
+    }
+
+    /// Which pairs are listed.
+    pub fn pair_set(&self) -> PairSet {
+        self.pairs
     }
 
     /// Number of rows (owned particles).
@@ -253,13 +286,23 @@ impl NeighborList {
         self.offsets.len().saturating_sub(1)
     }
 
-    /// Neighbours b of particle a and their G(rₐᵦ).
+    /// Neighbours b of particle a and their G(rₐᵦ) (lists of [`PairSet::Both`]).
     pub fn of(&self, a: usize) -> (&[u32], &[f64]) {
+        assert_eq!(
+            self.pairs,
+            PairSet::Both,
+            "a list of each pair once stores no G"
+        );
         let range = self.offsets[a]..self.offsets[a + 1];
         (
             &self.neighbors[range.clone()],
             &self.gradient_factors[range],
         )
+    }
+
+    /// Neighbours b of particle a.
+    pub fn neighbors_of(&self, a: usize) -> &[u32] {
+        &self.neighbors[self.offsets[a]..self.offsets[a + 1]]
     }
 
     /// Total number of stored pairs.
@@ -319,7 +362,8 @@ mod tests {
             SVector::<f64, 2>::new(1.6, 2.1),
             kernel.support_radius() + skin,
         );
-        let mut list = NeighborList::build_with_skin(&grid, &kernel, &positions, 400, skin);
+        let mut list =
+            NeighborList::build_with_skin(&grid, &kernel, &positions, 400, skin, PairSet::Both);
         for (i, x) in positions.iter_mut().enumerate() {
             let angle = i as f64;
             *x += SVector::<f64, 2>::new(angle.cos(), angle.sin()) * (0.49 * skin);

@@ -3,7 +3,8 @@
 //! Notation (paper, section III): rₐᵦ = rₐ - rᵦ, vₐᵦ = vₐ - vᵦ, Vᵦ = mᵦ/ρᵦ and
 //! ∇ₐWₐᵦ = G(rₐᵦ) rₐᵦ with G = W'/r from [`crate::kernel`]. Each function evaluates one
 //! operator for every owned particle (rows of the [`NeighborList`]), in parallel.
-use crate::neighbors::NeighborList;
+use crate::kernel::GaussianKernel;
+use crate::neighbors::{NeighborList, PairSet};
 use crate::particles::Particles;
 use nalgebra::SVector;
 use rayon::prelude::*;
@@ -26,7 +27,8 @@ impl<const D: usize> Pair<D> {
     }
 }
 
-/// Σᵦ term(pair) for every owned particle a (in parallel).
+/// Σᵦ term(pair) for every owned particle a (in parallel), from a list of every pair
+/// ([`PairSet::Both`]).
 pub fn sum_over_pairs<const D: usize, T, F>(
     particles: &Particles<D>,
     neighbors: &NeighborList,
@@ -37,6 +39,11 @@ where
     T: Copy + Send + Sync + std::ops::AddAssign,
     F: Fn(&Pair<D>) -> T + Sync,
 {
+    assert_eq!(
+        neighbors.pair_set(),
+        PairSet::Both,
+        "sum_over_pairs needs every pair"
+    );
     (0..neighbors.rows())
         .into_par_iter()
         .map(|a| {
@@ -55,6 +62,77 @@ where
             sum
         })
         .collect()
+}
+
+/// The same sums as [`sum_over_pairs`] (to round-off) from a list holding each pair once
+/// ([`PairSet::Once`]): for each listed pair a–b, G(rₐᵦ) is computed from the current
+/// positions (pairs in the skin, beyond 3h, are skipped) and the pair is evaluated from
+/// both sides, term(a, b) added to a and term(b, a) to b when b is owned (a ghost's sums
+/// belong to its own rank, which lists the pair too). One kernel evaluation and one
+/// neighbour look-up per pair, where stored lists cost two of each plus a refresh pass.
+///
+/// The rows are split into one block per rayon thread; each block sums into its own
+/// array (pairs reach back to earlier rows), and the arrays are added in block order.
+pub fn sum_over_pairs_once<const D: usize, T, F>(
+    particles: &Particles<D>,
+    neighbors: &NeighborList,
+    kernel: &GaussianKernel<D>,
+    zero: T,
+    term: F,
+) -> Vec<T>
+where
+    T: Copy + Send + Sync + std::ops::AddAssign,
+    F: Fn(&Pair<D>) -> T + Sync,
+{
+    assert_eq!(
+        neighbors.pair_set(),
+        PairSet::Once,
+        "sum_over_pairs_once needs each pair once"
+    );
+    let rows = neighbors.rows();
+    let block = rows.div_ceil(rayon::current_num_threads()).max(1);
+    let sum_block = |first: usize| {
+        let mut sums = vec![zero; rows];
+        for a in first..(first + block).min(rows) {
+            let mut sum_a = zero;
+            for &b in neighbors.neighbors_of(a) {
+                let b = b as usize;
+                let r_ab = particles.position[a] - particles.position[b];
+                let gradient_factor = kernel.gradient_factor_from_squared(r_ab.norm_squared());
+                if gradient_factor == 0.0 {
+                    continue; // in the skin, beyond the support
+                }
+                sum_a += term(&Pair {
+                    a,
+                    b,
+                    r_ab,
+                    gradient_factor,
+                });
+                if b < rows {
+                    sums[b] += term(&Pair {
+                        a: b,
+                        b: a,
+                        r_ab: -r_ab,
+                        gradient_factor,
+                    });
+                }
+            }
+            sums[a] += sum_a;
+        }
+        sums
+    };
+    let firsts: Vec<usize> = (0..rows).step_by(block).collect();
+    let mut blocks: Vec<Vec<T>> = firsts.into_par_iter().map(sum_block).collect();
+    let Some(mut total) = (!blocks.is_empty()).then(|| blocks.remove(0)) else {
+        return Vec::new();
+    };
+    for other in blocks {
+        total
+            .par_iter_mut()
+            .zip(other.into_par_iter())
+            .for_each(|(sum, part)| *sum += part);
+    }
+    total
 }
 
 /// Volume Vᵦ = mᵦ/ρᵦ.
@@ -126,4 +204,58 @@ pub fn laplacian<const D: usize>(
     sum_over_pairs(particles, neighbors, 0.0, |pair| {
         laplacian_weight(particles, pair) * (field[pair.a] - field[pair.b])
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::neighbors::CellGrid;
+    use crate::particles::Particle;
+
+    #[test]
+    fn each_pair_once_gives_the_sums_of_every_pair() {
+        // Scattered particles of unequal masses and densities; the last 150 act as ghosts.
+        let particles = Particles::from_particles((0..800).map(|i| {
+            let t = i as f64;
+            Particle {
+                position: SVector::<f64, 2>::new(
+                    (t * 0.7548776662).fract(),
+                    (t * 0.5698402910).fract(),
+                ),
+                velocity: SVector::<f64, 2>::new((t * 0.31).sin(), (t * 0.17).cos()),
+                density: 1.0 + 0.1 * (t * 0.13).sin(),
+                mass: 1.0 + 0.5 * (t * 0.29).cos(),
+                pressure: (t * 0.07).sin(),
+                id: i,
+                boundary: false,
+                row: i,
+                acceleration: SVector::zeros(),
+                density_rate: 0.0,
+            }
+        }));
+        let rows = 650;
+        let kernel = GaussianKernel::<2>::new(0.03);
+        let skin = 0.2 * kernel.h();
+        let grid = CellGrid::new(
+            SVector::zeros(),
+            SVector::repeat(1.0),
+            kernel.support_radius() + skin,
+        );
+        let positions = &particles.position;
+        let both =
+            NeighborList::build_with_skin(&grid, &kernel, positions, rows, skin, PairSet::Both);
+        let once =
+            NeighborList::build_with_skin(&grid, &kernel, positions, rows, skin, PairSet::Once);
+        assert!(once.pairs() < both.pairs() * 6 / 10);
+        let term = |pair: &Pair<2>| {
+            pressure_acceleration_term(&particles, pair)
+                + SVector::<f64, 2>::repeat(continuity_term(&particles, pair))
+        };
+        let expected = sum_over_pairs(&particles, &both, SVector::zeros(), term);
+        let got = sum_over_pairs_once(&particles, &once, &kernel, SVector::zeros(), term);
+        let scale = expected.iter().map(|v| v.norm()).fold(0.0, f64::max);
+        for (a, (e, g)) in expected.iter().zip(&got).enumerate() {
+            assert!((e - g).norm() < 1e-12 * scale, "particle {a}: {e} vs {g}");
+        }
+    }
 }

@@ -2,13 +2,13 @@
 //! scheme's own step, diagnostics and output. A scheme is its [`Scheme::advance`].
 use crate::case::Case;
 use crate::comm;
-use crate::decomp::{Decomposition, Halo};
+use crate::decomp::{Decomposition, Halo, ParticleOrder};
 use crate::diagnostics::{flow_diagnostics, FlowDiagnostics};
 use crate::io::{
     gather_snapshot, DiagnosticsCsv, DiagnosticsRow, OutputPaths, PhaseSeconds, VtkHdfWriter,
 };
 use crate::kernel::GaussianKernel;
-use crate::neighbors::NeighborList;
+use crate::neighbors::{NeighborList, PairSet};
 use crate::particles::Particles;
 use crate::petsc::SolveInfo;
 use crate::progress::Progress;
@@ -31,6 +31,9 @@ pub struct Context<'a, const D: usize> {
 pub struct StepView<'a> {
     pub halo: &'a Halo,
     pub neighbors: &'a NeighborList,
+    /// Counts the rebuilds of the lists: while it stays the same, no particle migrated
+    /// or was reordered, so particles keep their matrix rows.
+    pub generation: usize,
 }
 
 /// What a scheme's step reports back.
@@ -42,6 +45,8 @@ pub struct StepReport {
     pub solve_seconds: f64,
     /// Nonzeros of the pressure matrix (ISPH).
     pub matrix_nonzeros: usize,
+    /// A new preconditioner was built this step (ISPH).
+    pub preconditioner_built: bool,
     /// Largest particle acceleration over all ranks (for the next step's Δt).
     pub max_acceleration: f64,
 }
@@ -61,6 +66,23 @@ pub trait Scheme<const D: usize> {
     /// several steps (0: rebuild every step).
     fn neighbor_skin(&self) -> f64 {
         0.0
+    }
+
+    /// Steps a build of the neighbour lists may serve at most, even if no particle has
+    /// moved beyond the skin (a scheme aligning other reuse, such as a preconditioner's,
+    /// with the lists').
+    fn neighbor_list_lifetime(&self) -> usize {
+        usize::MAX
+    }
+
+    /// Which pairs the neighbour lists hold: every pair from both ends, or each once.
+    fn neighbor_pairs(&self) -> PairSet {
+        PairSet::Both
+    }
+
+    /// How each rank orders its particles after a rebuild of the lists.
+    fn particle_order(&self) -> ParticleOrder {
+        ParticleOrder::Curve
     }
 
     /// The linear-solver preconditioner in use ("-" for explicit schemes).
@@ -136,6 +158,8 @@ impl Output {
 pub struct Lists {
     pub halo: Halo,
     pub neighbors: NeighborList,
+    /// Number of this build (see [`StepView::generation`]).
+    pub generation: usize,
 }
 
 /// Keeps halo and neighbour lists across steps while no particle has moved more than half
@@ -143,6 +167,11 @@ pub struct Lists {
 /// halo, lists) otherwise. With no skin they are rebuilt every step.
 struct Neighborhood<const D: usize> {
     skin: f64,
+    pairs: PairSet,
+    order: ParticleOrder,
+    /// Steps one build may serve at most, and the steps the current one has served.
+    lifetime: usize,
+    age: usize,
     lists: Option<Lists>,
     /// Owned positions when the lists were built.
     built_at: Vec<SVector<f64, D>>,
@@ -150,9 +179,13 @@ struct Neighborhood<const D: usize> {
 }
 
 impl<const D: usize> Neighborhood<D> {
-    fn new(skin: f64) -> Self {
+    fn new(skin: f64, pairs: PairSet, order: ParticleOrder, lifetime: usize) -> Self {
         Neighborhood {
             skin,
+            pairs,
+            order,
+            lifetime,
+            age: 0,
             lists: None,
             built_at: Vec::new(),
             builds: 0,
@@ -184,12 +217,13 @@ impl<const D: usize> Neighborhood<D> {
         } else {
             f64::INFINITY
         };
-        let reusable = 2.0 * moved < self.skin;
+        let reusable = 2.0 * moved < self.skin && self.age < self.lifetime;
         log::debug!(
             "neighbour lists: moved {moved:.3e}, skin {:.3e}, reuse {reusable}",
             self.skin
         );
         if reusable {
+            self.age += 1;
             let lists = self.lists.as_mut().expect("checked");
             let started = Instant::now();
             lists.halo.update_vectors(comm, &mut particles.position);
@@ -213,7 +247,7 @@ impl<const D: usize> Neighborhood<D> {
             decomposition.rebalance(comm, particles);
         }
         decomposition.migrate(comm, particles);
-        decomposition.sort_along_curve(particles);
+        decomposition.sort(particles, self.order);
         Decomposition::assign_rows(comm, particles);
         let halo = decomposition.exchange_halo(comm, particles);
         seconds.decomposition += started.elapsed().as_secs_f64();
@@ -224,11 +258,17 @@ impl<const D: usize> Neighborhood<D> {
             &particles.position,
             particles.owned(),
             self.skin,
+            self.pairs,
         );
         seconds.neighbors += started.elapsed().as_secs_f64();
         self.built_at = particles.position[..particles.owned()].to_vec();
         self.builds += 1;
-        self.lists.insert(Lists { halo, neighbors })
+        self.age = 1;
+        self.lists.insert(Lists {
+            halo,
+            neighbors,
+            generation: self.builds,
+        })
     }
 }
 
@@ -242,6 +282,10 @@ pub struct RunTotals {
     pub particles: usize,
     /// Nonzeros of the last pressure matrix (ISPH).
     pub matrix_nonzeros: usize,
+    /// Preconditioners built (ISPH).
+    pub preconditioner_setups: usize,
+    /// Rebuilds of the halo and neighbour lists.
+    pub list_builds: usize,
 }
 
 fn row(
@@ -294,7 +338,12 @@ pub fn run<const D: usize>(
     )?;
     output.snapshot(comm, particles, 0.0)?;
     let mut max_acceleration = 0.0;
-    let mut neighborhood = Neighborhood::new(scheme.neighbor_skin());
+    let mut neighborhood = Neighborhood::new(
+        scheme.neighbor_skin(),
+        scheme.neighbor_pairs(),
+        scheme.particle_order(),
+        scheme.neighbor_list_lifetime(),
+    );
     while !clock.finished() {
         let step_started = Instant::now();
         let lists = neighborhood.prepare(context, decomposition, particles, &mut totals.seconds);
@@ -303,6 +352,7 @@ pub fn run<const D: usize>(
         let view = StepView {
             halo: &lists.halo,
             neighbors: &lists.neighbors,
+            generation: lists.generation,
         };
         let started = Instant::now();
         let report = match scheme.advance(context, particles, &view, dt) {
@@ -333,6 +383,8 @@ pub fn run<const D: usize>(
             totals.ksp_iterations.push(solve.iterations);
             totals.matrix_nonzeros = report.matrix_nonzeros;
         }
+        totals.preconditioner_setups += usize::from(report.preconditioner_built);
+        totals.list_builds = neighborhood.builds;
 
         let started = Instant::now();
         let snapshot_due = clock.advance(dt);

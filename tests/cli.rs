@@ -472,3 +472,53 @@ fn wcsph_refuses_a_sound_speed_with_mach_above_0_3() {
         stderr(&output)
     );
 }
+
+#[test]
+fn a_reused_preconditioner_gives_the_same_flow_with_fewer_set_ups() {
+    // hypre BoomerAMG rebuilt every step, and reused over up to 4 steps (lists with a
+    // skin keep the rows of the particles meanwhile); warm start in both.
+    let common = [
+        "--set",
+        "solver.pc=hypre",
+        "--set",
+        "solver.initial_guess=previous",
+        "--set",
+        "time.end=2.4",
+    ];
+    let fresh = tempfile::tempdir().unwrap();
+    assert_success(&small_dipole(2, fresh.path(), &common));
+    let reused = tempfile::tempdir().unwrap();
+    let mut args = common.to_vec();
+    args.extend(["--set", "solver.reuse_preconditioner_steps=4"]);
+    assert_success(&small_dipole(2, reused.path(), &args));
+
+    let (steps, fresh_setups) = (
+        summary(fresh.path())["steps"].as_u64().unwrap(),
+        summary(fresh.path())["preconditioner_setups"]
+            .as_u64()
+            .unwrap(),
+    );
+    assert_eq!(fresh_setups, steps);
+    let reused_summary = summary(reused.path());
+    assert_eq!(reused_summary["steps"].as_u64().unwrap(), steps);
+    let setups = reused_summary["preconditioner_setups"].as_u64().unwrap();
+    let builds = reused_summary["neighbor_list_builds"].as_u64().unwrap();
+    assert!(
+        setups <= steps.div_ceil(4) + builds,
+        "{setups} set-ups in {steps} steps"
+    );
+    assert!(setups < steps / 2, "{setups} set-ups in {steps} steps");
+    // Set-up seconds are zero exactly on the steps that reused the preconditioner.
+    let setup_seconds = diagnostics(reused.path(), "setup_seconds");
+    let zero_setups = setup_seconds[1..].iter().filter(|&&s| s == 0.0).count() as u64;
+    assert_eq!(zero_setups, steps - setups);
+    // Both runs solve every step to rtol 1e-13: the flows agree far below their scale.
+    let (ids, velocity, pressure) = last_snapshot(fresh.path());
+    let (other_ids, other_velocity, other_pressure) = last_snapshot(reused.path());
+    assert_eq!(ids, other_ids);
+    let dv = max_difference(velocity.iter().flatten(), other_velocity.iter().flatten())
+        / max_magnitude(velocity.iter().flatten());
+    let dp = max_difference(&pressure, &other_pressure) / max_magnitude(&pressure);
+    assert!(dv < 1e-8, "velocity differs by {dv:e} (relative)");
+    assert!(dp < 1e-7, "pressure differs by {dp:e} (relative)");
+}

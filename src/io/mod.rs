@@ -172,6 +172,10 @@ pub struct Summary {
     pub preconditioner: String,
     /// Nonzeros of the last pressure matrix (ISPH; 0 for WCSPH).
     pub pressure_matrix_nonzeros: usize,
+    /// Pressure preconditioners built (ISPH; fewer than `steps` when reused).
+    pub preconditioner_setups: usize,
+    /// Rebuilds of the halo and neighbour lists (fewer than `steps` with a skin).
+    pub neighbor_list_builds: usize,
     pub petsc_version: String,
     pub h: f64,
     pub spacing: f64,

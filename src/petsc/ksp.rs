@@ -124,6 +124,21 @@ impl Ksp {
         })
     }
 
+    /// With `reuse`, keeps the preconditioner already built through later
+    /// [`Ksp::set_operator`] calls (KSPSetReusePreconditioner): the next solves apply it
+    /// to the new operator. The operator's local sizes must not change.
+    pub fn set_reuse_preconditioner(&mut self, reuse: bool) -> Result<()> {
+        let flag = if reuse {
+            ffi::PetscBool::PETSC_TRUE
+        } else {
+            ffi::PetscBool::PETSC_FALSE
+        };
+        // SAFETY: `self.raw` is valid.
+        check("KSPSetReusePreconditioner", unsafe {
+            ffi::KSPSetReusePreconditioner(self.raw, flag)
+        })
+    }
+
     /// Builds the preconditioner for the current operator (KSPSetUp, and KSPSetUpOnBlocks
     /// so that block preconditioners factor their blocks here too), so its cost can be
     /// timed apart from the iterations.
