@@ -16,7 +16,7 @@ use crate::case::{InitialGuess, Preconditioner, PressureReference, Solver};
 use crate::comm;
 use crate::decomp::ParticleOrder;
 use crate::neighbors::NeighborList;
-use crate::operators::{self, Pair};
+use crate::operators;
 use crate::particles::Particles;
 use crate::petsc::{self, Index, Ksp, Matrix, Petsc, SolveInfo, SolveParams, Vector};
 use crate::simulation::{Context, Scheme, StepReport, StepView};
@@ -34,7 +34,7 @@ pub const PINNED_PARTICLE: u64 = 0;
 /// Aₐᵦ = wₐᵦ: symmetric, zero row sums, positive semi-definite (definite once pinned).
 #[derive(Debug, Clone, Default)]
 pub struct PoissonRows {
-    /// Row a is `columns[offsets[a]..offsets[a+1]]`; the diagonal comes first.
+    /// Row a is `columns[offsets[a]..offsets[a+1]]`, in increasing column order.
     pub offsets: Vec<usize>,
     pub columns: Vec<Index>,
     pub values: Vec<f64>,
@@ -61,6 +61,10 @@ pub fn assemble_poisson_rows<const D: usize>(
         off_diagonal_nonzeros: Vec::with_capacity(owned),
     };
     rows.offsets.push(0);
+    let mut scratch = Vec::new();
+    let volumes: Vec<f64> = (0..particles.len())
+        .map(|b| operators::volume(particles, b))
+        .collect();
     for a in 0..owned {
         let start = rows.columns.len();
         rows.columns.push(particles.row[a] as Index);
@@ -74,13 +78,8 @@ pub fn assemble_poisson_rows<const D: usize>(
                 continue;
             }
             let b = b as usize;
-            let pair = Pair {
-                a,
-                b,
-                r_ab: particles.position[a] - particles.position[b],
-                gradient_factor,
-            };
-            let weight = operators::laplacian_weight(particles, &pair);
+            let weight =
+                operators::laplacian_weight_of_volumes(volumes[a], volumes[b], gradient_factor);
             diagonal -= weight;
             if is_pinned_row || pinned == Some(particles.id[b]) {
                 continue;
@@ -94,11 +93,28 @@ pub fn assemble_poisson_rows<const D: usize>(
             }
         }
         rows.values[start] = diagonal;
+        sort_row(
+            &mut rows.columns[start..],
+            &mut rows.values[start..],
+            &mut scratch,
+        );
         rows.diagonal_nonzeros.push(local);
         rows.off_diagonal_nonzeros.push(remote);
         rows.offsets.push(rows.columns.len());
     }
     rows
+}
+
+/// Sorts one row's entries by column: PETSc then inserts each entry at the row's end
+/// instead of shifting the ones before it (halves MatSetValues' time here).
+fn sort_row(columns: &mut [Index], values: &mut [f64], scratch: &mut Vec<(Index, f64)>) {
+    scratch.clear();
+    scratch.extend(columns.iter().copied().zip(values.iter().copied()));
+    scratch.sort_unstable_by_key(|&(column, _)| column);
+    for (k, &(column, value)) in scratch.iter().enumerate() {
+        columns[k] = column;
+        values[k] = value;
+    }
 }
 
 /// The solved pressure and what it cost.
@@ -284,8 +300,20 @@ impl PressureSolver {
         let started = Instant::now();
         let info = ksp.solve(&b, &mut x)?;
         let solve_seconds = started.elapsed().as_secs_f64();
+        let mut pressure = x.to_local_vec()?;
+        if self.reference == PressureReference::Nullspace {
+            // The singular system fixes p only up to a constant; choose the paper's,
+            // p = 0 at the initial centre particle. Since A p = b is consistent, this is
+            // the solution of the pinned system (to the solver's tolerance).
+            let local: f64 = (0..owned)
+                .filter(|&a| particles.id[a] == PINNED_PARTICLE)
+                .map(|a| pressure[a])
+                .sum();
+            let reference = comm::sum(comm, local);
+            pressure.iter_mut().for_each(|p| *p -= reference);
+        }
         Ok(PressureSolution {
-            pressure: x.to_local_vec()?,
+            pressure,
             info,
             assembly_seconds,
             setup_seconds,
@@ -483,14 +511,20 @@ mod tests {
         let (particles, neighbors, _) = lattice(20, 1.33);
         let rows = assemble_poisson_rows(&particles, &neighbors, None);
         let mut entries = HashMap::new();
+        let diagonal = |rows: &PoissonRows, a: usize| {
+            let range = rows.offsets[a]..rows.offsets[a + 1];
+            let k = range.clone().find(|&k| rows.columns[k] == a as Index);
+            rows.values[k.expect("a diagonal entry")]
+        };
         for a in 0..particles.owned() {
             let range = rows.offsets[a]..rows.offsets[a + 1];
+            assert!(rows.columns[range.clone()].is_sorted());
             let sum: f64 = rows.values[range.clone()].iter().sum();
             assert!(
-                sum.abs() < 1e-9 * rows.values[range.start],
+                sum.abs() < 1e-9 * diagonal(&rows, a),
                 "row {a} sums to {sum}"
             );
-            assert!(rows.values[range.start] > 0.0);
+            assert!(diagonal(&rows, a) > 0.0);
             for k in range {
                 entries.insert((a as Index, rows.columns[k]), rows.values[k]);
             }
@@ -505,7 +539,7 @@ mod tests {
         // Pinning removes row and column 0 except the diagonal, keeping symmetry.
         let pinned = assemble_poisson_rows(&particles, &neighbors, Some(PINNED_PARTICLE));
         assert_eq!(pinned.offsets[1] - pinned.offsets[0], 1);
-        assert_eq!(pinned.values[0], rows.values[0]);
+        assert_eq!(pinned.values[0], diagonal(&rows, 0));
         assert!(!pinned.columns[pinned.offsets[1]..].contains(&0));
         let total = pinned.diagonal_nonzeros.iter().sum::<Index>() as usize;
         assert_eq!(total, pinned.columns.len());

@@ -191,8 +191,17 @@ pub fn pressure_acceleration_term<const D: usize>(
 /// Vᵦ is replaced by the pair mean (Vₐ + Vᵦ)/2, equal to Vᵦ for the equal masses and
 /// densities of ISPH, which keeps the matrix exactly symmetric in every case.
 pub fn laplacian_weight<const D: usize>(particles: &Particles<D>, pair: &Pair<D>) -> f64 {
-    let mean_volume = 0.5 * (volume(particles, pair.a) + volume(particles, pair.b));
-    2.0 * mean_volume * pair.gradient_factor
+    laplacian_weight_of_volumes(
+        volume(particles, pair.a),
+        volume(particles, pair.b),
+        pair.gradient_factor,
+    )
+}
+
+/// [`laplacian_weight`] from the pair's volumes Vₐ, Vᵦ and G(rₐᵦ), for loops that have
+/// the volumes at hand (the matrix assembly computes each once, not once per pair).
+pub fn laplacian_weight_of_volumes(volume_a: f64, volume_b: f64, gradient_factor: f64) -> f64 {
+    (volume_a + volume_b) * gradient_factor
 }
 
 /// The eq. (9) Laplacian applied to a scalar field (for tests and diagnostics).

@@ -522,3 +522,22 @@ fn a_reused_preconditioner_gives_the_same_flow_with_fewer_set_ups() {
     assert!(dv < 1e-8, "velocity differs by {dv:e} (relative)");
     assert!(dp < 1e-7, "pressure differs by {dp:e} (relative)");
 }
+
+#[test]
+fn the_null_space_gives_the_pinned_pressure_field() {
+    let pinned = tempfile::tempdir().unwrap();
+    assert_success(&small_dipole(2, pinned.path(), &[]));
+    let free = tempfile::tempdir().unwrap();
+    let args = ["--set", "solver.pressure_reference=nullspace"];
+    assert_success(&small_dipole(2, free.path(), &args));
+    let (ids, velocity, pressure) = last_snapshot(pinned.path());
+    let (other_ids, other_velocity, other_pressure) = last_snapshot(free.path());
+    assert_eq!(ids, other_ids);
+    assert_eq!(pressure[0], 0.0, "p = 0 at the centre particle (id 0)");
+    assert!(other_pressure[0].abs() < 1e-9 * max_magnitude(&pressure));
+    let dv = max_difference(velocity.iter().flatten(), other_velocity.iter().flatten())
+        / max_magnitude(velocity.iter().flatten());
+    let dp = max_difference(&pressure, &other_pressure) / max_magnitude(&pressure);
+    assert!(dv < 1e-8, "velocity differs by {dv:e} (relative)");
+    assert!(dp < 1e-7, "pressure differs by {dp:e} (relative)");
+}
