@@ -1,8 +1,10 @@
 //! Neighbour search with cell lists (cells at least as wide as the kernel support).
 //!
 //! The same [`CellGrid`] serves the domain decomposition (cells are ordered along a
-//! Hilbert curve, see [`crate::decomp`]) and the search here. Lists are rebuilt every
-//! step, in parallel with rayon, and hold every neighbour: no cap on their number.
+//! Hilbert curve, see [`crate::decomp`]) and the search here. Lists are built in
+//! parallel with rayon (every step, or with a skin for several steps) and hold every
+//! neighbour, no cap on their number: each pair from both ends, or each pair once
+//! ([`PairSet`]).
 use crate::kernel::GaussianKernel;
 use nalgebra::SVector;
 use rayon::prelude::*;
