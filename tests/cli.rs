@@ -180,6 +180,14 @@ fn bad_input_is_one_line_error_on_every_rank_count() {
             "sph.h_over_dx",
         ),
         (
+            vec![
+                good.clone(),
+                "--set".into(),
+                "solver.reuse_preconditioner_steps=0".into(),
+            ],
+            "solver.reuse_preconditioner_steps",
+        ),
+        (
             vec![dir.path().join("missing.toml").to_str().unwrap().into()],
             "cannot read case file",
         ),
