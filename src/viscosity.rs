@@ -47,7 +47,6 @@ fn inverse_square(r2: f64) -> f64 {
 /// The paper prints a leading minus sign; with its own definitions rₐᵦ = rₐ - rᵦ and
 /// ∇ₐWₐᵦ that sign would make the term anti-diffusive, so the dissipative sign of
 /// Monaghan (2005) is used.
-#[inline]
 pub fn monaghan_cleary_gingold<const D: usize>(
     particles: &Particles<D>,
     pair: &Pair<D>,
@@ -65,7 +64,6 @@ pub fn monaghan_cleary_gingold<const D: usize>(
 
 /// Eq. (11), Morris et al. (1997):
 /// Πₐ = Σᵦ mᵦ (μₐ + μᵦ)/(ρₐρᵦ) vₐᵦ (rₐᵦ·∇ₐWₐᵦ)/rₐᵦ².
-#[inline]
 pub fn morris<const D: usize>(
     particles: &Particles<D>,
     pair: &Pair<D>,
@@ -82,7 +80,6 @@ pub fn morris<const D: usize>(
 /// Eq. (13), Takeda et al. (1994), with G = W'/r:
 /// Πₐ = -(μ/ρₐ) Σᵦ (mᵦ/ρᵦ) { (r G' + d G) vₐᵦ + ⅓ [G vₐᵦ + G' (rₐᵦ·vₐᵦ/r) rₐᵦ] },
 /// where r G' + d G = ∇²W (the paper's "2" is d for its 2D case).
-#[inline]
 pub fn takeda<const D: usize>(
     particles: &Particles<D>,
     pair: &Pair<D>,
@@ -102,30 +99,18 @@ pub fn takeda<const D: usize>(
     (shear + compressible) * (-mu / particles.density[a] * particles.mass[b] / particles.density[b])
 }
 
-/// A viscous pair function: `morris`, `monaghan_cleary_gingold` or `takeda`.
-pub trait PairTerm<const D: usize>:
-    Fn(&Particles<D>, &Pair<D>, &ViscosityParams<D>) -> SVector<f64, D> + Sync + Copy
-{
-}
-
-impl<const D: usize, F> PairTerm<D> for F where
-    F: Fn(&Particles<D>, &Pair<D>, &ViscosityParams<D>) -> SVector<f64, D> + Sync + Copy
-{
-}
-
-/// What to do with a model's pair function (see [`ViscosityModel::with_pair_term`]).
-pub trait PairTermVisitor<const D: usize, R> {
-    fn visit(self, term: impl PairTerm<D>) -> R;
-}
-
 impl ViscosityModel {
-    /// Calls `visit` with this model's pair function itself, so that loops over pairs
-    /// are compiled once per model with the term inlined (no per-pair dispatch).
-    pub fn with_pair_term<const D: usize, R>(self, visit: impl PairTermVisitor<D, R>) -> R {
+    /// The pair term of this model.
+    pub fn pair_term<const D: usize>(
+        self,
+        particles: &Particles<D>,
+        pair: &Pair<D>,
+        params: &ViscosityParams<D>,
+    ) -> SVector<f64, D> {
         match self {
-            ViscosityModel::MonaghanCleary => visit.visit(monaghan_cleary_gingold::<D>),
-            ViscosityModel::Morris => visit.visit(morris::<D>),
-            ViscosityModel::Takeda => visit.visit(takeda::<D>),
+            ViscosityModel::MonaghanCleary => monaghan_cleary_gingold(particles, pair, params),
+            ViscosityModel::Morris => morris(particles, pair, params),
+            ViscosityModel::Takeda => takeda(particles, pair, params),
         }
     }
 
@@ -136,22 +121,8 @@ impl ViscosityModel {
         neighbors: &NeighborList,
         params: &ViscosityParams<D>,
     ) -> Vec<SVector<f64, D>> {
-        struct Sum<'a, const D: usize> {
-            particles: &'a Particles<D>,
-            neighbors: &'a NeighborList,
-            params: &'a ViscosityParams<D>,
-        }
-        impl<const D: usize> PairTermVisitor<D, Vec<SVector<f64, D>>> for Sum<'_, D> {
-            fn visit(self, term: impl PairTerm<D>) -> Vec<SVector<f64, D>> {
-                sum_over_pairs(self.particles, self.neighbors, SVector::zeros(), |pair| {
-                    term(self.particles, pair, self.params)
-                })
-            }
-        }
-        let mut acceleration = self.with_pair_term(Sum {
-            particles,
-            neighbors,
-            params,
+        let mut acceleration = sum_over_pairs(particles, neighbors, SVector::zeros(), |pair| {
+            self.pair_term(particles, pair, params)
         });
         for (a, value) in acceleration.iter_mut().enumerate() {
             if particles.boundary[a] {

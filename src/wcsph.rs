@@ -16,12 +16,11 @@
 //! Dummy boundary particles evolve their density by continuity like fluid, but keep zero
 //! velocity and never move.
 use crate::comm;
-use crate::neighbors::NeighborList;
 use crate::neighbors::PairSet;
 use crate::operators::{self, sum_over_pairs_once};
 use crate::particles::Particles;
 use crate::simulation::{Context, Scheme, StepReport, StepView};
-use crate::viscosity::{PairTerm, PairTermVisitor, ViscosityModel, ViscosityParams};
+use crate::viscosity::{ViscosityModel, ViscosityParams};
 use nalgebra::SVector;
 
 /// Tait equation of state, eq. (16): p = ρ₀c²/γ ((ρ/ρ₀)^γ - 1).
@@ -62,30 +61,6 @@ impl<const D: usize> std::ops::AddAssign for Rates<D> {
     }
 }
 
-/// Step 2's pass over the pairs, compiled for one viscosity model.
-struct RatesPass<'a, const D: usize> {
-    particles: &'a Particles<D>,
-    neighbors: &'a NeighborList,
-    params: &'a ViscosityParams<D>,
-}
-
-impl<const D: usize> PairTermVisitor<D, Vec<Rates<D>>> for RatesPass<'_, D> {
-    fn visit(self, viscous: impl PairTerm<D>) -> Vec<Rates<D>> {
-        let (particles, params) = (self.particles, self.params);
-        let zero = Rates {
-            acceleration: SVector::zeros(),
-            density_rate: 0.0,
-        };
-        sum_over_pairs_once(particles, self.neighbors, &params.kernel, zero, |pair| {
-            Rates {
-                acceleration: operators::pressure_acceleration_term(particles, pair)
-                    + viscous(particles, pair, params),
-                density_rate: operators::continuity_term(particles, pair),
-            }
-        })
-    }
-}
-
 /// The WCSPH scheme: viscosity model, equation of state and the leapfrog's last step.
 pub struct Wcsph<const D: usize> {
     pub viscosity: ViscosityModel,
@@ -122,10 +97,15 @@ impl<const D: usize> Scheme<D> for Wcsph<D> {
             *pressure = self.eos.pressure(density);
         }
         // 2. Rates at tⁿ, every pairwise term in one pass over the pairs (each once).
-        let rates = self.viscosity.with_pair_term(RatesPass {
-            particles,
-            neighbors: view.neighbors,
-            params: &self.params,
+        let zero = Rates {
+            acceleration: SVector::zeros(),
+            density_rate: 0.0,
+        };
+        let (kernel, params) = (&self.params.kernel, &self.params);
+        let rates = sum_over_pairs_once(particles, view.neighbors, kernel, zero, |pair| Rates {
+            acceleration: operators::pressure_acceleration_term(particles, pair)
+                + self.viscosity.pair_term(particles, pair, params),
+            density_rate: operators::continuity_term(particles, pair),
         });
         // 3.-5. Kick, drift, synchronised prediction.
         let (previous, kick) = (self.previous_dt, 0.5 * (self.previous_dt + dt));
