@@ -41,6 +41,10 @@ pub struct Args {
     /// Validate the case, print the resolved configuration and exit.
     #[arg(long)]
     pub check: bool,
+    /// Continue the run in the output directory from its last snapshot (same case; the
+    /// end time may be later). Steps after that snapshot are done again.
+    #[arg(long)]
+    pub resume: bool,
     /// Options for PetscInitialize (after `--`).
     #[arg(last = true, value_name = "PETSC_OPTIONS")]
     pub petsc: Vec<String>,
@@ -139,11 +143,30 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         .build_global();
     let resolved = resolve(&case);
     let kernel = GaussianKernel::<2>::new(resolved.h);
-    let mut particles = init::initial_particles(&case, rank, ranks);
-    let initial = crate::diagnostics::flow_diagnostics(world, &particles);
+    let paths = OutputPaths {
+        dir: case.output_dir(),
+    };
+    let (mut particles, resumed_from) = if args.resume && !args.check {
+        let loaded = crate::resume::load::<2>(&paths, resolved.particles, rank, ranks)
+            .map_err(anyhow::Error::from);
+        let (particles, point) = crate::comm::agree(world, loaded)?;
+        log::info!(
+            "resuming at t = {} (step {}) from {}",
+            point.time,
+            point.step,
+            paths.particles().display()
+        );
+        (particles, Some(point))
+    } else {
+        (init::initial_particles(&case, rank, ranks), None)
+    };
+    let initial_vmax = match resumed_from {
+        Some(point) => point.initial_vmax,
+        None => crate::diagnostics::flow_diagnostics(world, &particles).vmax,
+    };
     let sound_speed = match case.scheme {
         SchemeKind::Isph => None,
-        SchemeKind::Wcsph => Some(wcsph_sound_speed(&case, initial.vmax)?),
+        SchemeKind::Wcsph => Some(wcsph_sound_speed(&case, initial_vmax)?),
     };
     let limits = StabilityLimits {
         h: resolved.h,
@@ -154,7 +177,7 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
     };
 
     if args.check {
-        let (dt, limit) = limits.dt(initial.vmax, 0.0);
+        let (dt, limit) = limits.dt(initial_vmax, 0.0);
         let steps = (case.time.end / dt).ceil() as usize;
         if rank == 0 {
             println!("case {} ({}): valid", case.name, args.case.display());
@@ -169,7 +192,7 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
             );
             println!(
                 "Re = {}, nu = {:.6e}, initial vmax = {:.6}",
-                case.flow.reynolds, resolved.nu, initial.vmax
+                case.flow.reynolds, resolved.nu, initial_vmax
             );
             println!(
                 "estimated dt = {dt:.6e} ({limit:?}), steps to t = {} about {steps}",
@@ -178,7 +201,7 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
             match sound_speed {
                 Some(c) => println!(
                     "sound speed = {c:.6}, initial Mach number = {:.4}, Tait gamma = 7",
-                    initial.vmax / c
+                    initial_vmax / c
                 ),
                 None => println!(
                     "solver: ksp = {}, pc = {:?} (PETSc type {}), rtol = {:e}, reference = {:?}",
@@ -229,12 +252,14 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         kernel.support_radius() + scheme.neighbor_skin(),
     );
     let mut decomposition = Decomposition::new(grid, world);
-    let mut output = Output::create(
-        world,
-        OutputPaths {
-            dir: case.output_dir(),
-        },
-    )?;
+    let mut output = match resumed_from {
+        // Every rank has read the files; only now may rank 0 rewrite them.
+        Some(point) => {
+            world.barrier();
+            Output::resume(world, paths, point.step)?
+        }
+        None => Output::create(world, paths)?,
+    };
     log::info!(
         "{}: {} particles on {ranks} rank(s) x {threads} thread(s), h = {:.5}, nu = {:.5e}, output {}",
         case.name, resolved.particles, resolved.h, resolved.nu, output.paths.dir.display()
@@ -244,8 +269,10 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         case: &case,
         kernel,
         limits,
+        resumed_from,
     };
-    let mut progress = Progress::new(rank == 0, case.time.end);
+    let start_time = resumed_from.map_or(0.0, |p| p.time);
+    let mut progress = Progress::new(rank == 0, start_time, case.time.end);
     let mut totals = RunTotals::default();
     let result = simulation::run(
         &context,
@@ -259,6 +286,9 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
     progress.finish();
 
     let wall_seconds = wall.elapsed().as_secs_f64();
+    let steps_here = totals
+        .steps
+        .saturating_sub(resumed_from.map_or(0, |p| p.step));
     let iterations = &totals.ksp_iterations;
     let summary = Summary {
         case: case.name.clone(),
@@ -272,7 +302,10 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         final_time: totals.time,
         snapshots: output.snapshots(),
         wall_seconds,
-        particle_steps_per_second: resolved.particles as f64 * totals.steps as f64 / wall_seconds,
+        particle_steps_per_second: resolved.particles as f64 * steps_here as f64 / wall_seconds,
+        resumed_from_time: resumed_from.map(|p| p.time),
+        resumed_from_step: resumed_from.map(|p| p.step),
+        run_wall_seconds: resumed_from.map_or(0.0, |p| p.elapsed_seconds) + wall_seconds,
         seconds: totals.seconds.clone(),
         mean_ksp_iterations: if iterations.is_empty() {
             0.0

@@ -15,6 +15,7 @@ pub mod operators;
 pub mod particles;
 pub mod petsc;
 pub mod progress;
+pub mod resume;
 pub mod simulation;
 pub mod timestep;
 pub mod viscosity;

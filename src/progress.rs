@@ -69,6 +69,7 @@ pub fn init_logging(rank: i32) {
 pub struct Progress {
     bar: Option<ProgressBar>,
     enabled: bool,
+    start: f64,
     end: f64,
     started: Instant,
     last_line: Instant,
@@ -77,8 +78,8 @@ pub struct Progress {
 const LOG_EVERY: Duration = Duration::from_secs(10);
 
 impl Progress {
-    /// Progress to simulated time `end`; shown only where `enabled` (rank 0).
-    pub fn new(enabled: bool, end: f64) -> Self {
+    /// Progress from simulated time `start` to `end`; shown only where `enabled` (rank 0).
+    pub fn new(enabled: bool, start: f64, end: f64) -> Self {
         let bar = (enabled && std::io::stderr().is_terminal()).then(|| {
             let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
             bar.set_style(
@@ -93,6 +94,7 @@ impl Progress {
         Progress {
             bar,
             enabled,
+            start,
             end,
             started: Instant::now(),
             last_line: Instant::now(),
@@ -111,7 +113,7 @@ impl Progress {
             "t = {time:.4}/{:.4}, step {step}, dt = {dt:.3e}{iterations}",
             self.end
         );
-        let fraction = (time / self.end).clamp(0.0, 1.0);
+        let fraction = ((time - self.start) / (self.end - self.start)).clamp(0.0, 1.0);
         match &self.bar {
             Some(bar) => {
                 bar.set_position((fraction * 1000.0) as u64);

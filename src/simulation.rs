@@ -12,6 +12,7 @@ use crate::neighbors::{NeighborList, PairSet};
 use crate::particles::Particles;
 use crate::petsc::SolveInfo;
 use crate::progress::Progress;
+use crate::resume::ResumePoint;
 use crate::timestep::{Clock, StabilityLimits};
 use anyhow::Context as _;
 use mpi::topology::SimpleCommunicator;
@@ -25,6 +26,8 @@ pub struct Context<'a, const D: usize> {
     pub case: &'a Case,
     pub kernel: GaussianKernel<D>,
     pub limits: StabilityLimits,
+    /// Where the run resumes (`isph --resume`); `None` starts at t = 0.
+    pub resumed_from: Option<ResumePoint>,
 }
 
 /// This step's halo and neighbour lists, valid for the positions at the step's start.
@@ -75,6 +78,10 @@ pub trait Scheme<const D: usize> {
         usize::MAX
     }
 
+    /// Restores what the scheme keeps between steps when a run resumes after a step of
+    /// `last_dt` (the particle fields are restored by the caller).
+    fn resume(&mut self, _last_dt: f64) {}
+
     /// Which pairs the neighbour lists hold: every pair from both ends, or each once.
     fn neighbor_pairs(&self) -> PairSet {
         PairSet::Both
@@ -101,14 +108,41 @@ pub struct Output {
 impl Output {
     /// Creates the directory and files on rank 0 (collective: every rank learns if it failed).
     pub fn create(comm: &SimpleCommunicator, paths: OutputPaths) -> anyhow::Result<Output> {
+        Self::open(comm, paths, None)
+    }
+
+    /// Reopens the files of a run to continue after `step` (collective).
+    pub fn resume(
+        comm: &SimpleCommunicator,
+        paths: OutputPaths,
+        step: usize,
+    ) -> anyhow::Result<Output> {
+        Self::open(comm, paths, Some(step))
+    }
+
+    fn open(
+        comm: &SimpleCommunicator,
+        paths: OutputPaths,
+        resume_after: Option<usize>,
+    ) -> anyhow::Result<Output> {
         let local = if comm.rank() == 0 {
             (|| -> anyhow::Result<_> {
                 std::fs::create_dir_all(&paths.dir).with_context(|| {
                     format!("cannot create output directory {}", paths.dir.display())
                 })?;
-                let csv = DiagnosticsCsv::create(&paths.diagnostics())
-                    .with_context(|| format!("cannot write {}", paths.diagnostics().display()))?;
-                let writer = VtkHdfWriter::create(&paths.particles())
+                let (csv, writer) = match resume_after {
+                    None => (
+                        DiagnosticsCsv::create(&paths.diagnostics()),
+                        VtkHdfWriter::create(&paths.particles()),
+                    ),
+                    Some(step) => (
+                        DiagnosticsCsv::resume(&paths.diagnostics(), step),
+                        VtkHdfWriter::open(&paths.particles()),
+                    ),
+                };
+                let csv =
+                    csv.with_context(|| format!("cannot write {}", paths.diagnostics().display()))?;
+                let writer = writer
                     .with_context(|| format!("cannot write {}", paths.particles().display()))?;
                 Ok((Some(writer), Some(csv)))
             })()
@@ -288,13 +322,25 @@ pub struct RunTotals {
     pub list_builds: usize,
 }
 
+/// Wall-clock seconds of a run, counting those of the parts it resumed from.
+struct RunClock {
+    started: Instant,
+    before: f64,
+}
+
+impl RunClock {
+    fn elapsed(&self) -> f64 {
+        self.before + self.started.elapsed().as_secs_f64()
+    }
+}
+
 fn row(
     step: usize,
     time: f64,
     dt: f64,
     flow: &FlowDiagnostics,
     report: &StepReport,
-    seconds: f64,
+    (seconds, elapsed_seconds): (f64, f64),
     limit: &str,
 ) -> DiagnosticsRow {
     let solve = report.solve.as_ref();
@@ -312,12 +358,13 @@ fn row(
         solve_seconds: report.solve_seconds,
         step_seconds: seconds,
         dt_limit: limit.to_string(),
+        elapsed_seconds,
     }
 }
 
-/// Runs `scheme` from the initial `particles` to the case's end time (collective).
-/// On a failed step the state at the start of that step is written before the error
-/// is returned; `totals` holds what was done either way.
+/// Runs `scheme` from the initial (or resumed, `context.resumed_from`) `particles` to the
+/// case's end time (collective). On a failed step the state at the start of that step is
+/// written before the error is returned; `totals` holds what was done either way.
 pub fn run<const D: usize>(
     context: &Context<D>,
     scheme: &mut dyn Scheme<D>,
@@ -330,14 +377,32 @@ pub fn run<const D: usize>(
     let comm = context.comm;
     let case = context.case;
     let mut clock = Clock::new(case.time.end, case.output.interval, case.time.max_steps);
+    let run_clock = RunClock {
+        started: Instant::now(),
+        before: context.resumed_from.map_or(0.0, |r| r.elapsed_seconds),
+    };
     let mut flow = flow_diagnostics(comm, particles);
     totals.particles = flow.particles;
-    output.diagnostics(
-        comm,
-        &row(0, 0.0, 0.0, &flow, &StepReport::default(), 0.0, "-"),
-    )?;
-    output.snapshot(comm, particles, 0.0)?;
     let mut max_acceleration = 0.0;
+    match &context.resumed_from {
+        None => {
+            output.diagnostics(
+                comm,
+                &row(0, 0.0, 0.0, &flow, &StepReport::default(), (0.0, 0.0), "-"),
+            )?;
+            output.snapshot(comm, particles, 0.0)?;
+        }
+        Some(point) => {
+            clock.resume(point.time, point.step);
+            scheme.resume(point.last_dt);
+            // The next Δt's acceleration criterion: fluid particles keep the last step's.
+            let local = (0..particles.owned())
+                .filter(|&a| !particles.boundary[a])
+                .map(|a| particles.acceleration[a].norm())
+                .fold(0.0, f64::max);
+            max_acceleration = comm::max(comm, local);
+        }
+    }
     let mut neighborhood = Neighborhood::new(
         scheme.neighbor_skin(),
         scheme.neighbor_pairs(),
@@ -406,7 +471,7 @@ pub fn run<const D: usize>(
                 dt,
                 &flow,
                 &report,
-                seconds,
+                (seconds, run_clock.elapsed()),
                 &format!("{limit:?}").to_lowercase(),
             ),
         )?;

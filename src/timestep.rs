@@ -74,6 +74,16 @@ impl Clock {
         }
     }
 
+    /// Continues from step `step` at a snapshot `time` of a run with this clock: the
+    /// next snapshot time is found as the original clock found it, by adding intervals.
+    pub fn resume(&mut self, time: f64, step: usize) {
+        self.time = time;
+        self.step = step;
+        while self.next_snapshot < self.end && time >= self.next_snapshot * (1.0 - 1e-12) {
+            self.next_snapshot = (self.next_snapshot + self.interval).min(self.end);
+        }
+    }
+
     /// True once the end time (or the step limit) is reached.
     pub fn finished(&self) -> bool {
         self.time >= self.end * (1.0 - 1e-12) || self.max_steps.is_some_and(|m| self.step >= m)
@@ -147,5 +157,24 @@ mod tests {
             }
         }
         assert_eq!(snapshots, vec![0.25, 0.5, 0.75, 1.0]);
+    }
+
+    #[test]
+    fn a_resumed_clock_takes_the_same_steps() {
+        let steps = |clock: &mut Clock| {
+            let mut times = Vec::new();
+            while !clock.finished() {
+                let dt = clock.clip(0.07);
+                clock.advance(dt);
+                times.push((clock.step, clock.time));
+            }
+            times
+        };
+        let whole = steps(&mut Clock::new(1.0, 0.25, None));
+        let (step, time) = whole[whole.iter().position(|&(_, t)| t == 0.5).expect("0.5")];
+        let mut resumed = Clock::new(1.0, 0.25, None);
+        resumed.resume(time, step);
+        let rest = steps(&mut resumed);
+        assert_eq!(&whole[step..], &rest[..]);
     }
 }

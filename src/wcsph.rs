@@ -133,6 +133,11 @@ impl<const D: usize> Scheme<D> for Wcsph<D> {
         })
     }
 
+    /// The half kick of the next step reaches back over the last step's Δt.
+    fn resume(&mut self, last_dt: f64) {
+        self.previous_dt = last_dt;
+    }
+
     /// 0.2h: a WCSPH step moves particles by at most CFL·h·v/(c + v) ≈ h/90, so the lists
     /// last about nine steps.
     fn neighbor_skin(&self) -> f64 {

@@ -549,3 +549,123 @@ fn the_null_space_gives_the_pinned_pressure_field() {
     assert!(dv < 1e-8, "velocity differs by {dv:e} (relative)");
     assert!(dp < 1e-7, "pressure differs by {dp:e} (relative)");
 }
+
+/// Runs `case_file` (at `rings`) to t = 2 `half` in one go, and to t = `half` and then
+/// `--resume`d to 2 `half` after a simulated kill (a diagnostics line beyond the
+/// snapshot, a later snapshot cut short); returns the relative velocity and pressure
+/// differences of the final states.
+fn whole_and_resumed_runs(case_file: &str, ranks: usize, rings: usize, half: f64) -> (f64, f64) {
+    let (whole, part) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (rings, interval) = (
+        format!("domain.rings={rings}"),
+        format!("output.interval={half}"),
+    );
+    let (end, half_end) = (
+        format!("time.end={}", 2.0 * half),
+        format!("time.end={half}"),
+    );
+    let base = [rings.as_str(), interval.as_str()];
+    run_case(
+        ranks,
+        case_file,
+        whole.path(),
+        &[&base[..], &[end.as_str()]].concat(),
+    );
+    run_case(
+        ranks,
+        case_file,
+        part.path(),
+        &[&base[..], &[half_end.as_str()]].concat(),
+    );
+    // The kill: one more step logged, and half a snapshot's rows appended.
+    let csv = part.path().join("diagnostics.csv");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let last = text.lines().last().unwrap().to_string();
+    let fields: Vec<&str> = last.split(',').collect();
+    let step: usize = fields[0].parse().unwrap();
+    let time: f64 = fields[1].parse().unwrap();
+    let extra = format!("{},{},{}\n", step + 1, time + 0.1, fields[2..].join(","));
+    std::fs::write(&csv, text + &extra).unwrap();
+    {
+        let file = hdf5::File::open_rw(part.path().join("particles.vtkhdf")).unwrap();
+        let points = file.dataset("VTKHDF/Points").unwrap();
+        let rows = points.shape()[0];
+        points.resize([rows + 100, 3]).unwrap();
+    }
+    let mut args = vec![
+        case(case_file).to_str().unwrap().to_string(),
+        "-o".into(),
+        part.path().to_str().unwrap().into(),
+        "--resume".into(),
+    ];
+    for o in [&base[..], &[end.as_str()]].concat() {
+        args.extend(["--set".to_string(), o.to_string()]);
+    }
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let output = isph(ranks, &args);
+    assert_success(&output);
+    assert!(stderr(&output).contains(&format!("resuming at t = {half}")));
+    // One line per step, no step twice; three snapshots (t = 0, 0.4, 0.8), none torn.
+    let (steps, resumed_steps) = (
+        diagnostics(whole.path(), "step"),
+        diagnostics(part.path(), "step"),
+    );
+    assert_eq!(steps, resumed_steps);
+    let times: Vec<f64> = read_dataset(part.path(), "Steps/Values");
+    assert_eq!(times, vec![0.0, half, 2.0 * half]);
+    let counts: Vec<i64> = read_dataset(part.path(), "NumberOfPoints");
+    let points: Vec<f64> = read_dataset(part.path(), "Points");
+    assert_eq!(points.len() as i64, 3 * counts.iter().sum::<i64>());
+    let summary = summary(part.path());
+    assert_eq!(summary["resumed_from_time"], half);
+    assert!(
+        summary["run_wall_seconds"].as_f64().unwrap() > summary["wall_seconds"].as_f64().unwrap()
+    );
+
+    let (ids, velocity, pressure) = last_snapshot(whole.path());
+    let (resumed_ids, resumed_velocity, resumed_pressure) = last_snapshot(part.path());
+    assert_eq!(ids, resumed_ids);
+    let dv = max_difference(velocity.iter().flatten(), resumed_velocity.iter().flatten())
+        / max_magnitude(velocity.iter().flatten());
+    let dp = max_difference(&pressure, &resumed_pressure) / max_magnitude(&pressure);
+    eprintln!(
+        "{case_file} on {ranks} rank(s), {} steps: dv {dv:e}, dp {dp:e}",
+        steps.len() - 1
+    );
+    (dv, dp)
+}
+
+#[test]
+fn a_resumed_run_continues_as_if_never_stopped() {
+    // One rank, ISPH: the same operations in the same order, so the same bits.
+    let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole.toml", 1, 48, 1.0);
+    assert!(dv == 0.0 && dp == 0.0, "ISPH, 1 rank: {dv:e}, {dp:e}");
+    // Two ranks: the resumed run partitions afresh, so its block-Jacobi blocks differ:
+    // agreement to the solver's tolerance, as between rank counts.
+    let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole.toml", 2, 48, 1.0);
+    assert!(dv < 1e-8 && dp < 1e-7, "ISPH, 2 ranks: {dv:e}, {dp:e}");
+    // WCSPH keeps its last Δt and rates: only the order of sums may differ.
+    let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole_wcsph.toml", 2, 32, 0.4);
+    assert!(dv < 1e-10 && dp < 1e-10, "WCSPH, 2 ranks: {dv:e}, {dp:e}");
+}
+
+#[test]
+fn resume_without_an_earlier_run_is_a_one_line_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = isph(
+        2,
+        &[
+            case("lamb_oseen_dipole.toml").to_str().unwrap(),
+            "-o",
+            dir.path().to_str().unwrap(),
+            "--resume",
+        ],
+    );
+    assert!(!output.status.success());
+    let message = stderr(&output);
+    assert_eq!(message.matches("error:").count(), 1, "{message}");
+    assert!(
+        message.contains("cannot resume") && message.contains("does not exist"),
+        "{message}"
+    );
+}

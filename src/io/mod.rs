@@ -21,8 +21,9 @@ pub fn gather_snapshot<const D: usize>(
     particles: &Particles<D>,
     time: f64,
 ) -> Option<Snapshot> {
-    // Per particle: id, rank, boundary, 3 position, 3 velocity, pressure, density.
-    const WORDS: usize = 11;
+    // Per particle: id, rank, boundary, 3 position, 3 velocity, pressure, density, mass,
+    // 3 acceleration, density rate.
+    const WORDS: usize = 16;
     let mut local = Vec::with_capacity(particles.owned() * WORDS);
     for i in 0..particles.owned() {
         local.push(f64::from_bits(particles.id[i]));
@@ -44,6 +45,15 @@ pub fn gather_snapshot<const D: usize>(
         }
         local.push(particles.pressure[i]);
         local.push(particles.density[i]);
+        local.push(particles.mass[i]);
+        for axis in 0..3 {
+            local.push(if axis < D {
+                particles.acceleration[i][axis]
+            } else {
+                0.0
+            });
+        }
+        local.push(particles.density_rate[i]);
     }
     let root = comm.process_at_rank(0);
     let count = local.len() as Count;
@@ -74,6 +84,9 @@ pub fn gather_snapshot<const D: usize>(
         snapshot.velocity.push([r[6], r[7], r[8]]);
         snapshot.pressure.push(r[9]);
         snapshot.density.push(r[10]);
+        snapshot.mass.push(r[11]);
+        snapshot.acceleration.push([r[12], r[13], r[14]]);
+        snapshot.density_rate.push(r[15]);
     }
     Some(snapshot)
 }
@@ -94,6 +107,8 @@ pub struct DiagnosticsRow {
     pub solve_seconds: f64,
     pub step_seconds: f64,
     pub dt_limit: String,
+    /// Wall seconds since the run started, summed over its resumed parts.
+    pub elapsed_seconds: f64,
 }
 
 /// `diagnostics.csv`, one line per step, flushed as written (rank 0).
@@ -102,7 +117,7 @@ pub struct DiagnosticsCsv {
 }
 
 impl DiagnosticsCsv {
-    pub const HEADER: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,ksp_iterations,ksp_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit";
+    pub const HEADER: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,ksp_iterations,ksp_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit,elapsed_seconds";
 
     pub fn create(path: &Path) -> std::io::Result<Self> {
         let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
@@ -111,10 +126,39 @@ impl DiagnosticsCsv {
         Ok(DiagnosticsCsv { file })
     }
 
+    /// Reopens `path` to continue after step `last_step`: its later lines (steps done
+    /// after the snapshot a run resumes from) are dropped first. The file is rewritten
+    /// through a temporary copy, so a crash leaves either the old or the new file.
+    pub fn resume(path: &Path, last_step: usize) -> std::io::Result<Self> {
+        let text = std::fs::read_to_string(path)?;
+        let kept: Vec<&str> = text
+            .lines()
+            .enumerate()
+            .take_while(|(n, line)| {
+                *n == 0
+                    || line
+                        .split(',')
+                        .next()
+                        .and_then(|step| step.parse::<usize>().ok())
+                        .is_some_and(|step| step <= last_step)
+            })
+            .map(|(_, line)| line)
+            .collect();
+        let temporary = path.with_extension("csv.tmp");
+        std::fs::write(&temporary, kept.join("\n") + "\n")?;
+        std::fs::rename(&temporary, path)?;
+        let file = std::fs::OpenOptions::new().append(true).open(path)?;
+        Ok(DiagnosticsCsv {
+            file: std::io::BufWriter::new(file),
+        })
+    }
+
+    /// Time, Δt and vmax are written exactly (shortest round-trip form): a resumed run
+    /// continues from them.
     pub fn write(&mut self, row: &DiagnosticsRow) -> std::io::Result<()> {
         writeln!(
             self.file,
-            "{},{:.10e},{:.6e},{:.12e},{:.12e},{:.12e},{},{:.6e},{},{:.6e},{:.6e},{:.6e},{}",
+            "{},{:e},{:e},{:e},{:.12e},{:.12e},{},{:.6e},{},{:.6e},{:.6e},{:.6e},{},{:.3}",
             row.step,
             row.time,
             row.dt,
@@ -127,7 +171,8 @@ impl DiagnosticsCsv {
             row.setup_seconds,
             row.solve_seconds,
             row.step_seconds,
-            row.dt_limit
+            row.dt_limit,
+            row.elapsed_seconds
         )?;
         self.file.flush()
     }
@@ -164,8 +209,14 @@ pub struct Summary {
     pub steps: usize,
     pub final_time: f64,
     pub snapshots: usize,
+    /// Wall seconds of this invocation (from its last resume, if any).
     pub wall_seconds: f64,
     pub particle_steps_per_second: f64,
+    /// Snapshot time and step this invocation resumed from (`--resume`).
+    pub resumed_from_time: Option<f64>,
+    pub resumed_from_step: Option<usize>,
+    /// Wall seconds of the whole run: this invocation plus the parts it resumed.
+    pub run_wall_seconds: f64,
     pub seconds: PhaseSeconds,
     pub mean_ksp_iterations: f64,
     pub max_ksp_iterations: usize,

@@ -4,7 +4,11 @@
 //!
 //! Written by rank 0 from gathered particles: every dataset is chunked and resizable, a
 //! snapshot appends to each, and the file is flushed after it, so a crash loses no
-//! finished snapshot.
+//! finished snapshot. `Steps/NSteps` is written last: a snapshot cut short by a crash is
+//! not counted, and [`VtkHdfWriter::open`] trims its rows before appending again.
+//! A snapshot holds the whole state a step needs (f64 positions, velocities, density,
+//! pressure, mass, the last step's accelerations and density rates), so a run can be
+//! resumed from it exactly (`isph --resume`).
 use hdf5::types::FixedAscii;
 use hdf5::{Dataset, File, Group, H5Type, SimpleExtents};
 use ndarray::{s, ArrayView1, ArrayView2};
@@ -23,6 +27,11 @@ pub struct Snapshot {
     pub velocity: Vec<[f64; 3]>,
     pub pressure: Vec<f64>,
     pub density: Vec<f64>,
+    pub mass: Vec<f64>,
+    /// dv/dt of the step that led here, 3 components.
+    pub acceleration: Vec<[f64; 3]>,
+    /// dρ/dt of the step that led here (WCSPH; 0 in ISPH).
+    pub density_rate: Vec<f64>,
     /// 0 fluid, 1 fixed dummy boundary particle.
     pub boundary: Vec<u8>,
     pub id: Vec<i64>,
@@ -73,14 +82,92 @@ fn append_rows<T: H5Type + Copy>(group: &Group, name: &str, rows: &[[T; 3]]) -> 
 }
 
 /// Point arrays written for every particle: (name, components).
-const POINT_ARRAYS: [(&str, usize); 6] = [
+const POINT_ARRAYS: [(&str, usize); 9] = [
     ("velocity", 3),
     ("pressure", 1),
     ("density", 1),
+    ("mass", 1),
+    ("acceleration", 3),
+    ("density_rate", 1),
     ("boundary", 1),
     ("id", 1),
     ("rank", 1),
 ];
+
+/// Per-snapshot datasets of the `Steps` group (one entry per snapshot).
+const STEP_ARRAYS: [&str; 6] = [
+    "Values",
+    "PartOffsets",
+    "NumberOfParts",
+    "PointOffsets",
+    "CellOffsets",
+    "ConnectivityIdOffsets",
+];
+
+/// Shrinks a dataset to `rows` rows if it is longer (rows of a snapshot cut short).
+fn truncate(dataset: &Dataset, rows: usize) -> hdf5::Result<()> {
+    let mut shape = dataset.shape();
+    if shape[0] > rows {
+        shape[0] = rows;
+        dataset.resize(shape)?;
+    }
+    Ok(())
+}
+
+fn read_rows<T: H5Type + Copy + Default>(
+    group: &Group,
+    name: &str,
+    range: std::ops::Range<usize>,
+) -> hdf5::Result<Vec<[T; 3]>> {
+    let values = group.dataset(name)?.read_slice_2d::<T, _>(s![range, ..])?;
+    Ok(values
+        .rows()
+        .into_iter()
+        .map(|row| [row[0], row[1], row[2]])
+        .collect())
+}
+
+fn read_range<T: H5Type + Clone>(
+    group: &Group,
+    name: &str,
+    range: std::ops::Range<usize>,
+) -> hdf5::Result<Vec<T>> {
+    Ok(group
+        .dataset(name)?
+        .read_slice_1d::<T, _>(s![range])?
+        .to_vec())
+}
+
+/// Reads the last complete snapshot of a file written by [`VtkHdfWriter`] (`None` if it
+/// holds none).
+pub fn read_last_snapshot(path: &Path) -> hdf5::Result<Option<Snapshot>> {
+    let file = File::open(path)?;
+    let root = file.group("VTKHDF")?;
+    let steps = root.group("Steps")?;
+    let count = steps.attr("NSteps")?.read_scalar::<i64>()? as usize;
+    if count == 0 {
+        return Ok(None);
+    }
+    let last = count - 1;
+    let time = read_range::<f64>(&steps, "Values", last..count)?[0];
+    let start = read_range::<i64>(&steps, "PointOffsets", last..count)?[0] as usize;
+    let n = read_range::<i64>(&root, "NumberOfPoints", last..count)?[0] as usize;
+    let points = start..start + n;
+    let data = root.group("PointData")?;
+    Ok(Some(Snapshot {
+        time,
+        points: read_rows(&root, "Points", points.clone())?,
+        velocity: read_rows(&data, "velocity", points.clone())?,
+        pressure: read_range(&data, "pressure", points.clone())?,
+        density: read_range(&data, "density", points.clone())?,
+        mass: read_range(&data, "mass", points.clone())?,
+        acceleration: read_rows(&data, "acceleration", points.clone())?,
+        density_rate: read_range(&data, "density_rate", points.clone())?,
+        boundary: read_range(&data, "boundary", points.clone())?,
+        id: read_range(&data, "id", points.clone())?,
+        rank: read_range(&data, "rank", points)?,
+    }))
+}
 
 impl VtkHdfWriter {
     /// Creates (truncates) the file and writes the empty time-series layout.
@@ -110,6 +197,9 @@ impl VtkHdfWriter {
         appendable::<f64>(&point_data, "velocity", 3)?;
         appendable::<f64>(&point_data, "pressure", 1)?;
         appendable::<f64>(&point_data, "density", 1)?;
+        appendable::<f64>(&point_data, "mass", 1)?;
+        appendable::<f64>(&point_data, "acceleration", 3)?;
+        appendable::<f64>(&point_data, "density_rate", 1)?;
         appendable::<u8>(&point_data, "boundary", 1)?;
         appendable::<i64>(&point_data, "id", 1)?;
         appendable::<i32>(&point_data, "rank", 1)?;
@@ -118,14 +208,8 @@ impl VtkHdfWriter {
             .new_attr::<i64>()
             .create("NSteps")?
             .write_scalar(&0i64)?;
-        appendable::<f64>(&steps, "Values", 1)?;
-        for name in [
-            "PartOffsets",
-            "NumberOfParts",
-            "PointOffsets",
-            "CellOffsets",
-            "ConnectivityIdOffsets",
-        ] {
+        appendable::<f64>(&steps, STEP_ARRAYS[0], 1)?;
+        for name in &STEP_ARRAYS[1..] {
             appendable::<i64>(&steps, name, 1)?;
         }
         let offsets = steps.create_group("PointDataOffsets")?;
@@ -139,6 +223,42 @@ impl VtkHdfWriter {
             steps,
             snapshots: 0,
             points_before: 0,
+        })
+    }
+
+    /// Opens a file written by [`VtkHdfWriter::create`] to append further snapshots,
+    /// first trimming the rows of a snapshot a crash cut short.
+    pub fn open(path: &Path) -> hdf5::Result<Self> {
+        let file = File::open_rw(path)?;
+        let root = file.group("VTKHDF")?;
+        let steps = root.group("Steps")?;
+        let snapshots = steps.attr("NSteps")?.read_scalar::<i64>()? as usize;
+        let sizes = read_range::<i64>(&root, "NumberOfPoints", 0..snapshots)?;
+        let points: i64 = sizes.iter().sum();
+        let rows = points as usize;
+        for name in ["NumberOfPoints", "NumberOfCells", "NumberOfConnectivityIds"] {
+            truncate(&root.dataset(name)?, snapshots)?;
+        }
+        for name in ["Points", "Types", "Connectivity"] {
+            truncate(&root.dataset(name)?, rows)?;
+        }
+        truncate(&root.dataset("Offsets")?, rows + snapshots)?;
+        let data = root.group("PointData")?;
+        let offsets = steps.group("PointDataOffsets")?;
+        for (name, _) in POINT_ARRAYS {
+            truncate(&data.dataset(name)?, rows)?;
+            truncate(&offsets.dataset(name)?, snapshots)?;
+        }
+        for name in STEP_ARRAYS {
+            truncate(&steps.dataset(name)?, snapshots)?;
+        }
+        file.flush()?;
+        Ok(VtkHdfWriter {
+            file,
+            root,
+            steps,
+            snapshots,
+            points_before: points,
         })
     }
 
@@ -162,6 +282,9 @@ impl VtkHdfWriter {
         append_rows(&data, "velocity", &snapshot.velocity)?;
         append(&data, "pressure", &snapshot.pressure)?;
         append(&data, "density", &snapshot.density)?;
+        append(&data, "mass", &snapshot.mass)?;
+        append_rows(&data, "acceleration", &snapshot.acceleration)?;
+        append(&data, "density_rate", &snapshot.density_rate)?;
         append(&data, "boundary", &snapshot.boundary)?;
         append(&data, "id", &snapshot.id)?;
         append(&data, "rank", &snapshot.rank)?;

@@ -1,0 +1,164 @@
+//! Resuming a run from the last snapshot in its output directory (`isph --resume`), so
+//! that a run of hours loses at most one output interval to a crash, a time limit or a
+//! kill, and can be extended to a later `time.end`.
+//!
+//! A snapshot holds every particle field a step reads (see [`crate::io::vtkhdf`]), in
+//! f64. `diagnostics.csv` gives the rest, exactly (round-trip formatting): the step
+//! number of the snapshot's time, that step's Δt (the WCSPH leapfrog's half kick needs
+//! it), the initial vmax (WCSPH's sound speed is set from it) and the wall seconds spent
+//! so far. Its lines after the snapshot are steps that will be done again: they are
+//! dropped when the file is reopened (`DiagnosticsCsv::resume`).
+use crate::io::vtkhdf::{read_last_snapshot, Snapshot};
+use crate::io::OutputPaths;
+use crate::particles::{Particle, Particles};
+use nalgebra::SVector;
+use std::path::PathBuf;
+
+/// Where a resumed run starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ResumePoint {
+    pub time: f64,
+    pub step: usize,
+    /// Δt of the step that reached `time` (0 at t = 0).
+    pub last_dt: f64,
+    /// vmax of the initial state (step 0).
+    pub initial_vmax: f64,
+    /// Wall seconds of the run up to `step`, over all its earlier parts.
+    pub elapsed_seconds: f64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ResumeError {
+    #[error("cannot resume: {0} does not exist (no earlier run in this output directory)")]
+    Missing(PathBuf),
+    #[error("cannot resume: cannot read {path}: {message}")]
+    Unreadable { path: PathBuf, message: String },
+    #[error("cannot resume: {0} holds no snapshot")]
+    NoSnapshot(PathBuf),
+    #[error(
+        "cannot resume: the last snapshot has {found} particles but the case {expected} \
+         (domain.* or the flow changed since the run started?)"
+    )]
+    ParticleCount { found: usize, expected: usize },
+    #[error("cannot resume: the last snapshot (t = {0}) holds non-finite values")]
+    NonFinite(f64),
+    #[error("cannot resume: {path} has no step at the last snapshot's time t = {time}")]
+    NoStep { path: PathBuf, time: f64 },
+}
+
+/// The state of the last snapshot and where it is in the run. Every rank reads the files
+/// and keeps its share of the particles (ids ≡ rank mod ranks, as at the start; the first
+/// rebalance then partitions them).
+pub fn load<const D: usize>(
+    paths: &OutputPaths,
+    expected_particles: usize,
+    rank: usize,
+    ranks: usize,
+) -> Result<(Particles<D>, ResumePoint), ResumeError> {
+    let file = paths.particles();
+    if !file.exists() {
+        return Err(ResumeError::Missing(file));
+    }
+    let unreadable = |path: &PathBuf, message: String| ResumeError::Unreadable {
+        path: path.clone(),
+        message,
+    };
+    let snapshot = read_last_snapshot(&file)
+        .map_err(|e| unreadable(&file, e.to_string()))?
+        .ok_or_else(|| ResumeError::NoSnapshot(file.clone()))?;
+    if snapshot.id.len() != expected_particles {
+        return Err(ResumeError::ParticleCount {
+            found: snapshot.id.len(),
+            expected: expected_particles,
+        });
+    }
+    let finite = |rows: &[[f64; 3]]| rows.iter().flatten().all(|x| x.is_finite());
+    let scalars_finite = snapshot
+        .pressure
+        .iter()
+        .chain(&snapshot.density)
+        .all(|x| x.is_finite());
+    if !(finite(&snapshot.points) && finite(&snapshot.velocity) && scalars_finite) {
+        return Err(ResumeError::NonFinite(snapshot.time));
+    }
+    let csv = paths.diagnostics();
+    let text = std::fs::read_to_string(&csv).map_err(|e| unreadable(&csv, e.to_string()))?;
+    let point = resume_point(&text, snapshot.time).ok_or(ResumeError::NoStep {
+        path: csv,
+        time: snapshot.time,
+    })?;
+    Ok((particles_of_rank(&snapshot, rank, ranks), point))
+}
+
+/// Finds the step at `time` in the text of `diagnostics.csv` (the last such line).
+fn resume_point(csv: &str, time: f64) -> Option<ResumePoint> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next()?.split(',').collect();
+    let column = |name: &str| header.iter().position(|&h| h == name);
+    let (step, at, dt, vmax) = (
+        column("step")?,
+        column("time")?,
+        column("dt")?,
+        column("vmax")?,
+    );
+    let elapsed = column("elapsed_seconds");
+    let rows: Vec<Vec<&str>> = lines.map(|line| line.split(',').collect()).collect();
+    let number = |row: &Vec<&str>, k: usize| row.get(k).and_then(|v| v.parse::<f64>().ok());
+    let initial_vmax = number(rows.first()?, vmax)?;
+    let row = rows.iter().rev().find(|row| {
+        number(row, at).is_some_and(|t| (t - time).abs() <= 1e-12 * time.abs().max(1.0))
+    })?;
+    Some(ResumePoint {
+        time,
+        step: row.get(step)?.parse().ok()?,
+        last_dt: number(row, dt)?,
+        initial_vmax,
+        elapsed_seconds: elapsed.and_then(|k| number(row, k)).unwrap_or(0.0),
+    })
+}
+
+fn particles_of_rank<const D: usize>(
+    snapshot: &Snapshot,
+    rank: usize,
+    ranks: usize,
+) -> Particles<D> {
+    let vector = |row: &[f64; 3]| SVector::<f64, D>::from_fn(|axis, _| row[axis]);
+    Particles::from_particles(
+        (0..snapshot.id.len())
+            .filter(|&k| snapshot.id[k] as usize % ranks == rank)
+            .map(|k| Particle {
+                position: vector(&snapshot.points[k]),
+                velocity: vector(&snapshot.velocity[k]),
+                density: snapshot.density[k],
+                mass: snapshot.mass[k],
+                pressure: snapshot.pressure[k],
+                id: snapshot.id[k] as u64,
+                boundary: snapshot.boundary[k] != 0,
+                row: 0,
+                acceleration: vector(&snapshot.acceleration[k]),
+                density_rate: snapshot.density_rate[k],
+            }),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_step_of_the_snapshot_time_is_found_exactly() {
+        let csv = "step,time,dt,vmax,elapsed_seconds\n\
+                   0,0e0,0e0,5e-1,0.000\n\
+                   1,3.3e-2,3.3e-2,4.9e-1,1.500\n\
+                   2,6.6e-2,3.3e-2,4.8e-1,3.000\n\
+                   3,1e-1,3.0000000000000004e-1,4.7e-1,4.500\n\
+                   4,1.33e-1,3.3e-2,4.6e-1,6.000\n";
+        let point = resume_point(csv, 0.1).expect("found");
+        assert_eq!(point.step, 3);
+        assert_eq!(point.last_dt, 0.1 + 0.2);
+        assert_eq!(point.initial_vmax, 0.5);
+        assert_eq!(point.elapsed_seconds, 4.5);
+        assert_eq!(resume_point(csv, 0.0).expect("start").step, 0);
+        assert!(resume_point(csv, 0.2).is_none());
+    }
+}
