@@ -164,21 +164,20 @@ pub fn petsc_preconditioner(
         Preconditioner::Icc if ranks == 1 => ("icc", vec![]),
         Preconditioner::Icc => ("bjacobi", vec![("-sub_pc_type", "icc")]),
         Preconditioner::Gamg => ("gamg", vec![]),
-        // BoomerAMG tuned for the ~47-entry rows of eq. (9) (nr = 590, 2 ranks, warm start,
-        // per step: solve 7.6 s -> 4.4 s, 13 iterations either way): HMIS coarsening with
-        // extended+i interpolation (at most 4 entries per row) keeps the operator
-        // complexity at 1.28; one forward Gauss-Seidel sweep down and one backward sweep up
-        // keep the V-cycle symmetric at half the cost of symmetric sweeps on both legs;
-        // the coarsest level is smoothed rather than solved by Gaussian elimination, which
-        // breaks down on the singular coarse matrix of `pressure_reference = "nullspace"`
-        // (CG then stops with DIVERGED_INDEFINITE_PC).
+        // BoomerAMG with one forward Gauss-Seidel sweep down and one backward sweep up:
+        // still a symmetric V-cycle, at half the smoothing cost of PETSc's default
+        // symmetric sweeps on both legs, which dominate on the ~47-entry rows of eq. (9)
+        // (2 ranks, warm start, reuse 4, set-up + solve per step: nr = 186 0.57 -> 0.41 s,
+        // nr = 590 8.3 -> 5.8 s, 1-2 more iterations). The coarsest level is smoothed
+        // instead of solved by Gaussian elimination, which breaks down on the singular
+        // coarse matrix of `pressure_reference = "nullspace"`. Tried: HMIS coarsening with
+        // extended+i interpolation (P_max 4; operator complexity 1.28) was 5-15% slower,
+        // Chebyshev smoothing breaks down with the null space, l1-Jacobi and aggressive
+        // coarsening need 50-100% more iterations.
         Preconditioner::Hypre => (
             "hypre",
             vec![
                 ("-pc_hypre_type", "boomeramg"),
-                ("-pc_hypre_boomeramg_coarsen_type", "HMIS"),
-                ("-pc_hypre_boomeramg_interp_type", "ext+i"),
-                ("-pc_hypre_boomeramg_P_max", "4"),
                 ("-pc_hypre_boomeramg_relax_type_down", "SOR/Jacobi"),
                 ("-pc_hypre_boomeramg_relax_type_up", "backward-SOR/Jacobi"),
                 (
