@@ -147,7 +147,7 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         dir: case.output_dir(),
     };
     let (mut particles, resumed_from) = if args.resume && !args.check {
-        let loaded = crate::resume::load::<2>(&paths, resolved.particles, rank, ranks)
+        let loaded = crate::resume::load::<2>(&paths, &case, resolved.particles, rank, ranks)
             .map_err(anyhow::Error::from);
         let (particles, point) = crate::comm::agree(world, loaded)?;
         log::info!(
@@ -258,7 +258,7 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
             world.barrier();
             Output::resume(world, paths, point.step)?
         }
-        None => Output::create(world, paths)?,
+        None => Output::create(world, paths, &toml::to_string(&case).unwrap_or_default())?,
     };
     log::info!(
         "{}: {} particles on {ranks} rank(s) x {threads} thread(s), h = {:.5}, nu = {:.5e}, output {}",

@@ -8,10 +8,12 @@
 //! it), the initial vmax (WCSPH's sound speed is set from it) and the wall seconds spent
 //! so far. Its lines after the snapshot are steps that will be done again: they are
 //! dropped when the file is reopened (`DiagnosticsCsv::resume`).
+use crate::case::Case;
 use crate::io::vtkhdf::{read_last_snapshot, Snapshot};
 use crate::io::OutputPaths;
 use crate::particles::{Particle, Particles};
 use nalgebra::SVector;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 
 /// Where a resumed run starts.
@@ -40,8 +42,16 @@ pub enum ResumeError {
          (domain.* or the flow changed since the run started?)"
     )]
     ParticleCount { found: usize, expected: usize },
-    #[error("cannot resume: the last snapshot (t = {0}) holds non-finite values")]
+    #[error(
+        "cannot resume: the last snapshot (t = {0}) holds non-finite values (the run blew \
+         up; resuming would repeat it)"
+    )]
     NonFinite(f64),
+    #[error(
+        "cannot resume: the case differs from the run's ({path}) in {keys} (only time.*, \
+         solver.*, output.* and parallel.* may change)"
+    )]
+    CaseChanged { path: PathBuf, keys: String },
     #[error("cannot resume: {path} has no step at the last snapshot's time t = {time}")]
     NoStep { path: PathBuf, time: f64 },
 }
@@ -51,6 +61,7 @@ pub enum ResumeError {
 /// rebalance then partitions them).
 pub fn load<const D: usize>(
     paths: &OutputPaths,
+    case: &Case,
     expected_particles: usize,
     rank: usize,
     ranks: usize,
@@ -63,6 +74,23 @@ pub fn load<const D: usize>(
         path: path.clone(),
         message,
     };
+    let started_with = paths.case();
+    if started_with.exists() {
+        let text = std::fs::read_to_string(&started_with)
+            .map_err(|e| unreadable(&started_with, e.to_string()))?;
+        let keys = changed_keys(&text, case).map_err(|e| unreadable(&started_with, e))?;
+        if !keys.is_empty() {
+            return Err(ResumeError::CaseChanged {
+                path: started_with,
+                keys: keys.join(", "),
+            });
+        }
+    } else {
+        log::warn!(
+            "{} is missing: cannot check that the case is the run's",
+            started_with.display()
+        );
+    }
     let snapshot = read_last_snapshot(&file)
         .map_err(|e| unreadable(&file, e.to_string()))?
         .ok_or_else(|| ResumeError::NoSnapshot(file.clone()))?;
@@ -90,6 +118,42 @@ pub fn load<const D: usize>(
     Ok((particles_of_rank(&snapshot, rank, ranks), point))
 }
 
+/// Case keys a resumed run may change: when and what it writes, how it solves.
+const MAY_CHANGE: [&str; 5] = ["name", "time.", "solver.", "output.", "parallel."];
+
+/// Dotted keys whose values differ between the case a run started with (TOML text) and
+/// `case`, leaving out those in [`MAY_CHANGE`].
+fn changed_keys(started_with: &str, case: &Case) -> Result<Vec<String>, String> {
+    fn flatten(prefix: &str, value: &toml::Value, out: &mut BTreeMap<String, String>) {
+        match value {
+            toml::Value::Table(table) => {
+                for (key, value) in table {
+                    flatten(&format!("{prefix}{key}."), value, out);
+                }
+            }
+            other => {
+                out.insert(prefix.trim_end_matches('.').to_string(), other.to_string());
+            }
+        }
+    }
+    let before: toml::Value = toml::from_str(started_with).map_err(|e| e.to_string())?;
+    let now = toml::Value::try_from(case).map_err(|e| e.to_string())?;
+    let (mut old, mut new) = (BTreeMap::new(), BTreeMap::new());
+    flatten("", &before, &mut old);
+    flatten("", &now, &mut new);
+    let keys: BTreeSet<&String> = old.keys().chain(new.keys()).collect();
+    Ok(keys
+        .into_iter()
+        .filter(|key| {
+            !MAY_CHANGE
+                .iter()
+                .any(|free| *key == free || key.starts_with(free))
+        })
+        .filter(|key| old.get(*key) != new.get(*key))
+        .cloned()
+        .collect())
+}
+
 /// Finds the step at `time` in the text of `diagnostics.csv` (the last such line).
 fn resume_point(csv: &str, time: f64) -> Option<ResumePoint> {
     let mut lines = csv.lines();
@@ -102,7 +166,11 @@ fn resume_point(csv: &str, time: f64) -> Option<ResumePoint> {
         column("vmax")?,
     );
     let elapsed = column("elapsed_seconds");
-    let rows: Vec<Vec<&str>> = lines.map(|line| line.split(',').collect()).collect();
+    // Lines cut short by a kill have fewer fields than the header: not steps.
+    let rows: Vec<Vec<&str>> = lines
+        .map(|line| line.split(',').collect::<Vec<_>>())
+        .filter(|row| row.len() == header.len())
+        .collect();
     let number = |row: &Vec<&str>, k: usize| row.get(k).and_then(|v| v.parse::<f64>().ok());
     let initial_vmax = number(rows.first()?, vmax)?;
     let row = rows.iter().rev().find(|row| {
@@ -152,7 +220,8 @@ mod tests {
                    1,3.3e-2,3.3e-2,4.9e-1,1.500\n\
                    2,6.6e-2,3.3e-2,4.8e-1,3.000\n\
                    3,1e-1,3.0000000000000004e-1,4.7e-1,4.500\n\
-                   4,1.33e-1,3.3e-2,4.6e-1,6.000\n";
+                   4,1.33e-1,3.3e-2,4.6e-1,6.000\n\
+                   5,1e-1\n";
         let point = resume_point(csv, 0.1).expect("found");
         assert_eq!(point.step, 3);
         assert_eq!(point.last_dt, 0.1 + 0.2);
@@ -160,5 +229,22 @@ mod tests {
         assert_eq!(point.elapsed_seconds, 4.5);
         assert_eq!(resume_point(csv, 0.0).expect("start").step, 0);
         assert!(resume_point(csv, 0.2).is_none());
+    }
+
+    #[test]
+    fn only_physics_keys_must_stay_the_same() {
+        let source = include_str!("../cases/lamb_oseen_dipole.toml");
+        let load = |overrides: &[&str]| {
+            let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+            Case::from_toml(source, std::path::Path::new("case.toml"), &overrides).unwrap()
+        };
+        let started_with = toml::to_string(&load(&[])).unwrap();
+        let later = load(&["time.end=20", "solver.pc=hypre", "output.interval=0.5"]);
+        assert!(changed_keys(&started_with, &later).unwrap().is_empty());
+        let changed = load(&["sph.viscosity=takeda", "domain.rings=100"]);
+        assert_eq!(
+            changed_keys(&started_with, &changed).unwrap(),
+            vec!["domain.rings", "sph.viscosity"]
+        );
     }
 }

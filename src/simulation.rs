@@ -107,8 +107,13 @@ pub struct Output {
 
 impl Output {
     /// Creates the directory and files on rank 0 (collective: every rank learns if it failed).
-    pub fn create(comm: &SimpleCommunicator, paths: OutputPaths) -> anyhow::Result<Output> {
-        Self::open(comm, paths, None)
+    /// Creates the directory and files, with `case.toml`, the resolved case as TOML.
+    pub fn create(
+        comm: &SimpleCommunicator,
+        paths: OutputPaths,
+        case_toml: &str,
+    ) -> anyhow::Result<Output> {
+        Self::open(comm, paths, Err(case_toml))
     }
 
     /// Reopens the files of a run to continue after `step` (collective).
@@ -117,13 +122,14 @@ impl Output {
         paths: OutputPaths,
         step: usize,
     ) -> anyhow::Result<Output> {
-        Self::open(comm, paths, Some(step))
+        Self::open(comm, paths, Ok(step))
     }
 
+    /// `resume_after`: the step to continue after, or the case text of a new run.
     fn open(
         comm: &SimpleCommunicator,
         paths: OutputPaths,
-        resume_after: Option<usize>,
+        resume_after: Result<usize, &str>,
     ) -> anyhow::Result<Output> {
         let local = if comm.rank() == 0 {
             (|| -> anyhow::Result<_> {
@@ -131,11 +137,15 @@ impl Output {
                     format!("cannot create output directory {}", paths.dir.display())
                 })?;
                 let (csv, writer) = match resume_after {
-                    None => (
-                        DiagnosticsCsv::create(&paths.diagnostics()),
-                        VtkHdfWriter::create(&paths.particles()),
-                    ),
-                    Some(step) => (
+                    Err(case_toml) => {
+                        std::fs::write(paths.case(), case_toml)
+                            .with_context(|| format!("cannot write {}", paths.case().display()))?;
+                        (
+                            DiagnosticsCsv::create(&paths.diagnostics()),
+                            VtkHdfWriter::create(&paths.particles()),
+                        )
+                    }
+                    Ok(step) => (
                         DiagnosticsCsv::resume(&paths.diagnostics(), step),
                         VtkHdfWriter::open(&paths.particles()),
                     ),
@@ -394,6 +404,14 @@ pub fn run<const D: usize>(
         }
         Some(point) => {
             clock.resume(point.time, point.step);
+            (totals.steps, totals.time) = (point.step, point.time);
+            if clock.finished() {
+                log::info!(
+                    "the run is already at t = {} (step {}): nothing to do",
+                    point.time,
+                    point.step
+                );
+            }
             scheme.resume(point.last_dt);
             // The next Δt's acceleration criterion: fluid particles keep the last step's.
             let local = (0..particles.owned())

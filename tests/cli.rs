@@ -668,4 +668,28 @@ fn resume_without_an_earlier_run_is_a_one_line_error() {
         message.contains("cannot resume") && message.contains("does not exist"),
         "{message}"
     );
+    // A run resumed with other physics is refused, naming the keys.
+    run_case(
+        2,
+        "lamb_oseen_dipole.toml",
+        dir.path(),
+        &["domain.rings=20", "time.end=0.2"],
+    );
+    let output = isph(
+        2,
+        &[
+            case("lamb_oseen_dipole.toml").to_str().unwrap(),
+            "-o",
+            dir.path().to_str().unwrap(),
+            "--resume",
+            "--set",
+            "domain.rings=20",
+            "--set",
+            "sph.viscosity=takeda",
+        ],
+    );
+    assert!(!output.status.success());
+    let message = stderr(&output);
+    assert_eq!(message.matches("error:").count(), 1, "{message}");
+    assert!(message.contains("sph.viscosity"), "{message}");
 }

@@ -25,34 +25,20 @@ pub fn gather_snapshot<const D: usize>(
     // 3 acceleration, density rate.
     const WORDS: usize = 16;
     let mut local = Vec::with_capacity(particles.owned() * WORDS);
+    // Vectors are written with 3 components (zeros beyond D).
+    let push_vector = |local: &mut Vec<f64>, v: &nalgebra::SVector<f64, D>| {
+        local.extend((0..3).map(|axis| if axis < D { v[axis] } else { 0.0 }));
+    };
     for i in 0..particles.owned() {
         local.push(f64::from_bits(particles.id[i]));
         local.push(comm.rank() as f64);
         local.push(particles.boundary[i] as u8 as f64);
-        for axis in 0..3 {
-            local.push(if axis < D {
-                particles.position[i][axis]
-            } else {
-                0.0
-            });
-        }
-        for axis in 0..3 {
-            local.push(if axis < D {
-                particles.velocity[i][axis]
-            } else {
-                0.0
-            });
-        }
+        push_vector(&mut local, &particles.position[i]);
+        push_vector(&mut local, &particles.velocity[i]);
         local.push(particles.pressure[i]);
         local.push(particles.density[i]);
         local.push(particles.mass[i]);
-        for axis in 0..3 {
-            local.push(if axis < D {
-                particles.acceleration[i][axis]
-            } else {
-                0.0
-            });
-        }
+        push_vector(&mut local, &particles.acceleration[i]);
         local.push(particles.density_rate[i]);
     }
     let root = comm.process_at_rank(0);
@@ -129,18 +115,22 @@ impl DiagnosticsCsv {
     /// Reopens `path` to continue after step `last_step`: its later lines (steps done
     /// after the snapshot a run resumes from) are dropped first. The file is rewritten
     /// through a temporary copy, so a crash leaves either the old or the new file.
+    /// Lines are kept up to the first one that is torn (fewer fields than the header)
+    /// or beyond `last_step`.
     pub fn resume(path: &Path, last_step: usize) -> std::io::Result<Self> {
         let text = std::fs::read_to_string(path)?;
+        let fields = Self::HEADER.split(',').count();
         let kept: Vec<&str> = text
             .lines()
             .enumerate()
             .take_while(|(n, line)| {
                 *n == 0
-                    || line
-                        .split(',')
-                        .next()
-                        .and_then(|step| step.parse::<usize>().ok())
-                        .is_some_and(|step| step <= last_step)
+                    || line.split(',').count() == fields
+                        && line
+                            .split(',')
+                            .next()
+                            .and_then(|step| step.parse::<usize>().ok())
+                            .is_some_and(|step| step <= last_step)
             })
             .map(|(_, line)| line)
             .collect();
@@ -257,5 +247,9 @@ impl OutputPaths {
     }
     pub fn summary(&self) -> PathBuf {
         self.dir.join("summary.json")
+    }
+    /// The resolved case the run started with (every key, overrides applied).
+    pub fn case(&self) -> PathBuf {
+        self.dir.join("case.toml")
     }
 }
