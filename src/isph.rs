@@ -170,7 +170,9 @@ pub fn petsc_preconditioner(
         // (2 ranks, warm start, reuse 4, set-up + solve per step: nr = 186 0.57 -> 0.41 s,
         // nr = 590 8.3 -> 5.8 s, 1-2 more iterations). The coarsest level is smoothed
         // instead of solved by Gaussian elimination, which breaks down on the singular
-        // coarse matrix of `pressure_reference = "nullspace"`. Tried: HMIS coarsening with
+        // coarse matrix of `pressure_reference = "nullspace"` (nr = 590); at nr = 186 CG
+        // with the null space still stops with DIVERGED_INDEFINITE_PC near 1e-13, so the
+        // README says to pin with hypre. Tried: HMIS coarsening with
         // extended+i interpolation (P_max 4; operator complexity 1.28) was 5-15% slower,
         // Chebyshev smoothing breaks down with the null space, l1-Jacobi and aggressive
         // coarsening need 50-100% more iterations.
