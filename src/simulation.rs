@@ -98,6 +98,13 @@ pub trait Scheme<const D: usize> {
     }
 }
 
+/// How [`Output`] opens its files: afresh for a new run (with the resolved case's text),
+/// or to continue after a step of an earlier one.
+enum Opening<'a> {
+    New { case_toml: &'a str },
+    ResumeAfter(usize),
+}
+
 /// Rank 0's output files; other ranks hold `None` and only take part in gathers.
 pub struct Output {
     pub paths: OutputPaths,
@@ -113,7 +120,7 @@ impl Output {
         paths: OutputPaths,
         case_toml: &str,
     ) -> anyhow::Result<Output> {
-        Self::open(comm, paths, Err(case_toml))
+        Self::open(comm, paths, Opening::New { case_toml })
     }
 
     /// Reopens the files of a run to continue after `step` (collective).
@@ -122,22 +129,21 @@ impl Output {
         paths: OutputPaths,
         step: usize,
     ) -> anyhow::Result<Output> {
-        Self::open(comm, paths, Ok(step))
+        Self::open(comm, paths, Opening::ResumeAfter(step))
     }
 
-    /// `resume_after`: the step to continue after, or the case text of a new run.
     fn open(
         comm: &SimpleCommunicator,
         paths: OutputPaths,
-        resume_after: Result<usize, &str>,
+        opening: Opening,
     ) -> anyhow::Result<Output> {
         let local = if comm.rank() == 0 {
             (|| -> anyhow::Result<_> {
                 std::fs::create_dir_all(&paths.dir).with_context(|| {
                     format!("cannot create output directory {}", paths.dir.display())
                 })?;
-                let (csv, writer) = match resume_after {
-                    Err(case_toml) => {
+                let (csv, writer) = match opening {
+                    Opening::New { case_toml } => {
                         std::fs::write(paths.case(), case_toml)
                             .with_context(|| format!("cannot write {}", paths.case().display()))?;
                         (
@@ -145,7 +151,7 @@ impl Output {
                             VtkHdfWriter::create(&paths.particles()),
                         )
                     }
-                    Ok(step) => (
+                    Opening::ResumeAfter(step) => (
                         DiagnosticsCsv::resume(&paths.diagnostics(), step),
                         VtkHdfWriter::open(&paths.particles()),
                     ),

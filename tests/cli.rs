@@ -107,19 +107,32 @@ fn max_magnitude<'a>(values: impl IntoIterator<Item = &'a f64>) -> f64 {
     values.into_iter().fold(0.0f64, |m, v| m.max(v.abs()))
 }
 
-/// Runs `case_file` with `--set` overrides on `ranks` ranks into `dir`; panics on failure.
-fn run_case(ranks: usize, case_file: &str, dir: &Path, overrides: &[&str]) {
+/// Arguments running `case_file` into `dir` with `flags` and `--set` overrides.
+fn case_args(case_file: &str, dir: &Path, flags: &[&str], overrides: &[&str]) -> Vec<String> {
     let mut args = vec![
         case(case_file).to_str().unwrap().to_string(),
         "-o".into(),
         dir.to_str().unwrap().into(),
     ];
+    args.extend(flags.iter().map(|f| f.to_string()));
     for o in overrides {
-        args.push("--set".into());
-        args.push(o.to_string());
+        args.extend(["--set".to_string(), o.to_string()]);
     }
+    args
+}
+
+/// Runs `isph` with `args` (from [`case_args`]) on `ranks` ranks.
+fn isph_args(ranks: usize, args: &[String]) -> Output {
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    assert_success(&isph(ranks, &args));
+    isph(ranks, &args)
+}
+
+/// Runs `case_file` with `--set` overrides on `ranks` ranks into `dir`; panics on failure.
+fn run_case(ranks: usize, case_file: &str, dir: &Path, overrides: &[&str]) {
+    assert_success(&isph_args(
+        ranks,
+        &case_args(case_file, dir, &[], overrides),
+    ));
 }
 
 fn summary(dir: &Path) -> serde_json::Value {
@@ -592,17 +605,11 @@ fn whole_and_resumed_runs(case_file: &str, ranks: usize, rings: usize, half: f64
         let rows = points.shape()[0];
         points.resize([rows + 100, 3]).unwrap();
     }
-    let mut args = vec![
-        case(case_file).to_str().unwrap().to_string(),
-        "-o".into(),
-        part.path().to_str().unwrap().into(),
-        "--resume".into(),
-    ];
-    for o in [&base[..], &[end.as_str()]].concat() {
-        args.extend(["--set".to_string(), o.to_string()]);
-    }
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    let output = isph(ranks, &args);
+    let overrides = [&base[..], &[end.as_str()]].concat();
+    let output = isph_args(
+        ranks,
+        &case_args(case_file, part.path(), &["--resume"], &overrides),
+    );
     assert_success(&output);
     assert!(stderr(&output).contains(&format!("resuming at t = {half}")));
     // One line per step, no step twice; three snapshots (t = 0, 0.4, 0.8), none torn.
@@ -652,15 +659,16 @@ fn a_resumed_run_continues_as_if_never_stopped() {
 #[test]
 fn resume_without_an_earlier_run_is_a_one_line_error() {
     let dir = tempfile::tempdir().unwrap();
-    let output = isph(
-        2,
-        &[
-            case("lamb_oseen_dipole.toml").to_str().unwrap(),
-            "-o",
-            dir.path().to_str().unwrap(),
-            "--resume",
-        ],
-    );
+    let resume = |overrides: &[&str]| {
+        let args = case_args(
+            "lamb_oseen_dipole.toml",
+            dir.path(),
+            &["--resume"],
+            overrides,
+        );
+        isph_args(2, &args)
+    };
+    let output = resume(&[]);
     assert!(!output.status.success());
     let message = stderr(&output);
     assert_eq!(message.matches("error:").count(), 1, "{message}");
@@ -675,19 +683,7 @@ fn resume_without_an_earlier_run_is_a_one_line_error() {
         dir.path(),
         &["domain.rings=20", "time.end=0.2"],
     );
-    let output = isph(
-        2,
-        &[
-            case("lamb_oseen_dipole.toml").to_str().unwrap(),
-            "-o",
-            dir.path().to_str().unwrap(),
-            "--resume",
-            "--set",
-            "domain.rings=20",
-            "--set",
-            "sph.viscosity=takeda",
-        ],
-    );
+    let output = resume(&["domain.rings=20", "sph.viscosity=takeda"]);
     assert!(!output.status.success());
     let message = stderr(&output);
     assert_eq!(message.matches("error:").count(), 1, "{message}");
