@@ -8,7 +8,8 @@ use crate::kernel::GaussianKernel;
 use crate::neighbors::CellGrid;
 use crate::petsc::Petsc;
 use crate::progress::{self, Progress};
-use crate::simulation::{self, Context, Output, RunTotals, Scheme};
+use crate::simulation::{self, Context, Outcome, Output, RunTotals, Scheme};
+use crate::stop::StopRequest;
 use crate::timestep::StabilityLimits;
 use crate::viscosity::ViscosityParams;
 use crate::wcsph::{TaitEquationOfState, Wcsph};
@@ -264,12 +265,14 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         "{}: {} particles on {ranks} rank(s) x {threads} thread(s), h = {:.5}, nu = {:.5e}, output {}",
         case.name, resolved.particles, resolved.h, resolved.nu, output.paths.dir.display()
     );
+    let stop = StopRequest::on_sigusr1().context("cannot install the SIGUSR1 handler")?;
     let context = Context {
         comm: world,
         case: &case,
         kernel,
         limits,
         resumed_from,
+        stop: &stop,
     };
     let start_time = resumed_from.map_or(0.0, |p| p.time);
     let mut progress = Progress::new(rank == 0, start_time, case.time.end);
@@ -321,7 +324,8 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         h: resolved.h,
         spacing: resolved.spacing,
         nu: resolved.nu,
-        completed: result.is_ok(),
+        completed: matches!(result, Ok(Outcome::Finished)),
+        stopped_on_request: matches!(result, Ok(Outcome::Stopped)),
         error: result.as_ref().err().map(|e| format!("{e:#}")),
     };
     let written = if rank == 0 {
@@ -332,8 +336,16 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         Ok(())
     };
     let written = crate::comm::agree(world, written);
-    result?;
+    let outcome = result?;
     written?;
+    if outcome == Outcome::Stopped {
+        log::info!(
+            "stopped on request (SIGUSR1) at t = {} (step {}) after a snapshot; continue with --resume",
+            totals.time,
+            totals.steps
+        );
+        return Ok(());
+    }
     let solver = if iterations.is_empty() {
         String::new()
     } else {

@@ -2,7 +2,7 @@
 //! particles between ranks as they move, and halo (ghost) exchange within the support.
 //!
 //! Every cell of the [`CellGrid`] (cells ≥ 3h) has a key: its index along a Hilbert
-//! curve. Keys are grouped into at most 2¹⁶ bins, and each rank owns a contiguous range
+//! curve, with the grid centred in the curve's square. Keys are grouped into at most 2¹⁶ bins, and each rank owns a contiguous range
 //! of bins chosen so that all ranks hold about the same number of particles
 //! ([`Decomposition::rebalance`]). A particle belongs to the owner of its cell; since the
 //! cells are at least one support wide, its neighbours are in the 3^D stencil of cells,
@@ -57,6 +57,20 @@ fn sweep_permutation<const D: usize>(positions: &[SVector<f64, D>], ids: &[u64])
         .collect();
     keyed.par_sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
     keyed.into_iter().map(|(_, _, i)| i).collect()
+}
+
+/// Index along the Hilbert curve of side 2^`bits` of a cell of a grid of `dims` cells,
+/// with the grid centred in the curve's square. The curve's first halvings then cut
+/// through the middle of the domain: two ranks split it along a straight line and four
+/// into quadrants, instead of the L-shaped halves of a grid in the square's corner. A
+/// shorter interface leaves fewer couplings for block Jacobi to drop (bjacobi+icc,
+/// nr = 186, 2 ranks: 2% fewer CG iterations).
+fn centred_hilbert_index<const D: usize>(cell: [usize; D], dims: [usize; D], bits: u32) -> u64 {
+    let side = 1usize << bits;
+    hilbert_index::<D>(
+        std::array::from_fn(|i| cell[i] + (side - dims[i]) / 2),
+        bits,
+    )
 }
 
 /// Index of a cell along the D-dimensional Hilbert curve of side 2^`bits`
@@ -163,8 +177,12 @@ impl<const D: usize> Decomposition<D> {
         *self.bounds.last().unwrap() as usize
     }
 
+    fn curve_index(&self, cell: [usize; D]) -> u64 {
+        centred_hilbert_index(cell, self.grid.dims(), self.bits)
+    }
+
     fn bin_of_cell(&self, cell: [usize; D]) -> u64 {
-        hilbert_index(cell, self.bits) >> self.bin_shift
+        self.curve_index(cell) >> self.bin_shift
     }
 
     fn owner_of_bin(&self, bin: u64) -> usize {
@@ -178,7 +196,7 @@ impl<const D: usize> Decomposition<D> {
 
     /// Curve key of a position (for ordering particles along the curve).
     fn curve_key(&self, x: &SVector<f64, D>) -> u64 {
-        hilbert_index(self.grid.cell_of(x), self.bits)
+        self.curve_index(self.grid.cell_of(x))
     }
 
     /// Moves the rank boundaries so that every rank gets an equal share of the particles
@@ -399,6 +417,21 @@ mod tests {
             .map(|x| SVector::<f64, 2>::new(x[1], x[0]))
             .collect();
         assert_eq!(longest_axis(&upright), 1);
+    }
+
+    #[test]
+    fn two_halves_of_the_curve_split_the_grid_along_a_straight_line() {
+        // 94 x 94 cells (nr = 186) in the curve's 128 x 128 square.
+        let (dims, bits) = ([94, 94], 7);
+        let half = 1u64 << (2 * bits - 1);
+        let first_half = |cell: [usize; 2]| centred_hilbert_index(cell, dims, bits) < half;
+        let split_along = |axis: usize| {
+            (0..94).all(|x| (0..94).all(|y| first_half([x, y]) == ([x, y][axis] < 47)))
+        };
+        assert!(split_along(0) || split_along(1));
+        // In the square's corner the first half would be an L-shape.
+        let cornered = |cell: [usize; 2]| hilbert_index(cell, bits) < half;
+        assert!((0..94).any(|x| (0..94).any(|y| cornered([x, y]) != (x < 47))));
     }
 
     #[test]

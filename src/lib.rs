@@ -17,6 +17,7 @@ pub mod petsc;
 pub mod progress;
 pub mod resume;
 pub mod simulation;
+pub mod stop;
 pub mod timestep;
 pub mod viscosity;
 pub mod wcsph;

@@ -13,6 +13,7 @@ use crate::particles::Particles;
 use crate::petsc::SolveInfo;
 use crate::progress::Progress;
 use crate::resume::ResumePoint;
+use crate::stop::StopRequest;
 use crate::timestep::{Clock, StabilityLimits};
 use anyhow::Context as _;
 use mpi::topology::SimpleCommunicator;
@@ -28,6 +29,8 @@ pub struct Context<'a, const D: usize> {
     pub limits: StabilityLimits,
     /// Where the run resumes (`isph --resume`); `None` starts at t = 0.
     pub resumed_from: Option<ResumePoint>,
+    /// Set by SIGUSR1: end after the current step, with a snapshot.
+    pub stop: &'a StopRequest,
 }
 
 /// This step's halo and neighbour lists, valid for the positions at the step's start.
@@ -378,9 +381,19 @@ fn row(
     }
 }
 
+/// How a run that did not fail ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// At the case's end time (or step limit).
+    Finished,
+    /// Early, on request ([`StopRequest`]), after writing a snapshot to resume from.
+    Stopped,
+}
+
 /// Runs `scheme` from the initial (or resumed, `context.resumed_from`) `particles` to the
-/// case's end time (collective). On a failed step the state at the start of that step is
-/// written before the error is returned; `totals` holds what was done either way.
+/// case's end time, or until a stop is requested (collective). On a failed step the state
+/// at the start of that step is written before the error is returned; `totals` holds
+/// what was done either way.
 pub fn run<const D: usize>(
     context: &Context<D>,
     scheme: &mut dyn Scheme<D>,
@@ -389,7 +402,7 @@ pub fn run<const D: usize>(
     output: &mut Output,
     progress: &mut Progress,
     totals: &mut RunTotals,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<Outcome> {
     let comm = context.comm;
     let case = context.case;
     let mut clock = Clock::new(case.time.end, case.output.interval, case.time.max_steps);
@@ -511,6 +524,12 @@ pub fn run<const D: usize>(
             dt,
             report.solve.as_ref().map(|s| s.iterations),
         );
+        if !clock.finished() && context.stop.agreed(comm) {
+            if !snapshot_due {
+                output.snapshot(comm, particles, clock.time)?;
+            }
+            return Ok(Outcome::Stopped);
+        }
     }
-    Ok(())
+    Ok(Outcome::Finished)
 }

@@ -15,8 +15,18 @@ fn isph(ranks: usize, args: &[&str]) -> Output {
     isph_with_env(ranks, args, &[])
 }
 
+/// `program` with the environment that lets mpirun run as root, oversubscribed.
+fn mpi_command(program: &str) -> Command {
+    let mut command = Command::new(program);
+    command
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .env("OMPI_MCA_rmaps_base_oversubscribe", "1");
+    command
+}
+
 fn isph_with_env(ranks: usize, args: &[&str], env: &[(&str, &str)]) -> Output {
-    let mut command = Command::new("timeout");
+    let mut command = mpi_command("timeout");
     command
         .arg("300")
         .args([
@@ -27,10 +37,6 @@ fn isph_with_env(ranks: usize, args: &[&str], env: &[(&str, &str)]) -> Output {
             BINARY,
         ])
         .args(args);
-    command
-        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1");
-    command.env("OMPI_MCA_rmaps_base_oversubscribe", "1");
     for (key, value) in env {
         command.env(key, value);
     }
@@ -654,6 +660,66 @@ fn a_resumed_run_continues_as_if_never_stopped() {
     // WCSPH keeps its last Δt and rates: only the order of sums may differ.
     let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole_wcsph.toml", 2, 32, 0.4);
     assert!(dv < 1e-10 && dp < 1e-10, "WCSPH, 2 ranks: {dv:e}, {dp:e}");
+}
+
+#[test]
+fn sigusr1_stops_after_a_snapshot_that_resume_continues_from() {
+    let (whole, part) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let overrides = ["domain.rings=48", "time.end=6"];
+    run_case(1, "lamb_oseen_dipole.toml", whole.path(), &overrides);
+    // Signal mpirun itself (it forwards SIGUSR1 to the ranks) once a few steps are done.
+    let args = case_args("lamb_oseen_dipole.toml", part.path(), &[], &overrides);
+    let child = mpi_command("mpirun")
+        .args(["--oversubscribe", "-n", "1", BINARY])
+        .args(&args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("cannot start mpirun");
+    let csv = part.path().join("diagnostics.csv");
+    let started = std::time::Instant::now();
+    let lines = || std::fs::read_to_string(&csv).map_or(0, |t| t.lines().count());
+    while lines() < 4 && started.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let signalled = Command::new("kill")
+        .args(["-USR1", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(signalled.success());
+    let output = child.wait_with_output().unwrap();
+    assert_success(&output);
+    assert!(
+        stderr(&output).contains("stopped on request"),
+        "{}",
+        stderr(&output)
+    );
+    let stopped = summary(part.path());
+    assert_eq!(stopped["completed"], false);
+    assert_eq!(stopped["stopped_on_request"], true);
+    // The last line of diagnostics.csv is the state of the last snapshot, before t = 6.
+    let times: Vec<f64> = read_dataset(part.path(), "Steps/Values");
+    let stop_time = *diagnostics(part.path(), "time").last().unwrap();
+    assert_eq!(*times.last().unwrap(), stop_time);
+    assert!(stop_time < 6.0, "the run ended before the signal came");
+
+    let resumed = isph_args(
+        1,
+        &case_args(
+            "lamb_oseen_dipole.toml",
+            part.path(),
+            &["--resume"],
+            &overrides,
+        ),
+    );
+    assert_success(&resumed);
+    assert_eq!(summary(part.path())["completed"], true);
+    assert_eq!(
+        diagnostics(whole.path(), "step"),
+        diagnostics(part.path(), "step")
+    );
+    // One rank: the same operations in the same order, so the same bits.
+    assert_eq!(last_snapshot(whole.path()), last_snapshot(part.path()));
 }
 
 #[test]

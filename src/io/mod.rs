@@ -221,7 +221,10 @@ pub struct Summary {
     pub h: f64,
     pub spacing: f64,
     pub nu: f64,
+    /// The run reached its end time (or step limit).
     pub completed: bool,
+    /// The run stopped early on SIGUSR1, after a snapshot it can be resumed from.
+    pub stopped_on_request: bool,
     pub error: Option<String>,
 }
 
