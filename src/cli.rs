@@ -131,6 +131,9 @@ fn threads_per_rank(case: &Case, world: &SimpleCommunicator) -> usize {
 
 fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
     let wall = Instant::now();
+    // First of all: a SIGUSR1 during the set-up (reading a large snapshot to resume
+    // from takes seconds) then stops the run after its first step instead of killing it.
+    let stop = StopRequest::on_sigusr1().context("cannot install the SIGUSR1 handler")?;
     let mut case = Case::load(&args.case, &args.set)?;
     if let Some(dir) = &args.output {
         case.output.dir = Some(dir.clone());
@@ -265,7 +268,6 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         "{}: {} particles on {ranks} rank(s) x {threads} thread(s), h = {:.5}, nu = {:.5e}, output {}",
         case.name, resolved.particles, resolved.h, resolved.nu, output.paths.dir.display()
     );
-    let stop = StopRequest::on_sigusr1().context("cannot install the SIGUSR1 handler")?;
     let context = Context {
         comm: world,
         case: &case,

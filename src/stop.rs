@@ -3,7 +3,8 @@
 //! `kill -USR1 <pid of mpirun>` (mpirun forwards SIGUSR1 to every rank) asks the time
 //! loop to finish its step, write a snapshot and end. `isph --resume` then continues
 //! from that snapshot as if the run had never stopped. Batch systems can send the signal
-//! ahead of a job's time limit, e.g. SLURM's `--signal=USR1@300`.
+//! ahead of a job's time limit: with SLURM, `#SBATCH --signal=B:USR1@300` and a batch
+//! script that ends in `exec mpirun ...`, so that the signalled shell is mpirun.
 //!
 //! SIGTERM and SIGINT keep their default meaning: mpirun kills the job a few seconds
 //! after forwarding them, too soon to finish a long step, and being killed in the middle

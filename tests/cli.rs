@@ -669,7 +669,7 @@ fn sigusr1_stops_after_a_snapshot_that_resume_continues_from() {
     run_case(1, "lamb_oseen_dipole.toml", whole.path(), &overrides);
     // Signal mpirun itself (it forwards SIGUSR1 to the ranks) once a few steps are done.
     let args = case_args("lamb_oseen_dipole.toml", part.path(), &[], &overrides);
-    let child = mpi_command("mpirun")
+    let mut child = mpi_command("mpirun")
         .args(["--oversubscribe", "-n", "1", BINARY])
         .args(&args)
         .stdout(std::process::Stdio::null())
@@ -678,15 +678,25 @@ fn sigusr1_stops_after_a_snapshot_that_resume_continues_from() {
         .expect("cannot start mpirun");
     let csv = part.path().join("diagnostics.csv");
     let started = std::time::Instant::now();
+    let timed_out = || started.elapsed().as_secs() > 300;
     let lines = || std::fs::read_to_string(&csv).map_or(0, |t| t.lines().count());
-    while lines() < 4 && started.elapsed().as_secs() < 120 {
+    while lines() < 4 && !timed_out() {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
+    assert!(lines() >= 4, "no steps logged");
     let signalled = Command::new("kill")
         .args(["-USR1", &child.id().to_string()])
         .status()
         .unwrap();
     assert!(signalled.success());
+    // No test may hang: give up (and kill mpirun) if the stop does not come.
+    while child.try_wait().unwrap().is_none() {
+        if timed_out() {
+            child.kill().unwrap();
+            panic!("isph did not stop after SIGUSR1");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
     let output = child.wait_with_output().unwrap();
     assert_success(&output);
     assert!(
