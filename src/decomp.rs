@@ -2,9 +2,9 @@
 //! particles between ranks as they move, and halo (ghost) exchange within the support.
 //!
 //! Every cell of the [`CellGrid`] (cells ≥ 3h) has a key: its index along a Hilbert
-//! curve, with the grid centred in the curve's square. Keys are grouped into at most 2¹⁶ bins, and each rank owns a contiguous range
-//! of bins chosen so that all ranks hold about the same number of particles
-//! ([`Decomposition::rebalance`]). A particle belongs to the owner of its cell; since the
+//! curve, with the grid centred in the curve's square. Keys are grouped into at most 2¹⁶
+//! bins, and each rank owns a contiguous range of bins chosen so that all ranks hold
+//! about the same number of particles ([`Decomposition::rebalance`]). A particle belongs to the owner of its cell; since the
 //! cells are at least one support wide, its neighbours are in the 3^D stencil of cells,
 //! and the owners of those cells are exactly the ranks that need it as a ghost.
 use crate::comm::exchange;
