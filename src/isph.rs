@@ -38,9 +38,6 @@ pub struct PoissonRows {
     pub offsets: Vec<usize>,
     pub columns: Vec<Index>,
     pub values: Vec<f64>,
-    /// Entries per row in columns owned by this rank / by other ranks (preallocation).
-    pub diagonal_nonzeros: Vec<Index>,
-    pub off_diagonal_nonzeros: Vec<Index>,
 }
 
 /// Assembles [`PoissonRows`] for the owned particles. With `pinned = Some(id)` the row
@@ -57,8 +54,6 @@ pub fn assemble_poisson_rows<const D: usize>(
         offsets: Vec::with_capacity(owned + 1),
         columns: Vec::with_capacity(neighbors.pairs() + owned),
         values: Vec::with_capacity(neighbors.pairs() + owned),
-        diagonal_nonzeros: Vec::with_capacity(owned),
-        off_diagonal_nonzeros: Vec::with_capacity(owned),
     };
     rows.offsets.push(0);
     let mut scratch = Vec::new();
@@ -70,7 +65,6 @@ pub fn assemble_poisson_rows<const D: usize>(
         rows.columns.push(particles.row[a] as Index);
         rows.values.push(0.0);
         let is_pinned_row = pinned == Some(particles.id[a]);
-        let (mut local, mut remote) = (1, 0);
         let mut diagonal = 0.0;
         let (others, factors) = neighbors.of(a);
         for (&b, &gradient_factor) in others.iter().zip(factors) {
@@ -86,11 +80,6 @@ pub fn assemble_poisson_rows<const D: usize>(
             }
             rows.columns.push(particles.row[b] as Index);
             rows.values.push(weight);
-            if b < owned {
-                local += 1;
-            } else {
-                remote += 1;
-            }
         }
         rows.values[start] = diagonal;
         sort_row(
@@ -98,15 +87,13 @@ pub fn assemble_poisson_rows<const D: usize>(
             &mut rows.values[start..],
             &mut scratch,
         );
-        rows.diagonal_nonzeros.push(local);
-        rows.off_diagonal_nonzeros.push(remote);
         rows.offsets.push(rows.columns.len());
     }
     rows
 }
 
-/// Sorts one row's entries by column: PETSc then inserts each entry at the row's end
-/// instead of shifting the ones before it (halves MatSetValues' time here).
+/// Sorts one row's entries by column, as PETSc's AIJ storage needs them
+/// ([`Matrix::from_rows`]).
 fn sort_row(columns: &mut [Index], values: &mut [f64], scratch: &mut Vec<(Index, f64)>) {
     scratch.clear();
     scratch.extend(columns.iter().copied().zip(values.iter().copied()));
@@ -262,22 +249,19 @@ impl PressureSolver {
         let pinned = (self.reference == PressureReference::PinCenter).then_some(PINNED_PARTICLE);
         let rows = assemble_poisson_rows(particles, neighbors, pinned);
         let nonzeros = comm::sum(comm, rows.columns.len() as f64) as usize;
-        let mut matrix = Matrix::new_aij(
+        let first_row = if owned > 0 {
+            particles.row[0] as usize
+        } else {
+            0
+        };
+        let mut matrix = Matrix::from_rows(
             raw,
-            owned,
+            first_row,
             global,
-            &rows.diagonal_nonzeros,
-            &rows.off_diagonal_nonzeros,
+            &rows.offsets,
+            &rows.columns,
+            &rows.values,
         )?;
-        for a in 0..owned {
-            let range = rows.offsets[a]..rows.offsets[a + 1];
-            matrix.set_row(
-                particles.row[a] as Index,
-                &rows.columns[range.clone()],
-                &rows.values[range],
-            )?;
-        }
-        matrix.assemble()?;
         // A has the constant null space (zero row sums), so A p = b is solvable only for
         // Σ b = 0. The SPH divergence does not sum to zero exactly; remove its mean so the
         // mismatch is spread evenly instead of landing on the pinned particle's equation
@@ -572,7 +556,5 @@ mod tests {
         assert_eq!(pinned.offsets[1] - pinned.offsets[0], 1);
         assert_eq!(pinned.values[0], diagonal(&rows, 0));
         assert!(!pinned.columns[pinned.offsets[1]..].contains(&0));
-        let total = pinned.diagonal_nonzeros.iter().sum::<Index>() as usize;
-        assert_eq!(total, pinned.columns.len());
     }
 }

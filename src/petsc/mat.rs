@@ -1,6 +1,7 @@
 //! Sparse PETSc matrices (`MATAIJ`: SeqAIJ on one rank, MPIAIJ on several).
 use super::error::{check, PetscError, Result};
 use super::{ffi, Index};
+use std::os::raw::c_void;
 
 /// A square AIJ matrix whose rows are distributed like the particles.
 pub struct Matrix {
@@ -8,85 +9,138 @@ pub struct Matrix {
 }
 
 impl Matrix {
-    /// Creates an AIJ matrix with `local_rows` rows here (`global_rows` in all) and exact
-    /// preallocation: `diagonal_nonzeros[i]` entries of local row `i` in columns owned by
-    /// this rank, `off_diagonal_nonzeros[i]` in columns owned by others. Inserting beyond
-    /// that is an error (MAT_NEW_NONZERO_ALLOCATION_ERR), never a silent reallocation.
-    pub fn new_aij(
+    /// Creates an AIJ matrix from this rank's rows in compressed-row form: row `i` (global
+    /// row `first_row + i`) is `columns[offsets[i]..offsets[i + 1]]` (global column indices,
+    /// strictly increasing) with `values` alongside; `global_rows` rows in all.
+    ///
+    /// The rows are split into PETSc's two blocks, columns owned by this rank and columns
+    /// owned by others, and PETSc stores them as they are (MatCreateSeqAIJWithArrays on one
+    /// rank, MatCreateMPIAIJWithSplitArrays on several): exact preallocation by
+    /// construction, no MatSetValues and no assembly stash. Each block owns its arrays,
+    /// which are freed when PETSc destroys the block (a composed PetscContainer), so they
+    /// outlive this guard for as long as a KSP or PC keeps a reference.
+    pub fn from_rows(
         comm: super::Comm,
-        local_rows: usize,
+        first_row: usize,
         global_rows: usize,
-        diagonal_nonzeros: &[Index],
-        off_diagonal_nonzeros: &[Index],
+        offsets: &[usize],
+        columns: &[Index],
+        values: &[f64],
     ) -> Result<Matrix> {
-        if diagonal_nonzeros.len() != local_rows || off_diagonal_nonzeros.len() != local_rows {
+        let local_rows = offsets.len().checked_sub(1).ok_or_else(|| {
+            PetscError::invalid("row offsets need one entry more than there are rows")
+        })?;
+        if first_row + local_rows > global_rows || global_rows > Index::MAX as usize {
             return Err(PetscError::invalid(
-                "preallocation arrays must have one entry per local row",
+                "local rows exceed the global row count",
             ));
         }
-        let mut raw: ffi::Mat = std::ptr::null_mut();
+        if offsets[0] != 0
+            || offsets[local_rows] != columns.len()
+            || values.len() != columns.len()
+            || !offsets.windows(2).all(|row| row[0] <= row[1])
+        {
+            return Err(PetscError::invalid(
+                "row offsets must increase from 0 to the number of columns and values",
+            ));
+        }
+        let owned = first_row as Index..(first_row + local_rows) as Index;
+        let mut diagonal = Box::new(CompressedRows::with_capacity(local_rows, columns.len()));
+        let mut off_diagonal = Box::new(CompressedRows::with_capacity(local_rows, 0));
+        for row in offsets.windows(2) {
+            let range = row[0]..row[1];
+            let row_columns = &columns[range.clone()];
+            if !row_columns.windows(2).all(|pair| pair[0] < pair[1]) {
+                return Err(PetscError::invalid(
+                    "columns within a row must be strictly increasing",
+                ));
+            }
+            if row_columns
+                .iter()
+                .any(|&column| column < 0 || column as usize >= global_rows)
+            {
+                return Err(PetscError::invalid("column index out of range"));
+            }
+            for (&column, &value) in row_columns.iter().zip(&values[range]) {
+                if owned.contains(&column) {
+                    diagonal.push(column - owned.start, value);
+                } else {
+                    off_diagonal.push(column, value);
+                }
+            }
+            diagonal.end_row();
+            off_diagonal.end_row();
+        }
         let (n, big_n) = (local_rows as Index, global_rows as Index);
-        // SAFETY: the nnz arrays hold `local_rows` entries each and are only read during the
-        // call; `raw` receives a new matrix owned by the returned guard.
+        let mut raw: ffi::Mat = std::ptr::null_mut();
+        if comm.size() == 1 {
+            // SAFETY: the arrays hold a valid n x n CSR matrix (checked above: offsets
+            // increasing within bounds, sorted columns in 0..n). PETSc keeps the pointers;
+            // the boxed arrays do not move and are handed to the matrix right after.
+            let code = unsafe {
+                ffi::MatCreateSeqAIJWithArrays(
+                    comm.raw(),
+                    n,
+                    n,
+                    diagonal.offsets.as_mut_ptr(),
+                    diagonal.columns.as_mut_ptr(),
+                    diagonal.values.as_mut_ptr(),
+                    &mut raw,
+                )
+            };
+            check("MatCreateSeqAIJWithArrays", code)?;
+            let matrix = Matrix { raw };
+            give_arrays(matrix.raw, diagonal)?;
+            return Ok(matrix);
+        }
+        // SAFETY: as above for both blocks; the off-diagonal columns are global indices
+        // in 0..N outside this rank's range, which PETSc compacts in place (the arrays are
+        // ours and mutable).
         let code = unsafe {
-            ffi::MatCreateAIJ(
+            ffi::MatCreateMPIAIJWithSplitArrays(
                 comm.raw(),
                 n,
                 n,
                 big_n,
                 big_n,
-                0,
-                diagonal_nonzeros.as_ptr(),
-                0,
-                off_diagonal_nonzeros.as_ptr(),
+                diagonal.offsets.as_mut_ptr(),
+                diagonal.columns.as_mut_ptr(),
+                diagonal.values.as_mut_ptr(),
+                off_diagonal.offsets.as_mut_ptr(),
+                off_diagonal.columns.as_mut_ptr(),
+                off_diagonal.values.as_mut_ptr(),
                 &mut raw,
             )
         };
-        check("MatCreateAIJ", code)?;
+        check("MatCreateMPIAIJWithSplitArrays", code)?;
         let matrix = Matrix { raw };
-        // SAFETY: `raw` is a valid matrix.
-        let code = unsafe {
-            ffi::MatSetOption(
-                matrix.raw,
-                ffi::MatOption::MAT_NEW_NONZERO_ALLOCATION_ERR,
-                ffi::PetscBool::PETSC_TRUE,
-            )
-        };
-        check("MatSetOption", code)?;
-        Ok(matrix)
-    }
-
-    /// Inserts one row: `values[k]` at global (`row`, `columns[k]`).
-    pub fn set_row(&mut self, row: Index, columns: &[Index], values: &[f64]) -> Result<()> {
-        if columns.len() != values.len() {
-            return Err(PetscError::invalid("columns and values differ in length"));
-        }
-        // SAFETY: one row index, `columns.len()` column indices and values, all read-only.
-        let code = unsafe {
-            ffi::MatSetValues(
-                self.raw,
-                1,
-                &row,
-                columns.len() as Index,
-                columns.as_ptr(),
-                values.as_ptr(),
-                ffi::InsertMode::INSERT_VALUES,
-            )
-        };
-        check("MatSetValues", code)
-    }
-
-    /// Finishes assembly (collective).
-    pub fn assemble(&mut self) -> Result<()> {
-        let final_assembly = ffi::MatAssemblyType::MAT_FINAL_ASSEMBLY;
-        // SAFETY: `self.raw` is valid; begin/end are paired.
-        check("MatAssemblyBegin", unsafe {
-            ffi::MatAssemblyBegin(self.raw, final_assembly)
+        let mut start: Index = 0;
+        let mut end: Index = 0;
+        // SAFETY: `matrix.raw` is a valid matrix; both outputs are writable.
+        check("MatGetOwnershipRange", unsafe {
+            ffi::MatGetOwnershipRange(matrix.raw, &mut start, &mut end)
         })?;
-        // SAFETY: as above.
-        check("MatAssemblyEnd", unsafe {
-            ffi::MatAssemblyEnd(self.raw, final_assembly)
-        })
+        if start != owned.start || end != owned.end {
+            return Err(PetscError::invalid(
+                "first_row does not match the rows PETSc assigns to this rank",
+            ));
+        }
+        let mut diagonal_block: ffi::Mat = std::ptr::null_mut();
+        let mut off_diagonal_block: ffi::Mat = std::ptr::null_mut();
+        let mut column_map: *const Index = std::ptr::null();
+        // SAFETY: `matrix.raw` is an MPIAIJ matrix; the outputs are borrowed references to
+        // its blocks (no reference count taken), used only to compose the arrays on them.
+        check("MatMPIAIJGetSeqAIJ", unsafe {
+            ffi::MatMPIAIJGetSeqAIJ(
+                matrix.raw,
+                &mut diagonal_block,
+                &mut off_diagonal_block,
+                &mut column_map,
+            )
+        })?;
+        give_arrays(diagonal_block, diagonal)?;
+        give_arrays(off_diagonal_block, off_diagonal)?;
+        Ok(matrix)
     }
 
     /// Attaches the constant vector as the matrix's null space (MatSetNullSpace).
@@ -118,5 +172,167 @@ impl Drop for Matrix {
         unsafe {
             ffi::MatDestroy(&mut self.raw);
         }
+    }
+}
+
+/// One PETSc block's rows in compressed-row form (PetscInt offsets, as PETSc stores them).
+struct CompressedRows {
+    offsets: Vec<Index>,
+    columns: Vec<Index>,
+    values: Vec<f64>,
+}
+
+impl CompressedRows {
+    fn with_capacity(rows: usize, entries: usize) -> Self {
+        let mut offsets = Vec::with_capacity(rows + 1);
+        offsets.push(0);
+        CompressedRows {
+            offsets,
+            columns: Vec::with_capacity(entries),
+            values: Vec::with_capacity(entries),
+        }
+    }
+
+    fn push(&mut self, column: Index, value: f64) {
+        self.columns.push(column);
+        self.values.push(value);
+    }
+
+    fn end_row(&mut self) {
+        self.offsets.push(self.columns.len() as Index);
+    }
+}
+
+/// Makes the PETSc object `block` own `arrays`: they are composed on it in a
+/// PetscContainer and dropped when PETSc destroys the block, whoever holds it last. On
+/// failure the caller destroys the matrix (which never reads freed arrays: PETSc does not
+/// free or touch arrays it was given); arrays not yet handed over are leaked.
+fn give_arrays(block: ffi::Mat, arrays: Box<CompressedRows>) -> Result<()> {
+    /// PETSc's destroy hook of the container: takes the box back and drops it.
+    unsafe extern "C" fn drop_arrays(context: *mut c_void) -> ffi::PetscErrorCode {
+        // SAFETY: `context` is the pointer of `Box::into_raw` below, and PETSc calls this
+        // once, when the container is destroyed.
+        drop(unsafe { Box::from_raw(context as *mut CompressedRows) });
+        0
+    }
+    let object = block as ffi::PetscObject;
+    let arrays = Box::into_raw(arrays) as *mut c_void;
+    let mut container: ffi::PetscContainer = std::ptr::null_mut();
+    let mut comm: ffi::MPI_Comm = std::ptr::null_mut();
+    // SAFETY: `object` is a valid matrix. The container is created on its communicator
+    // and holds the arrays; once the destroy hook is set, the container owns them. The
+    // block takes its own reference in PetscObjectCompose, so ours is dropped at the end.
+    unsafe {
+        check(
+            "PetscObjectGetComm",
+            ffi::PetscObjectGetComm(object, &mut comm),
+        )?;
+        check(
+            "PetscContainerCreate",
+            ffi::PetscContainerCreate(comm, &mut container),
+        )?;
+        check(
+            "PetscContainerSetPointer",
+            ffi::PetscContainerSetPointer(container, arrays),
+        )?;
+        check(
+            "PetscContainerSetUserDestroy",
+            ffi::PetscContainerSetUserDestroy(container, Some(drop_arrays)),
+        )?;
+        let composed = check(
+            "PetscObjectCompose",
+            ffi::PetscObjectCompose(object, c"isph_csr_arrays".as_ptr(), container as _),
+        );
+        ffi::PetscContainerDestroy(&mut container);
+        composed
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{Comm, Ksp, Petsc, PetscError, SolveParams, Vector};
+    use super::*;
+
+    /// Rows of tridiag(-1, 2, -1) of size n (one rank), in global columns.
+    fn second_difference(n: usize) -> (Vec<usize>, Vec<Index>, Vec<f64>) {
+        let (mut offsets, mut columns, mut values) = (vec![0], vec![], vec![]);
+        for i in 0..n as Index {
+            for (column, value) in [(i - 1, -1.0), (i, 2.0), (i + 1, -1.0)] {
+                if (0..n as Index).contains(&column) {
+                    columns.push(column);
+                    values.push(value);
+                }
+            }
+            offsets.push(columns.len());
+        }
+        (offsets, columns, values)
+    }
+
+    // The only test of this binary that starts MPI and PETSc (each starts once per process).
+    #[test]
+    fn a_matrix_from_rows_solves_after_its_guard_is_dropped_and_bad_rows_are_refused() {
+        let universe = mpi::initialize().expect("MPI starts once per test process");
+        let world = universe.world();
+        let petsc = Petsc::initialize(&["isph-unit-test".to_string()]).expect("PETSc starts");
+        let comm = Comm::new(&world);
+        let n = 6;
+        let (offsets, columns, values) = second_difference(n);
+
+        let refused = |offsets: &[usize], columns: &[Index], values: &[f64]| {
+            matches!(
+                Matrix::from_rows(comm, 0, n, offsets, columns, values),
+                Err(PetscError::Invalid(_))
+            )
+        };
+        let mut unsorted = columns.clone();
+        unsorted.swap(0, 1);
+        assert!(refused(&offsets, &unsorted, &values), "unsorted row");
+        let mut outside = columns.clone();
+        outside[2] = n as Index;
+        assert!(refused(&offsets, &outside, &values), "column out of range");
+        assert!(
+            refused(&offsets[..n], &columns, &values),
+            "offsets too short"
+        );
+        assert!(
+            refused(&offsets, &columns, &values[1..]),
+            "values too short"
+        );
+        assert!(
+            matches!(
+                Matrix::from_rows(comm, 1, n, &offsets, &columns, &values),
+                Err(PetscError::Invalid(_))
+            ),
+            "rows beyond the global count"
+        );
+
+        // A x = b for x = (1, 2, ..., n): b = (0, ..., 0, n + 1).
+        let matrix = Matrix::from_rows(comm, 0, n, &offsets, &columns, &values).unwrap();
+        let params = SolveParams {
+            ksp_type: "cg".to_string(),
+            pc_type: "icc".to_string(),
+            rtol: 1e-12,
+            atol: 0.0,
+            max_iterations: 100,
+            initial_guess_nonzero: false,
+        };
+        let mut ksp = Ksp::new(comm, &params).unwrap();
+        ksp.set_operator(&matrix).unwrap();
+        // The KSP holds the matrix, and with it the arrays, past the guard.
+        drop(matrix);
+        ksp.set_up().unwrap();
+        let mut b = Vector::new(comm, n, n).unwrap();
+        let mut rhs = vec![0.0; n];
+        rhs[n - 1] = (n + 1) as f64;
+        b.set_local(&rhs).unwrap();
+        let mut x = Vector::new(comm, n, n).unwrap();
+        ksp.solve(&b, &mut x).unwrap();
+        let solution = x.to_local_vec().unwrap();
+        for (i, value) in solution.iter().enumerate() {
+            assert!((value - (i + 1) as f64).abs() < 1e-9, "x[{i}] = {value}");
+        }
+        // PETSc objects go before PetscFinalize.
+        drop((ksp, b, x));
+        drop(petsc);
     }
 }

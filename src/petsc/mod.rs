@@ -42,16 +42,27 @@ pub type Index = ffi::PetscInt;
 ///
 /// Both crates declare OpenMPI's `ompi_communicator_t*` separately; the pointer is the same.
 #[derive(Debug, Clone, Copy)]
-pub struct Comm(ffi::MPI_Comm);
+pub struct Comm {
+    raw: ffi::MPI_Comm,
+    size: usize,
+}
 
 impl Comm {
     /// The handle of `comm`, which must outlive the PETSc objects created on it.
-    pub fn new<C: mpi::raw::AsRaw<Raw = mpi::ffi::MPI_Comm>>(comm: &C) -> Comm {
-        Comm(comm.as_raw().0 as ffi::MPI_Comm)
+    pub fn new<C: mpi::topology::Communicator>(comm: &C) -> Comm {
+        Comm {
+            raw: comm.as_raw().0 as ffi::MPI_Comm,
+            size: comm.size() as usize,
+        }
     }
 
     pub(crate) fn raw(self) -> ffi::MPI_Comm {
-        self.0
+        self.raw
+    }
+
+    /// Number of processes in the communicator.
+    pub fn size(self) -> usize {
+        self.size
     }
 }
 
