@@ -249,19 +249,10 @@ impl PressureSolver {
         let pinned = (self.reference == PressureReference::PinCenter).then_some(PINNED_PARTICLE);
         let rows = assemble_poisson_rows(particles, neighbors, pinned);
         let nonzeros = comm::sum(comm, rows.columns.len() as f64) as usize;
-        let first_row = if owned > 0 {
-            particles.row[0] as usize
-        } else {
-            0
-        };
-        let mut matrix = Matrix::from_rows(
-            raw,
-            first_row,
-            global,
-            &rows.offsets,
-            &rows.columns,
-            &rows.values,
-        )?;
+        // Rows are numbered rank after rank (`Decomposition::assign_rows`), as PETSc lays
+        // them out.
+        let mut matrix =
+            Matrix::from_rows(raw, global, &rows.offsets, &rows.columns, &rows.values)?;
         // A has the constant null space (zero row sums), so A p = b is solvable only for
         // Σ b = 0. The SPH divergence does not sum to zero exactly; remove its mean so the
         // mismatch is spread evenly instead of landing on the pinned particle's equation

@@ -9,9 +9,10 @@ pub struct Matrix {
 }
 
 impl Matrix {
-    /// Creates an AIJ matrix from this rank's rows in compressed-row form: row `i` (global
-    /// row `first_row + i`) is `columns[offsets[i]..offsets[i + 1]]` (global column indices,
-    /// strictly increasing) with `values` alongside; `global_rows` rows in all.
+    /// Creates an AIJ matrix from this rank's rows in compressed-row form (collective):
+    /// local row `i` is `columns[offsets[i]..offsets[i + 1]]` (global column indices,
+    /// strictly increasing) with `values` alongside; `global_rows` rows in all. The rows
+    /// are numbered as PETSc lays them out: contiguously, rank after rank.
     ///
     /// The rows are split into PETSc's two blocks, columns owned by this rank and columns
     /// owned by others, and PETSc stores them as they are (MatCreateSeqAIJWithArrays on one
@@ -19,49 +20,30 @@ impl Matrix {
     /// construction, no MatSetValues and no assembly stash. Each block owns its arrays,
     /// which are freed when PETSc destroys the block (a composed PetscContainer), so they
     /// outlive this guard for as long as a KSP or PC keeps a reference.
+    ///
+    /// Malformed rows on any rank make every rank return [`PetscError::Invalid`], so no
+    /// rank is left waiting in a collective call.
     pub fn from_rows(
         comm: super::Comm,
-        first_row: usize,
         global_rows: usize,
         offsets: &[usize],
         columns: &[Index],
         values: &[f64],
     ) -> Result<Matrix> {
-        let local_rows = offsets.len().checked_sub(1).ok_or_else(|| {
-            PetscError::invalid("row offsets need one entry more than there are rows")
-        })?;
-        if first_row + local_rows > global_rows || global_rows > Index::MAX as usize {
+        let checked = check_rows(global_rows, offsets, columns, values);
+        if !all_ranks_agree(comm, checked.is_ok())? {
+            checked?;
             return Err(PetscError::invalid(
-                "local rows exceed the global row count",
+                "another rank's matrix rows are malformed",
             ));
         }
-        if offsets[0] != 0
-            || offsets[local_rows] != columns.len()
-            || values.len() != columns.len()
-            || !offsets.windows(2).all(|row| row[0] <= row[1])
-        {
-            return Err(PetscError::invalid(
-                "row offsets must increase from 0 to the number of columns and values",
-            ));
-        }
-        let owned = first_row as Index..(first_row + local_rows) as Index;
+        let local_rows = offsets.len() - 1;
+        let owned = ownership_range(comm, local_rows, global_rows)?;
         let mut diagonal = Box::new(CompressedRows::with_capacity(local_rows, columns.len()));
         let mut off_diagonal = Box::new(CompressedRows::with_capacity(local_rows, 0));
         for row in offsets.windows(2) {
             let range = row[0]..row[1];
-            let row_columns = &columns[range.clone()];
-            if !row_columns.windows(2).all(|pair| pair[0] < pair[1]) {
-                return Err(PetscError::invalid(
-                    "columns within a row must be strictly increasing",
-                ));
-            }
-            if row_columns
-                .iter()
-                .any(|&column| column < 0 || column as usize >= global_rows)
-            {
-                return Err(PetscError::invalid("column index out of range"));
-            }
-            for (&column, &value) in row_columns.iter().zip(&values[range]) {
+            for (&column, &value) in columns[range.clone()].iter().zip(&values[range]) {
                 if owned.contains(&column) {
                     diagonal.push(column - owned.start, value);
                 } else {
@@ -74,9 +56,10 @@ impl Matrix {
         let (n, big_n) = (local_rows as Index, global_rows as Index);
         let mut raw: ffi::Mat = std::ptr::null_mut();
         if comm.size() == 1 {
-            // SAFETY: the arrays hold a valid n x n CSR matrix (checked above: offsets
-            // increasing within bounds, sorted columns in 0..n). PETSc keeps the pointers;
-            // the boxed arrays do not move and are handed to the matrix right after.
+            // SAFETY: the arrays hold a valid n x n CSR matrix: `check_rows` bounds the
+            // offsets and sorts the columns, and on one rank PETSc's layout owns all N = n
+            // columns, so every column went to this block in 0..n. PETSc keeps the
+            // pointers; the boxed buffers do not move and are handed to the matrix below.
             let code = unsafe {
                 ffi::MatCreateSeqAIJWithArrays(
                     comm.raw(),
@@ -93,9 +76,10 @@ impl Matrix {
             give_arrays(matrix.raw, diagonal)?;
             return Ok(matrix);
         }
-        // SAFETY: as above for both blocks; the off-diagonal columns are global indices
-        // in 0..N outside this rank's range, which PETSc compacts in place (the arrays are
-        // ours and mutable).
+        // SAFETY: as above for both blocks: the diagonal block's columns are local, in
+        // 0..n, the off-diagonal block's global, in 0..N outside this rank's range (both
+        // from PETSc's own layout); PETSc compacts the latter in place (the arrays are ours
+        // and mutable).
         let code = unsafe {
             ffi::MatCreateMPIAIJWithSplitArrays(
                 comm.raw(),
@@ -114,17 +98,6 @@ impl Matrix {
         };
         check("MatCreateMPIAIJWithSplitArrays", code)?;
         let matrix = Matrix { raw };
-        let mut start: Index = 0;
-        let mut end: Index = 0;
-        // SAFETY: `matrix.raw` is a valid matrix; both outputs are writable.
-        check("MatGetOwnershipRange", unsafe {
-            ffi::MatGetOwnershipRange(matrix.raw, &mut start, &mut end)
-        })?;
-        if start != owned.start || end != owned.end {
-            return Err(PetscError::invalid(
-                "first_row does not match the rows PETSc assigns to this rank",
-            ));
-        }
         let mut diagonal_block: ffi::Mat = std::ptr::null_mut();
         let mut off_diagonal_block: ffi::Mat = std::ptr::null_mut();
         let mut column_map: *const Index = std::ptr::null();
@@ -175,6 +148,94 @@ impl Drop for Matrix {
     }
 }
 
+/// Checks what PETSc relies on without checking it itself (a non-debug build): offsets
+/// from 0 to the number of entries, never decreasing; one value per column; columns
+/// strictly increasing within a row and in 0..`global_rows`; sizes within PetscInt.
+fn check_rows(
+    global_rows: usize,
+    offsets: &[usize],
+    columns: &[Index],
+    values: &[f64],
+) -> Result<()> {
+    let Some(local_rows) = offsets.len().checked_sub(1) else {
+        return Err(PetscError::invalid(
+            "row offsets need one entry more than there are rows",
+        ));
+    };
+    if global_rows > Index::MAX as usize || columns.len() > Index::MAX as usize {
+        return Err(PetscError::invalid("matrix too large for 32-bit PetscInt"));
+    }
+    if local_rows > global_rows {
+        return Err(PetscError::invalid("more local rows than global rows"));
+    }
+    if offsets[0] != 0
+        || offsets[local_rows] != columns.len()
+        || values.len() != columns.len()
+        || !offsets.windows(2).all(|row| row[0] <= row[1])
+    {
+        return Err(PetscError::invalid(
+            "row offsets must increase from 0 to the number of columns and values",
+        ));
+    }
+    for row in offsets.windows(2) {
+        let row_columns = &columns[row[0]..row[1]];
+        if !row_columns.windows(2).all(|pair| pair[0] < pair[1]) {
+            return Err(PetscError::invalid(
+                "columns within a row must be strictly increasing",
+            ));
+        }
+        if row_columns
+            .iter()
+            .any(|&column| column < 0 || column as usize >= global_rows)
+        {
+            return Err(PetscError::invalid("column index out of range"));
+        }
+    }
+    Ok(())
+}
+
+/// True on every rank if `ok` holds on every rank (collective; PetscGlobalMinMaxInt).
+fn all_ranks_agree(comm: super::Comm, ok: bool) -> Result<bool> {
+    let flag = Index::from(ok);
+    let mut global = [0 as Index; 2];
+    // SAFETY: both arrays hold the two entries PETSc reads and writes.
+    check("PetscGlobalMinMaxInt", unsafe {
+        ffi::PetscGlobalMinMaxInt(comm.raw(), [flag, flag].as_ptr(), global.as_mut_ptr())
+    })?;
+    Ok(global[0] == 1)
+}
+
+/// The global rows PETSc assigns to this rank when it holds `local_rows` of
+/// `global_rows` (collective; an error on every rank alike if the counts do not add up).
+fn ownership_range(
+    comm: super::Comm,
+    local_rows: usize,
+    global_rows: usize,
+) -> Result<std::ops::Range<Index>> {
+    let mut layout: ffi::PetscLayout = std::ptr::null_mut();
+    let (mut start, mut end): (Index, Index) = (0, 0);
+    // SAFETY: the layout is created, read and destroyed here; outputs are writable.
+    unsafe {
+        check(
+            "PetscLayoutCreateFromSizes",
+            ffi::PetscLayoutCreateFromSizes(
+                comm.raw(),
+                local_rows as Index,
+                global_rows as Index,
+                1,
+                &mut layout,
+            ),
+        )?;
+        let range = check(
+            "PetscLayoutGetRange",
+            ffi::PetscLayoutGetRange(layout, &mut start, &mut end),
+        );
+        ffi::PetscLayoutDestroy(&mut layout);
+        range?;
+    }
+    Ok(start..end)
+}
+
 /// One PETSc block's rows in compressed-row form (PetscInt offsets, as PETSc stores them).
 struct CompressedRows {
     offsets: Vec<Index>,
@@ -204,9 +265,11 @@ impl CompressedRows {
 }
 
 /// Makes the PETSc object `block` own `arrays`: they are composed on it in a
-/// PetscContainer and dropped when PETSc destroys the block, whoever holds it last. On
-/// failure the caller destroys the matrix (which never reads freed arrays: PETSc does not
-/// free or touch arrays it was given); arrays not yet handed over are leaked.
+/// PetscContainer and dropped when PETSc destroys the block, whoever holds it last.
+///
+/// On failure the caller's error path destroys the matrix, which reads none of the arrays
+/// (PETSc neither frees nor reads arrays it was given when destroying). If the destroy
+/// hook was already set, the container frees the arrays; otherwise they are leaked.
 fn give_arrays(block: ffi::Mat, arrays: Box<CompressedRows>) -> Result<()> {
     /// PETSc's destroy hook of the container: takes the box back and drops it.
     unsafe extern "C" fn drop_arrays(context: *mut c_void) -> ffi::PetscErrorCode {
@@ -280,7 +343,7 @@ mod tests {
 
         let refused = |offsets: &[usize], columns: &[Index], values: &[f64]| {
             matches!(
-                Matrix::from_rows(comm, 0, n, offsets, columns, values),
+                Matrix::from_rows(comm, n, offsets, columns, values),
                 Err(PetscError::Invalid(_))
             )
         };
@@ -300,14 +363,14 @@ mod tests {
         );
         assert!(
             matches!(
-                Matrix::from_rows(comm, 1, n, &offsets, &columns, &values),
+                Matrix::from_rows(comm, n - 1, &offsets, &columns, &values),
                 Err(PetscError::Invalid(_))
             ),
-            "rows beyond the global count"
+            "more rows than the global count"
         );
 
         // A x = b for x = (1, 2, ..., n): b = (0, ..., 0, n + 1).
-        let matrix = Matrix::from_rows(comm, 0, n, &offsets, &columns, &values).unwrap();
+        let matrix = Matrix::from_rows(comm, n, &offsets, &columns, &values).unwrap();
         let params = SolveParams {
             ksp_type: "cg".to_string(),
             pc_type: "icc".to_string(),
