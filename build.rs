@@ -12,7 +12,7 @@ fn main() {
         .unwrap_or_default();
     let mut builder = bindgen::Builder::default()
         .header("src/petsc/wrapper.h")
-        .allowlist_function("(Petsc|Mat|Vec|KSP|PC|MatNullSpace)[A-Za-z]*")
+        .allowlist_function("(Petsc|Mat|Vec|KSP|PC|MatNullSpace|IS)[A-Za-z]*")
         .allowlist_var("PETSC_.*")
         .allowlist_type("(Petsc|Mat|Vec|KSP|PC|InsertMode|NormType)[A-Za-z_]*")
         .rustified_enum("(InsertMode|MatAssemblyType|MatOption|NormType|PetscBool)")

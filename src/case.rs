@@ -154,6 +154,19 @@ pub enum PressureReference {
     Nullspace,
 }
 
+/// How the Krylov iterations multiply by the pressure matrix A (the preconditioner is
+/// always built from the assembled AIJ matrix).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Operator {
+    /// A shell matrix storing the upper triangle of each rank's diagonal block once and
+    /// using each entry for both aᵢⱼ and aⱼᵢ ([`crate::petsc::SymmetricOperator`]): about
+    /// half the memory traffic of AIJ's MatMult.
+    Symmetric,
+    /// PETSc's MatMult on the assembled AIJ matrix.
+    Aij,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum InitialGuess {
@@ -179,6 +192,8 @@ pub struct Solver {
     pub pressure_reference: PressureReference,
     #[serde(default = "defaults::initial_guess")]
     pub initial_guess: InitialGuess,
+    #[serde(default = "defaults::operator")]
+    pub operator: Operator,
     /// Build the preconditioner at most every this many steps and reuse it in between
     /// (KSPSetReusePreconditioner); 1 builds it every step.
     #[serde(default = "defaults::reuse_preconditioner_steps")]
@@ -299,6 +314,9 @@ mod defaults {
     pub fn initial_guess() -> InitialGuess {
         InitialGuess::Zero
     }
+    pub fn operator() -> Operator {
+        Operator::Symmetric
+    }
     pub fn reuse_preconditioner_steps() -> usize {
         1
     }
@@ -342,6 +360,7 @@ mod defaults {
             max_iterations: max_iterations(),
             pressure_reference: pressure_reference(),
             initial_guess: initial_guess(),
+            operator: operator(),
             reuse_preconditioner_steps: reuse_preconditioner_steps(),
         }
     }

@@ -319,6 +319,10 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         },
         max_ksp_iterations: iterations.iter().copied().max().unwrap_or(0),
         preconditioner: scheme.preconditioner(),
+        krylov_operator: match case.scheme {
+            SchemeKind::Isph => format!("{:?}", case.solver.operator).to_lowercase(),
+            SchemeKind::Wcsph => "-".into(),
+        },
         pressure_matrix_nonzeros: totals.matrix_nonzeros,
         preconditioner_setups: totals.preconditioner_setups,
         neighbor_list_builds: totals.list_builds,

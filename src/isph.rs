@@ -12,13 +12,15 @@
 //! Dummy boundary particles take part in every sum and carry pressure unknowns, but keep
 //! zero velocity and never move. The homogeneous Neumann condition needs no extra term
 //! (eqs. (5)-(8)).
-use crate::case::{InitialGuess, Preconditioner, PressureReference, Solver};
+use crate::case::{InitialGuess, Operator, Preconditioner, PressureReference, Solver};
 use crate::comm;
 use crate::decomp::ParticleOrder;
 use crate::neighbors::NeighborList;
 use crate::operators;
 use crate::particles::Particles;
-use crate::petsc::{self, Index, Ksp, Matrix, Petsc, SolveInfo, SolveParams, Vector};
+use crate::petsc::{
+    self, Index, Ksp, Matrix, Petsc, Rows, SolveInfo, SolveParams, SymmetricOperator, Vector,
+};
 use crate::simulation::{Context, Scheme, StepReport, StepView};
 use crate::viscosity::{ViscosityModel, ViscosityParams};
 use mpi::topology::SimpleCommunicator;
@@ -126,6 +128,7 @@ pub struct PressureSolver {
     ksp: Option<Ksp>,
     reference: PressureReference,
     initial_guess: InitialGuess,
+    operator: Operator,
     /// Solves one preconditioner may serve (`solver.reuse_preconditioner_steps`).
     reuse_steps: usize,
     /// The list generation the preconditioner was built in, and the solves it has served.
@@ -217,6 +220,7 @@ impl PressureSolver {
             ksp: Some(ksp),
             reference: solver.pressure_reference,
             initial_guess: solver.initial_guess,
+            operator: solver.operator,
             reuse_steps: solver.reuse_preconditioner_steps,
             built_in: None,
             served: 0,
@@ -247,12 +251,24 @@ impl PressureSolver {
         let global = comm::sum(comm, owned as f64) as usize;
         let started = Instant::now();
         let pinned = (self.reference == PressureReference::PinCenter).then_some(PINNED_PARTICLE);
-        let rows = assemble_poisson_rows(particles, neighbors, pinned);
-        let nonzeros = comm::sum(comm, rows.columns.len() as f64) as usize;
+        let poisson = assemble_poisson_rows(particles, neighbors, pinned);
+        let nonzeros = comm::sum(comm, poisson.columns.len() as f64) as usize;
         // Rows are numbered rank after rank (`Decomposition::assign_rows`), as PETSc lays
         // them out.
-        let mut matrix =
-            Matrix::from_rows(raw, global, &rows.offsets, &rows.columns, &rows.values)?;
+        let rows = Rows::new(
+            raw,
+            global,
+            &poisson.offsets,
+            &poisson.columns,
+            &poisson.values,
+        )?;
+        let mut matrix = Matrix::from_rows(raw, rows)?;
+        // CG multiplies by the same A stored once (`solver.operator = "symmetric"`); the
+        // preconditioner is built from the AIJ matrix.
+        let mut operator = match self.operator {
+            Operator::Symmetric => Some(SymmetricOperator::from_rows(raw, rows)?),
+            Operator::Aij => None,
+        };
         // A has the constant null space (zero row sums), so A p = b is solvable only for
         // Σ b = 0. The SPH divergence does not sum to zero exactly; remove its mean so the
         // mismatch is spread evenly instead of landing on the pinned particle's equation
@@ -267,7 +283,12 @@ impl PressureSolver {
                     }
                 }
             }
-            PressureReference::Nullspace => matrix.set_constant_null_space(raw)?,
+            PressureReference::Nullspace => {
+                matrix.set_constant_null_space(raw)?;
+                if let Some(operator) = &mut operator {
+                    operator.set_constant_null_space(raw)?;
+                }
+            }
         }
         let mut b = Vector::new(raw, owned, global)?;
         b.set_local(&rhs)?;
@@ -287,13 +308,13 @@ impl PressureSolver {
         let mut setup_seconds = 0.0;
         let ksp = if reuse {
             let ksp = self.ksp.as_mut().expect("checked");
-            ksp.set_operator(&matrix)?;
+            set_operators(ksp, operator.as_ref(), &matrix)?;
             ksp
         } else {
             self.ksp = None;
             let ksp = self.ksp.insert(Ksp::new(raw, &self.params)?);
             ksp.set_reuse_preconditioner(self.reuse_steps > 1)?;
-            ksp.set_operator(&matrix)?;
+            set_operators(ksp, operator.as_ref(), &matrix)?;
             ksp.set_up()?;
             self.built_in = Some(generation);
             self.served = 0;
@@ -325,6 +346,19 @@ impl PressureSolver {
             nonzeros,
             preconditioner_built: !reuse,
         })
+    }
+}
+
+/// Hands the KSP its operator (`operator`, or else the AIJ `matrix`) and the matrix to
+/// build the preconditioner from.
+fn set_operators(
+    ksp: &mut Ksp,
+    operator: Option<&SymmetricOperator>,
+    matrix: &Matrix,
+) -> petsc::Result<()> {
+    match operator {
+        Some(operator) => ksp.set_operators(operator, matrix),
+        None => ksp.set_operator(matrix),
     }
 }
 

@@ -569,6 +569,35 @@ fn the_null_space_gives_the_pinned_pressure_field() {
     assert!(dp < 1e-7, "pressure differs by {dp:e} (relative)");
 }
 
+#[test]
+fn the_symmetric_operator_gives_the_flow_and_iterations_of_petsc_aij() {
+    // Three ranks: rows coupled to both other ranks' columns go through the ghost scatter.
+    let runs: Vec<tempfile::TempDir> = (0..2).map(|_| tempfile::tempdir().unwrap()).collect();
+    for (dir, operator) in runs.iter().zip(["symmetric", "aij"]) {
+        let set = format!("solver.operator={operator}");
+        assert_success(&small_dipole(3, dir.path(), &["--set", &set]));
+        assert_eq!(summary(dir.path())["krylov_operator"], operator);
+    }
+    let (ids, velocity, pressure) = last_snapshot(runs[0].path());
+    let (other_ids, other_velocity, other_pressure) = last_snapshot(runs[1].path());
+    assert_eq!(ids, other_ids);
+    let dv = max_difference(velocity.iter().flatten(), other_velocity.iter().flatten())
+        / max_magnitude(velocity.iter().flatten());
+    let dp = max_difference(&pressure, &other_pressure) / max_magnitude(&pressure);
+    // The same A, summed in another order: differences at the solver tolerance's level.
+    assert!(dv < 1e-10, "velocity differs by {dv:e} (relative)");
+    assert!(dp < 1e-9, "pressure differs by {dp:e} (relative)");
+    let symmetric = diagnostics(runs[0].path(), "ksp_iterations");
+    let aij = diagnostics(runs[1].path(), "ksp_iterations");
+    assert_eq!(symmetric.len(), aij.len());
+    for (step, (s, a)) in symmetric.iter().zip(&aij).enumerate() {
+        assert!(
+            (s - a).abs() <= 1.0,
+            "step {step}: {s} against {a} iterations"
+        );
+    }
+}
+
 /// Runs `case_file` (at `rings`) to t = 2 `half` in one go, and to t = `half` and then
 /// `--resume`d to 2 `half` after a simulated kill (a diagnostics line beyond the
 /// snapshot, a later snapshot cut short); returns the relative velocity and pressure

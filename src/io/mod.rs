@@ -211,6 +211,8 @@ pub struct Summary {
     pub mean_ksp_iterations: f64,
     pub max_ksp_iterations: usize,
     pub preconditioner: String,
+    /// How CG multiplies by the pressure matrix (`solver.operator`; ISPH, "-" for WCSPH).
+    pub krylov_operator: String,
     /// Nonzeros of the last pressure matrix (ISPH; 0 for WCSPH).
     pub pressure_matrix_nonzeros: usize,
     /// Pressure preconditioners built (ISPH; fewer than `steps` when reused).

@@ -1,6 +1,6 @@
 //! Krylov solver (KSP) with its preconditioner (PC).
 use super::error::{check, PetscError, Result};
-use super::{ffi, Index, Matrix, Vector};
+use super::{ffi, Index, Matrix, SymmetricOperator, Vector};
 use std::ffi::{CStr, CString};
 
 /// What the solve is asked to do; applied before `KSPSetFromOptions`, so the PETSc
@@ -121,6 +121,15 @@ impl Ksp {
         // SAFETY: KSP takes its own reference to the matrix, so it may be dropped after.
         check("KSPSetOperators", unsafe {
             ffi::KSPSetOperators(self.raw, matrix.raw, matrix.raw)
+        })
+    }
+
+    /// Uses `operator` for the Krylov iterations and `matrix` (the same A, assembled) to
+    /// build the preconditioner from, for the next solves.
+    pub fn set_operators(&mut self, operator: &SymmetricOperator, matrix: &Matrix) -> Result<()> {
+        // SAFETY: KSP takes its own references to both, so they may be dropped after.
+        check("KSPSetOperators", unsafe {
+            ffi::KSPSetOperators(self.raw, operator.raw, matrix.raw)
         })
     }
 

@@ -3,33 +3,30 @@ use super::error::{check, PetscError, Result};
 use super::{ffi, Index};
 use std::os::raw::c_void;
 
-/// A square AIJ matrix whose rows are distributed like the particles.
-pub struct Matrix {
-    pub(crate) raw: ffi::Mat,
+/// This rank's rows of a square matrix distributed by rows, in compressed-row form and
+/// checked on every rank ([`Rows::new`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Rows<'a> {
+    pub(super) global_rows: usize,
+    pub(super) offsets: &'a [usize],
+    pub(super) columns: &'a [Index],
+    pub(super) values: &'a [f64],
 }
 
-impl Matrix {
-    /// Creates an AIJ matrix from this rank's rows in compressed-row form (collective):
-    /// local row `i` is `columns[offsets[i]..offsets[i + 1]]` (global column indices,
-    /// strictly increasing) with `values` alongside; `global_rows` rows in all. The rows
-    /// are numbered as PETSc lays them out: contiguously, rank after rank.
+impl<'a> Rows<'a> {
+    /// Local row `i` is `columns[offsets[i]..offsets[i + 1]]` (global column indices,
+    /// strictly increasing) with `values` alongside; `global_rows` rows in all, numbered
+    /// as PETSc lays them out: contiguously, rank after rank.
     ///
-    /// The rows are split into PETSc's two blocks, columns owned by this rank and columns
-    /// owned by others, and PETSc stores them as they are (MatCreateSeqAIJWithArrays on one
-    /// rank, MatCreateMPIAIJWithSplitArrays on several): exact preallocation by
-    /// construction, no MatSetValues and no assembly stash. Each block owns its arrays,
-    /// which are freed when PETSc destroys the block (a composed PetscContainer), so they
-    /// outlive this guard for as long as a KSP or PC keeps a reference.
-    ///
-    /// Malformed rows on any rank make every rank return [`PetscError::Invalid`], so no
-    /// rank is left waiting in a collective call.
-    pub fn from_rows(
+    /// Collective: malformed rows on any rank make every rank return
+    /// [`PetscError::Invalid`], so no rank is left waiting in a later collective call.
+    pub fn new(
         comm: super::Comm,
         global_rows: usize,
-        offsets: &[usize],
-        columns: &[Index],
-        values: &[f64],
-    ) -> Result<Matrix> {
+        offsets: &'a [usize],
+        columns: &'a [Index],
+        values: &'a [f64],
+    ) -> Result<Rows<'a>> {
         let checked = check_rows(global_rows, offsets, columns, values);
         if !all_ranks_agree(comm, checked.is_ok())? {
             checked?;
@@ -37,6 +34,41 @@ impl Matrix {
                 "another rank's matrix rows are malformed",
             ));
         }
+        Ok(Rows {
+            global_rows,
+            offsets,
+            columns,
+            values,
+        })
+    }
+
+    /// Rows held by this rank.
+    pub fn local_rows(&self) -> usize {
+        self.offsets.len() - 1
+    }
+}
+
+/// A square AIJ matrix whose rows are distributed like the particles.
+pub struct Matrix {
+    pub(crate) raw: ffi::Mat,
+}
+
+impl Matrix {
+    /// Creates an AIJ matrix from this rank's `rows` (collective).
+    ///
+    /// The rows are split into PETSc's two blocks, columns owned by this rank and columns
+    /// owned by others, and PETSc stores them as they are (MatCreateSeqAIJWithArrays on one
+    /// rank, MatCreateMPIAIJWithSplitArrays on several): exact preallocation by
+    /// construction, no MatSetValues and no assembly stash. Each block owns its arrays,
+    /// which are freed when PETSc destroys the block (a composed PetscContainer), so they
+    /// outlive this guard for as long as a KSP or PC keeps a reference.
+    pub fn from_rows(comm: super::Comm, rows: Rows) -> Result<Matrix> {
+        let Rows {
+            global_rows,
+            offsets,
+            columns,
+            values,
+        } = rows;
         let local_rows = offsets.len() - 1;
         let owned = ownership_range(comm, local_rows, global_rows)?;
         let mut diagonal = Box::new(CompressedRows::with_capacity(local_rows, columns.len()));
@@ -118,24 +150,7 @@ impl Matrix {
 
     /// Attaches the constant vector as the matrix's null space (MatSetNullSpace).
     pub fn set_constant_null_space(&mut self, comm: super::Comm) -> Result<()> {
-        let mut space: ffi::MatNullSpace = std::ptr::null_mut();
-        // SAFETY: creates a null space holding only the constant; the matrix takes its
-        // own reference, so ours is destroyed right after.
-        unsafe {
-            check(
-                "MatNullSpaceCreate",
-                ffi::MatNullSpaceCreate(
-                    comm.raw(),
-                    ffi::PetscBool::PETSC_TRUE,
-                    0,
-                    std::ptr::null(),
-                    &mut space,
-                ),
-            )?;
-            let attached = check("MatSetNullSpace", ffi::MatSetNullSpace(self.raw, space));
-            ffi::MatNullSpaceDestroy(&mut space);
-            attached
-        }
+        attach_constant_null_space(self.raw, comm)
     }
 }
 
@@ -145,6 +160,28 @@ impl Drop for Matrix {
         unsafe {
             ffi::MatDestroy(&mut self.raw);
         }
+    }
+}
+
+/// Attaches the constant vector as the null space of `matrix` (MatSetNullSpace).
+pub(super) fn attach_constant_null_space(matrix: ffi::Mat, comm: super::Comm) -> Result<()> {
+    let mut space: ffi::MatNullSpace = std::ptr::null_mut();
+    // SAFETY: creates a null space holding only the constant; the matrix (valid, on
+    // `comm`) takes its own reference, so ours is destroyed right after.
+    unsafe {
+        check(
+            "MatNullSpaceCreate",
+            ffi::MatNullSpaceCreate(
+                comm.raw(),
+                ffi::PetscBool::PETSC_TRUE,
+                0,
+                std::ptr::null(),
+                &mut space,
+            ),
+        )?;
+        let attached = check("MatSetNullSpace", ffi::MatSetNullSpace(matrix, space));
+        ffi::MatNullSpaceDestroy(&mut space);
+        attached
     }
 }
 
@@ -207,7 +244,7 @@ fn all_ranks_agree(comm: super::Comm, ok: bool) -> Result<bool> {
 
 /// The global rows PETSc assigns to this rank when it holds `local_rows` of
 /// `global_rows` (collective; an error on every rank alike if the counts do not add up).
-fn ownership_range(
+pub(super) fn ownership_range(
     comm: super::Comm,
     local_rows: usize,
     global_rows: usize,
@@ -237,14 +274,14 @@ fn ownership_range(
 }
 
 /// One PETSc block's rows in compressed-row form (PetscInt offsets, as PETSc stores them).
-struct CompressedRows {
-    offsets: Vec<Index>,
-    columns: Vec<Index>,
-    values: Vec<f64>,
+pub(super) struct CompressedRows {
+    pub(super) offsets: Vec<Index>,
+    pub(super) columns: Vec<Index>,
+    pub(super) values: Vec<f64>,
 }
 
 impl CompressedRows {
-    fn with_capacity(rows: usize, entries: usize) -> Self {
+    pub(super) fn with_capacity(rows: usize, entries: usize) -> Self {
         let mut offsets = Vec::with_capacity(rows + 1);
         offsets.push(0);
         CompressedRows {
@@ -254,12 +291,16 @@ impl CompressedRows {
         }
     }
 
-    fn push(&mut self, column: Index, value: f64) {
+    pub(super) fn rows(&self) -> usize {
+        self.offsets.len() - 1
+    }
+
+    pub(super) fn push(&mut self, column: Index, value: f64) {
         self.columns.push(column);
         self.values.push(value);
     }
 
-    fn end_row(&mut self) {
+    pub(super) fn end_row(&mut self) {
         self.offsets.push(self.columns.len() as Index);
     }
 }
@@ -313,7 +354,7 @@ fn give_arrays(block: ffi::Mat, arrays: Box<CompressedRows>) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{Comm, Ksp, Petsc, PetscError, SolveParams, Vector};
+    use super::super::{Comm, Ksp, Petsc, PetscError, SolveParams, SymmetricOperator, Vector};
     use super::*;
 
     /// Rows of tridiag(-1, 2, -1) of size n (one rank), in global columns.
@@ -333,7 +374,8 @@ mod tests {
 
     // The only test of this binary that starts MPI and PETSc (each starts once per process).
     #[test]
-    fn a_matrix_from_rows_solves_after_its_guard_is_dropped_and_bad_rows_are_refused() {
+    fn matrices_and_symmetric_operators_from_rows_solve_after_their_guards_are_dropped_and_refuse_bad_rows(
+    ) {
         let universe = mpi::initialize().expect("MPI starts once per test process");
         let world = universe.world();
         let petsc = Petsc::initialize(&["isph-unit-test".to_string()]).expect("PETSc starts");
@@ -343,7 +385,7 @@ mod tests {
 
         let refused = |offsets: &[usize], columns: &[Index], values: &[f64]| {
             matches!(
-                Matrix::from_rows(comm, n, offsets, columns, values),
+                Rows::new(comm, n, offsets, columns, values),
                 Err(PetscError::Invalid(_))
             )
         };
@@ -363,14 +405,15 @@ mod tests {
         );
         assert!(
             matches!(
-                Matrix::from_rows(comm, n - 1, &offsets, &columns, &values),
+                Rows::new(comm, n - 1, &offsets, &columns, &values),
                 Err(PetscError::Invalid(_))
             ),
             "more rows than the global count"
         );
 
         // A x = b for x = (1, 2, ..., n): b = (0, ..., 0, n + 1).
-        let matrix = Matrix::from_rows(comm, n, &offsets, &columns, &values).unwrap();
+        let rows = Rows::new(comm, n, &offsets, &columns, &values).unwrap();
+        let matrix = Matrix::from_rows(comm, rows).unwrap();
         let params = SolveParams {
             ksp_type: "cg".to_string(),
             pc_type: "icc".to_string(),
@@ -394,8 +437,24 @@ mod tests {
         for (i, value) in solution.iter().enumerate() {
             assert!((value - (i + 1) as f64).abs() < 1e-9, "x[{i}] = {value}");
         }
+
+        // The same solve with CG multiplying by the symmetric shell operator, also past
+        // its guard, and the preconditioner from the AIJ matrix.
+        let operator = SymmetricOperator::from_rows(comm, rows).unwrap();
+        let matrix = Matrix::from_rows(comm, rows).unwrap();
+        let mut shell_ksp = Ksp::new(comm, &params).unwrap();
+        shell_ksp.set_operators(&operator, &matrix).unwrap();
+        drop((operator, matrix));
+        shell_ksp.set_up().unwrap();
+        let mut y = Vector::new(comm, n, n).unwrap();
+        let info = shell_ksp.solve(&b, &mut y).unwrap();
+        assert!(info.iterations >= 1);
+        let shell_solution = y.to_local_vec().unwrap();
+        for (i, value) in shell_solution.iter().enumerate() {
+            assert!((value - (i + 1) as f64).abs() < 1e-9, "x[{i}] = {value}");
+        }
         // PETSc objects go before PetscFinalize.
-        drop((ksp, b, x));
+        drop((ksp, shell_ksp, b, x, y));
         drop(petsc);
     }
 }

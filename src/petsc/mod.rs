@@ -25,11 +25,13 @@ pub mod ffi {
 mod error;
 mod ksp;
 mod mat;
+mod symmetric;
 mod vec;
 
 pub use error::{PetscError, Result};
 pub use ksp::{Ksp, NotConverged, SolveInfo, SolveParams};
-pub use mat::Matrix;
+pub use mat::{Matrix, Rows};
+pub use symmetric::SymmetricOperator;
 pub use vec::Vector;
 
 use std::ffi::{CStr, CString};
@@ -58,6 +60,17 @@ impl Comm {
 
     pub(crate) fn raw(self) -> ffi::MPI_Comm {
         self.raw
+    }
+
+    /// This process alone (MPI_COMM_SELF), for sequential objects.
+    pub(crate) fn self_comm() -> Comm {
+        // SAFETY: reads rsmpi's handle of the predefined MPI_COMM_SELF, which is valid
+        // while MPI is initialised (PETSc objects exist only then).
+        let raw = unsafe { mpi::ffi::RSMPI_COMM_SELF };
+        Comm {
+            raw: raw.0 as ffi::MPI_Comm,
+            size: 1,
+        }
     }
 
     /// Number of processes in the communicator.
