@@ -84,17 +84,45 @@ impl<const D: usize> CellGrid<D> {
             Some(neighbour)
         })
     }
+
+    /// The cells of [`CellGrid::stencil`], in the same order, as runs of consecutive
+    /// linear indices: the cells along axis 0 (the fastest in [`CellGrid::linear`]) for
+    /// each offset of the other axes.
+    pub fn stencil_runs(
+        &self,
+        cell: [usize; D],
+    ) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
+        let first = cell[0].saturating_sub(1);
+        let last = (cell[0] + 1).min(self.dims[0] - 1);
+        (0..3usize.pow(D as u32 - 1)).filter_map(move |code| {
+            let mut rest = code;
+            let mut start = cell;
+            start[0] = first;
+            for axis in 1..D {
+                let shifted = cell[axis] as isize + (rest % 3) as isize - 1;
+                rest /= 3;
+                if shifted < 0 || shifted >= self.dims[axis] as isize {
+                    return None;
+                }
+                start[axis] = shifted as usize;
+            }
+            let start = self.linear(start);
+            Some(start..start + last - first + 1)
+        })
+    }
 }
 
 /// Particles binned by cell (counting sort): the particles of cell `c` are
-/// `order[start[c]..start[c + 1]]`.
-struct CellList {
+/// `order[start[c]..start[c + 1]]`, in increasing index, and `positions` holds their
+/// positions alongside, so a search streams them instead of gathering.
+struct CellList<const D: usize> {
     start: Vec<u32>,
     order: Vec<u32>,
+    positions: Vec<SVector<f64, D>>,
 }
 
-impl CellList {
-    fn new<const D: usize>(grid: &CellGrid<D>, positions: &[SVector<f64, D>]) -> Self {
+impl<const D: usize> CellList<D> {
+    fn new(grid: &CellGrid<D>, positions: &[SVector<f64, D>]) -> Self {
         let cells: Vec<u32> = positions
             .par_iter()
             .map(|x| grid.linear(grid.cell_of(x)) as u32)
@@ -112,11 +140,18 @@ impl CellList {
             order[fill[c as usize] as usize] = i as u32;
             fill[c as usize] += 1;
         }
-        CellList { start, order }
+        let positions = order.iter().map(|&i| positions[i as usize]).collect();
+        CellList {
+            start,
+            order,
+            positions,
+        }
     }
 
-    fn particles_in(&self, cell: usize) -> &[u32] {
-        &self.order[self.start[cell] as usize..self.start[cell + 1] as usize]
+    /// Indices into `order` and `positions` of the particles in the cells `cells`
+    /// (linear indices).
+    fn particles_in(&self, cells: std::ops::Range<usize>) -> std::ops::Range<usize> {
+        self.start[cells.start] as usize..self.start[cells.end] as usize
     }
 }
 
@@ -195,13 +230,17 @@ impl NeighborList {
                 for a in range {
                     let before = found.neighbors.len();
                     let xa = positions[a];
-                    for neighbour_cell in grid.stencil(grid.cell_of(&xa)) {
-                        for &b in cells.particles_in(grid.linear(neighbour_cell)) {
+                    for run in grid.stencil_runs(grid.cell_of(&xa)) {
+                        let found_in = cells.particles_in(run);
+                        let candidates = cells.order[found_in.clone()]
+                            .iter()
+                            .zip(&cells.positions[found_in]);
+                        for (&b, xb) in candidates {
                             let listed = match pairs {
                                 PairSet::Both => b as usize != a,
                                 PairSet::Once => b as usize > a,
                             };
-                            let r2 = (xa - positions[b as usize]).norm_squared();
+                            let r2 = (xa - xb).norm_squared();
                             if r2 < radius2 && listed {
                                 found.neighbors.push(b);
                                 if pairs == PairSet::Both {
@@ -404,5 +443,11 @@ mod tests {
         assert_eq!(grid.dims(), [3, 3, 3]);
         assert_eq!(grid.stencil([0, 0, 0]).count(), 8);
         assert_eq!(grid.stencil([1, 1, 1]).count(), 27);
+        // The runs cover the same cells in the same order.
+        for cell in [[0, 0, 0], [1, 1, 1], [2, 0, 1], [2, 2, 2]] {
+            let cells: Vec<usize> = grid.stencil(cell).map(|c| grid.linear(c)).collect();
+            let runs: Vec<usize> = grid.stencil_runs(cell).flatten().collect();
+            assert_eq!(runs, cells, "cell {cell:?}");
+        }
     }
 }
