@@ -41,11 +41,6 @@ impl<'a> Rows<'a> {
             values,
         })
     }
-
-    /// Rows held by this rank.
-    pub fn local_rows(&self) -> usize {
-        self.offsets.len() - 1
-    }
 }
 
 /// A square AIJ matrix whose rows are distributed like the particles.
