@@ -70,19 +70,7 @@ impl<const D: usize> CellGrid<D> {
 
     /// The cell and its 3^D - 1 neighbours that exist in the grid.
     pub fn stencil(&self, cell: [usize; D]) -> impl Iterator<Item = [usize; D]> + '_ {
-        (0..3usize.pow(D as u32)).filter_map(move |code| {
-            let mut rest = code;
-            let mut neighbour = [0usize; D];
-            for axis in 0..D {
-                let shifted = cell[axis] as isize + (rest % 3) as isize - 1;
-                rest /= 3;
-                if shifted < 0 || shifted >= self.dims[axis] as isize {
-                    return None;
-                }
-                neighbour[axis] = shifted as usize;
-            }
-            Some(neighbour)
-        })
+        (0..3usize.pow(D as u32)).filter_map(move |code| self.shifted(cell, 0, code))
     }
 
     /// The cells of [`CellGrid::stencil`], in the same order, as runs of consecutive
@@ -95,20 +83,26 @@ impl<const D: usize> CellGrid<D> {
         let first = cell[0].saturating_sub(1);
         let last = (cell[0] + 1).min(self.dims[0] - 1);
         (0..3usize.pow(D as u32 - 1)).filter_map(move |code| {
-            let mut rest = code;
-            let mut start = cell;
+            let mut start = self.shifted(cell, 1, code)?;
             start[0] = first;
-            for axis in 1..D {
-                let shifted = cell[axis] as isize + (rest % 3) as isize - 1;
-                rest /= 3;
-                if shifted < 0 || shifted >= self.dims[axis] as isize {
-                    return None;
-                }
-                start[axis] = shifted as usize;
-            }
             let start = self.linear(start);
             Some(start..start + last - first + 1)
         })
+    }
+
+    /// `cell` moved by -1, 0 or +1 along each axis from `first_axis` on, the moves being
+    /// the base-3 digits of `code` (0 for -1); `None` if that leaves the grid.
+    fn shifted(&self, mut cell: [usize; D], first_axis: usize, code: usize) -> Option<[usize; D]> {
+        let mut rest = code;
+        for (coordinate, &dim) in cell.iter_mut().zip(&self.dims).skip(first_axis) {
+            let shifted = *coordinate as isize + (rest % 3) as isize - 1;
+            rest /= 3;
+            if shifted < 0 || shifted >= dim as isize {
+                return None;
+            }
+            *coordinate = shifted as usize;
+        }
+        Some(cell)
     }
 }
 

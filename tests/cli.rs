@@ -141,6 +141,18 @@ fn run_case(ranks: usize, case_file: &str, dir: &Path, overrides: &[&str]) {
     ));
 }
 
+/// The largest velocity and pressure differences between the last snapshots of two runs
+/// of the same particles, relative to the first run's largest values.
+fn relative_differences(dir: &Path, other_dir: &Path) -> (f64, f64) {
+    let (ids, velocity, pressure) = last_snapshot(dir);
+    let (other_ids, other_velocity, other_pressure) = last_snapshot(other_dir);
+    assert_eq!(ids, other_ids);
+    let dv = max_difference(velocity.iter().flatten(), other_velocity.iter().flatten())
+        / max_magnitude(velocity.iter().flatten());
+    let dp = max_difference(&pressure, &other_pressure) / max_magnitude(&pressure);
+    (dv, dp)
+}
+
 fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
@@ -540,12 +552,7 @@ fn a_reused_preconditioner_gives_the_same_flow_with_fewer_set_ups() {
     let zero_setups = setup_seconds[1..].iter().filter(|&&s| s == 0.0).count() as u64;
     assert_eq!(zero_setups, steps - setups);
     // Both runs solve every step to rtol 1e-13: the flows agree far below their scale.
-    let (ids, velocity, pressure) = last_snapshot(fresh.path());
-    let (other_ids, other_velocity, other_pressure) = last_snapshot(reused.path());
-    assert_eq!(ids, other_ids);
-    let dv = max_difference(velocity.iter().flatten(), other_velocity.iter().flatten())
-        / max_magnitude(velocity.iter().flatten());
-    let dp = max_difference(&pressure, &other_pressure) / max_magnitude(&pressure);
+    let (dv, dp) = relative_differences(fresh.path(), reused.path());
     assert!(dv < 1e-8, "velocity differs by {dv:e} (relative)");
     assert!(dp < 1e-7, "pressure differs by {dp:e} (relative)");
 }
@@ -557,14 +564,11 @@ fn the_null_space_gives_the_pinned_pressure_field() {
     let free = tempfile::tempdir().unwrap();
     let args = ["--set", "solver.pressure_reference=nullspace"];
     assert_success(&small_dipole(2, free.path(), &args));
-    let (ids, velocity, pressure) = last_snapshot(pinned.path());
-    let (other_ids, other_velocity, other_pressure) = last_snapshot(free.path());
-    assert_eq!(ids, other_ids);
+    let (_, _, pressure) = last_snapshot(pinned.path());
+    let (_, _, other_pressure) = last_snapshot(free.path());
     assert_eq!(pressure[0], 0.0, "p = 0 at the centre particle (id 0)");
     assert!(other_pressure[0].abs() < 1e-9 * max_magnitude(&pressure));
-    let dv = max_difference(velocity.iter().flatten(), other_velocity.iter().flatten())
-        / max_magnitude(velocity.iter().flatten());
-    let dp = max_difference(&pressure, &other_pressure) / max_magnitude(&pressure);
+    let (dv, dp) = relative_differences(pinned.path(), free.path());
     assert!(dv < 1e-8, "velocity differs by {dv:e} (relative)");
     assert!(dp < 1e-7, "pressure differs by {dp:e} (relative)");
 }
@@ -578,12 +582,7 @@ fn the_symmetric_operator_gives_the_flow_and_iterations_of_petsc_aij() {
         assert_success(&small_dipole(3, dir.path(), &["--set", &set]));
         assert_eq!(summary(dir.path())["krylov_operator"], operator);
     }
-    let (ids, velocity, pressure) = last_snapshot(runs[0].path());
-    let (other_ids, other_velocity, other_pressure) = last_snapshot(runs[1].path());
-    assert_eq!(ids, other_ids);
-    let dv = max_difference(velocity.iter().flatten(), other_velocity.iter().flatten())
-        / max_magnitude(velocity.iter().flatten());
-    let dp = max_difference(&pressure, &other_pressure) / max_magnitude(&pressure);
+    let (dv, dp) = relative_differences(runs[0].path(), runs[1].path());
     // The same A, summed in another order: differences at the solver tolerance's level.
     assert!(dv < 1e-10, "velocity differs by {dv:e} (relative)");
     assert!(dp < 1e-9, "pressure differs by {dp:e} (relative)");

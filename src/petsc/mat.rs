@@ -41,6 +41,15 @@ impl<'a> Rows<'a> {
             values,
         })
     }
+
+    pub(super) fn local_rows(&self) -> usize {
+        self.offsets.len() - 1
+    }
+
+    /// The global rows PETSc assigns to this rank (collective).
+    pub(super) fn owned_range(&self, comm: super::Comm) -> Result<std::ops::Range<Index>> {
+        ownership_range(comm, self.local_rows(), self.global_rows)
+    }
 }
 
 /// A square AIJ matrix whose rows are distributed like the particles.
@@ -58,14 +67,9 @@ impl Matrix {
     /// which are freed when PETSc destroys the block (a composed PetscContainer), so they
     /// outlive this guard for as long as a KSP or PC keeps a reference.
     pub fn from_rows(comm: super::Comm, rows: Rows) -> Result<Matrix> {
-        let Rows {
-            global_rows,
-            offsets,
-            columns,
-            values,
-        } = rows;
-        let local_rows = offsets.len() - 1;
-        let owned = ownership_range(comm, local_rows, global_rows)?;
+        let (local_rows, owned) = (rows.local_rows(), rows.owned_range(comm)?);
+        let (global_rows, offsets, columns, values) =
+            (rows.global_rows, rows.offsets, rows.columns, rows.values);
         let mut diagonal = Box::new(CompressedRows::with_capacity(local_rows, columns.len()));
         let mut off_diagonal = Box::new(CompressedRows::with_capacity(local_rows, 0));
         for row in offsets.windows(2) {
@@ -239,7 +243,7 @@ fn all_ranks_agree(comm: super::Comm, ok: bool) -> Result<bool> {
 
 /// The global rows PETSc assigns to this rank when it holds `local_rows` of
 /// `global_rows` (collective; an error on every rank alike if the counts do not add up).
-pub(super) fn ownership_range(
+fn ownership_range(
     comm: super::Comm,
     local_rows: usize,
     global_rows: usize,

@@ -9,7 +9,7 @@
 //! is still built from the assembled AIJ matrix ([`super::Matrix`]), handed to the KSP as
 //! the preconditioning matrix.
 use super::error::{check, Result};
-use super::mat::{attach_constant_null_space, ownership_range, CompressedRows, Rows};
+use super::mat::{attach_constant_null_space, CompressedRows, Rows};
 use super::{ffi, Comm, Index, Vector};
 use std::os::raw::c_void;
 
@@ -23,14 +23,9 @@ impl SymmetricOperator {
     /// symmetric: of this rank's own columns only the upper triangle (`column >= row`) is
     /// read, the rest is implied.
     pub fn from_rows(comm: Comm, rows: Rows) -> Result<SymmetricOperator> {
-        let Rows {
-            global_rows,
-            offsets,
-            columns,
-            values,
-        } = rows;
-        let local_rows = offsets.len() - 1;
-        let owned = ownership_range(comm, local_rows, global_rows)?;
+        let (local_rows, owned) = (rows.local_rows(), rows.owned_range(comm)?);
+        let (global_rows, offsets, columns, values) =
+            (rows.global_rows, rows.offsets, rows.columns, rows.values);
         let mut upper = CompressedRows::with_capacity(local_rows, columns.len() / 2 + local_rows);
         let mut coupling = CouplingRows::default();
         for (local_row, row) in offsets.windows(2).enumerate() {
