@@ -2,7 +2,8 @@
 //!
 //! `build.rs` runs bindgen on `petscksp.h` (found by `pkg-config PETSc`); the raw
 //! declarations live in [`ffi`]. Everything else here wraps them in RAII types whose
-//! methods return [`Result`]: [`Petsc`] (initialise/finalise), [`Vector`], [`Matrix`] and
+//! methods return [`Result`]: [`Petsc`] (initialise/finalise), [`Vector`], [`Matrix`] (from
+//! checked [`Rows`]), [`SymmetricOperator`] (CG's product with a symmetric matrix) and
 //! [`Ksp`] (with its PC). Every `unsafe` block of the crate that touches PETSc is in
 //! this module, each with a `SAFETY:` comment.
 //!
