@@ -187,14 +187,21 @@ pub fn petsc_preconditioner(
         // instead of solved by Gaussian elimination, which breaks down on the singular
         // coarse matrix of `pressure_reference = "nullspace"` (nr = 590); at nr = 186 CG
         // with the null space still stops with DIVERGED_INDEFINITE_PC near 1e-13, so the
-        // README says to pin with hypre. Tried: HMIS coarsening with
-        // extended+i interpolation (P_max 4; operator complexity 1.28) was 5-15% slower,
-        // Chebyshev smoothing breaks down with the null space, l1-Jacobi and aggressive
-        // coarsening need 50-100% more iterations.
+        // README says to pin with hypre. PMIS coarsening with extended+i interpolation
+        // (P_max 4) and strong threshold 0.3, instead of hypre's defaults (Falgout,
+        // classical, 0.25): one iteration fewer and ~12% less set-up + solve per step at
+        // nr = 186 and 590 (2 ranks, warm start, reuse 4; three alternated 8-step pairs
+        // each, nr = 590: 5.55-5.93 s against 6.36-6.66 s). Tried: HMIS with the same
+        // interpolation was 5-15% slower, Chebyshev smoothing breaks down with the null
+        // space, l1-Jacobi and aggressive coarsening need 50-100% more iterations.
         Preconditioner::Hypre => (
             "hypre",
             vec![
                 ("-pc_hypre_type", "boomeramg"),
+                ("-pc_hypre_boomeramg_coarsen_type", "PMIS"),
+                ("-pc_hypre_boomeramg_interp_type", "ext+i"),
+                ("-pc_hypre_boomeramg_P_max", "4"),
+                ("-pc_hypre_boomeramg_strong_threshold", "0.3"),
                 ("-pc_hypre_boomeramg_relax_type_down", "SOR/Jacobi"),
                 ("-pc_hypre_boomeramg_relax_type_up", "backward-SOR/Jacobi"),
                 (
