@@ -58,7 +58,7 @@ pub fn assemble_poisson_rows<const D: usize>(
         values: Vec::with_capacity(neighbors.pairs() + owned),
     };
     rows.offsets.push(0);
-    let mut scratch = Vec::new();
+    let mut scratch = SortScratch::default();
     let volumes: Vec<f64> = (0..particles.len())
         .map(|b| operators::volume(particles, b))
         .collect();
@@ -95,40 +95,33 @@ pub fn assemble_poisson_rows<const D: usize>(
 }
 
 /// Sorts one row's entries by column, as PETSc's AIJ storage needs them
-/// ([`Matrix::from_rows`]). The columns are distinct; each is sorted as one integer key
-/// with its position in the low bits (rows hold fewer than 2¹⁶ entries), which is about
-/// three times faster than sorting (column, value) pairs; the values then follow.
-fn sort_row(columns: &mut [Index], values: &mut [f64], scratch: &mut Vec<(Index, f64)>) {
-    const POSITION_BITS: u32 = 16;
-    if columns.len() >= 1 << POSITION_BITS {
-        scratch.clear();
-        scratch.extend(columns.iter().copied().zip(values.iter().copied()));
-        scratch.sort_unstable_by_key(|&(column, _)| column);
-        for (k, &(column, value)) in scratch.iter().enumerate() {
-            columns[k] = column;
-            values[k] = value;
-        }
-        return;
-    }
-    let mut keys: [u64; 128] = [0; 128];
-    let mut heap_keys = Vec::new();
-    let keys: &mut [u64] = if columns.len() <= keys.len() {
-        &mut keys[..columns.len()]
-    } else {
-        heap_keys.resize(columns.len(), 0);
-        &mut heap_keys
-    };
-    for (k, (key, &column)) in keys.iter_mut().zip(columns.iter()).enumerate() {
-        *key = ((column as u32 as u64) << POSITION_BITS) | k as u64;
-    }
+/// ([`Matrix::from_rows`]). Each column is sorted as one integer key with its position in
+/// the low 32 bits, about three times faster than sorting (column, value) pairs; the
+/// values then follow. `scratch` is reused from row to row.
+fn sort_row(columns: &mut [Index], values: &mut [f64], scratch: &mut SortScratch) {
+    let SortScratch { keys, entries } = scratch;
+    keys.clear();
+    keys.extend(
+        columns
+            .iter()
+            .enumerate()
+            .map(|(k, &column)| ((column as u32 as u64) << 32) | k as u64),
+    );
     keys.sort_unstable();
-    scratch.clear();
-    scratch.extend(columns.iter().copied().zip(values.iter().copied()));
+    entries.clear();
+    entries.extend(columns.iter().copied().zip(values.iter().copied()));
     for (k, &key) in keys.iter().enumerate() {
-        let (column, value) = scratch[(key & ((1 << POSITION_BITS) - 1)) as usize];
+        let (column, value) = entries[key as u32 as usize];
         columns[k] = column;
         values[k] = value;
     }
+}
+
+/// Buffers of [`sort_row`].
+#[derive(Default)]
+struct SortScratch {
+    keys: Vec<u64>,
+    entries: Vec<(Index, f64)>,
 }
 
 /// The solved pressure and what it cost.
@@ -580,8 +573,7 @@ mod tests {
 
     #[test]
     fn sort_row_orders_columns_and_carries_values_for_any_row_length() {
-        let mut scratch = Vec::new();
-        // Short rows (on the stack), long rows and rows beyond the 16-bit positions.
+        let mut scratch = SortScratch::default();
         for len in [0, 1, 2, 47, 128, 129, 1000, 70_000] {
             // Distinct odd columns in a scrambled order (k -> 7919 k mod len is one-to-one,
             // 7919 being a prime that divides no length); each value names its column.
