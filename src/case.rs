@@ -198,6 +198,13 @@ pub struct Solver {
     /// (KSPSetReusePreconditioner); 1 builds it every step.
     #[serde(default = "defaults::reuse_preconditioner_steps")]
     pub reuse_preconditioner_steps: usize,
+    /// Radius, in units of h, of the pairs kept in the matrix the preconditioner is built
+    /// from: the eq. (9) Laplacian over pairs closer than this (so still with zero row
+    /// sums). CG always multiplies by the whole matrix, so the solution is the same to
+    /// the tolerance; only the preconditioner changes. 3 (the kernel support, default):
+    /// the preconditioner is built from A itself.
+    #[serde(default = "defaults::preconditioner_support")]
+    pub preconditioner_support: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -320,6 +327,9 @@ mod defaults {
     pub fn reuse_preconditioner_steps() -> usize {
         1
     }
+    pub fn preconditioner_support() -> f64 {
+        crate::kernel::SUPPORT_IN_H
+    }
     pub fn interval() -> f64 {
         1.0
     }
@@ -362,6 +372,7 @@ mod defaults {
             initial_guess: initial_guess(),
             operator: operator(),
             reuse_preconditioner_steps: reuse_preconditioner_steps(),
+            preconditioner_support: preconditioner_support(),
         }
     }
     pub fn output() -> Output {
@@ -583,6 +594,14 @@ impl Case {
                 "at least 1 (1: a new preconditioner every step)",
             ));
         }
+        let support = self.solver.preconditioner_support;
+        if !(1.0..=crate::kernel::SUPPORT_IN_H).contains(&support) {
+            return Err(invalid(
+                "solver.preconditioner_support",
+                support,
+                "allowed 1 <= preconditioner_support <= 3 (in units of h; 3 is the kernel support)",
+            ));
+        }
         positive("output.interval", self.output.interval)?;
         if self.parallel.threads == Some(0) {
             return Err(invalid("parallel.threads", 0, "at least 1"));
@@ -672,5 +691,14 @@ mod tests {
         );
         let kind = error_of(MINIMAL, &["flow.kind=vortex"]);
         assert!(kind.contains("flow.kind"), "{kind}");
+        for support in ["0.5", "3.5"] {
+            let set = format!("solver.preconditioner_support={support}");
+            let error = error_of(MINIMAL, &[&set]);
+            assert!(
+                error.contains("solver.preconditioner_support") && error.contains(support),
+                "{error}"
+            );
+        }
+        assert!(load(MINIMAL, &["solver.preconditioner_support=2"]).is_ok());
     }
 }

@@ -3,7 +3,7 @@ use crate::case::{Case, CaseError, Scheme as SchemeKind};
 use crate::decomp::Decomposition;
 use crate::init;
 use crate::io::{OutputPaths, Summary};
-use crate::isph::{Isph, PressureSolver};
+use crate::isph::{preconditioner_cutoff, Isph, PressureSolver};
 use crate::kernel::GaussianKernel;
 use crate::neighbors::CellGrid;
 use crate::petsc::Petsc;
@@ -237,7 +237,13 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         SchemeKind::Isph => Box::new(Isph::new(
             case.sph.viscosity,
             viscosity,
-            PressureSolver::new(&petsc, world, &case.solver, ranks)?,
+            PressureSolver::new(
+                &petsc,
+                world,
+                &case.solver,
+                ranks,
+                preconditioner_cutoff(&kernel, case.solver.preconditioner_support),
+            )?,
             case.solver.reuse_preconditioner_steps,
             case.time.cfl,
         )),
@@ -324,6 +330,9 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
             SchemeKind::Wcsph => "-".into(),
         },
         pressure_matrix_nonzeros: totals.matrix_nonzeros,
+        preconditioner_support: (case.scheme == SchemeKind::Isph)
+            .then_some(case.solver.preconditioner_support),
+        preconditioner_matrix_nonzeros: totals.preconditioner_nonzeros,
         preconditioner_setups: totals.preconditioner_setups,
         neighbor_list_builds: totals.list_builds,
         petsc_version,

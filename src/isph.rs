@@ -15,11 +15,13 @@
 use crate::case::{InitialGuess, Operator, Preconditioner, PressureReference, Solver};
 use crate::comm;
 use crate::decomp::ParticleOrder;
+use crate::kernel::GaussianKernel;
 use crate::neighbors::NeighborList;
 use crate::operators;
 use crate::particles::Particles;
 use crate::petsc::{
-    self, Index, Ksp, Matrix, Petsc, Rows, SolveInfo, SolveParams, SymmetricOperator, Vector,
+    self, Index, KrylovOperator, Ksp, Matrix, Petsc, Rows, SolveInfo, SolveParams,
+    SymmetricOperator, Vector,
 };
 use crate::simulation::{Context, Scheme, StepReport, StepView};
 use crate::viscosity::{ViscosityModel, ViscosityParams};
@@ -46,28 +48,34 @@ pub struct PoissonRows {
 /// and column of that particle are eliminated symmetrically (as MatZeroRowsColumns with
 /// p = 0 would): its row keeps only its diagonal, other rows drop its column. Listed
 /// pairs beyond the kernel support (lists with a skin) are left out.
+///
+/// With `preconditioner_cutoff = Some(g)` it also returns, from the same pass, the rows
+/// of the same Laplacian over the nearer pairs only, those with |G(rₐᵦ)| > g (see
+/// [`preconditioner_cutoff`]): symmetric with zero row sums too, so the dropped
+/// couplings are in effect lumped into the diagonal and the constant stays its null
+/// vector.
 pub fn assemble_poisson_rows<const D: usize>(
     particles: &Particles<D>,
     neighbors: &NeighborList,
     pinned: Option<u64>,
-) -> PoissonRows {
+    preconditioner_cutoff: Option<f64>,
+) -> (PoissonRows, Option<PoissonRows>) {
     let owned = particles.owned();
-    let mut rows = PoissonRows {
-        offsets: Vec::with_capacity(owned + 1),
-        columns: Vec::with_capacity(neighbors.pairs() + owned),
-        values: Vec::with_capacity(neighbors.pairs() + owned),
-    };
-    rows.offsets.push(0);
+    let mut rows = PoissonRows::with_capacity(owned, neighbors.pairs() + owned);
+    let mut near_rows = preconditioner_cutoff.map(|_| PoissonRows::with_capacity(owned, 0));
+    let cutoff = preconditioner_cutoff.unwrap_or(0.0);
     let mut scratch = SortScratch::default();
+    // Which of the open row's entries (in pushed order, diagonal first) are near pairs.
+    let mut near_entries: Vec<bool> = Vec::new();
     let volumes: Vec<f64> = (0..particles.len())
         .map(|b| operators::volume(particles, b))
         .collect();
     for a in 0..owned {
-        let start = rows.columns.len();
-        rows.columns.push(particles.row[a] as Index);
-        rows.values.push(0.0);
+        rows.start_row(particles.row[a] as Index);
+        near_entries.clear();
+        near_entries.push(true);
         let is_pinned_row = pinned == Some(particles.id[a]);
-        let mut diagonal = 0.0;
+        let (mut diagonal, mut near_diagonal) = (0.0, 0.0);
         let (others, factors) = neighbors.of(a);
         for (&b, &gradient_factor) in others.iter().zip(factors) {
             if gradient_factor == 0.0 {
@@ -76,28 +84,104 @@ pub fn assemble_poisson_rows<const D: usize>(
             let b = b as usize;
             let weight =
                 operators::laplacian_weight_of_volumes(volumes[a], volumes[b], gradient_factor);
+            let near = gradient_factor.abs() > cutoff;
             diagonal -= weight;
+            if near {
+                near_diagonal -= weight;
+            }
             if is_pinned_row || pinned == Some(particles.id[b]) {
                 continue;
             }
-            rows.columns.push(particles.row[b] as Index);
-            rows.values.push(weight);
+            rows.push(particles.row[b] as Index, weight);
+            near_entries.push(near);
         }
-        rows.values[start] = diagonal;
-        sort_row(
-            &mut rows.columns[start..],
-            &mut rows.values[start..],
-            &mut scratch,
-        );
-        rows.offsets.push(rows.columns.len());
+        rows.finish_row(diagonal, &mut scratch);
+        if let Some(near_rows) = &mut near_rows {
+            near_rows.push_near_part_of_last_row(&rows, &scratch, &near_entries, near_diagonal);
+        }
     }
-    rows
+    (rows, near_rows)
+}
+
+/// The |G(r)| below which [`assemble_poisson_rows`] leaves a pair out of the matrix the
+/// preconditioner is built from: that of r = `support_in_h` h, so pairs closer than
+/// that are kept (`solver.preconditioner_support`). None for the whole kernel support.
+pub fn preconditioner_cutoff<const D: usize>(
+    kernel: &GaussianKernel<D>,
+    support_in_h: f64,
+) -> Option<f64> {
+    let radius = support_in_h * kernel.h();
+    (radius < kernel.support_radius())
+        .then(|| kernel.gradient_factor_from_squared(radius * radius).abs())
+}
+
+impl PoissonRows {
+    fn with_capacity(rows: usize, entries: usize) -> Self {
+        let mut offsets = Vec::with_capacity(rows + 1);
+        offsets.push(0);
+        PoissonRows {
+            offsets,
+            columns: Vec::with_capacity(entries),
+            values: Vec::with_capacity(entries),
+        }
+    }
+
+    /// Opens the row of PETSc row `row` with its diagonal entry, set by
+    /// [`PoissonRows::finish_row`].
+    fn start_row(&mut self, row: Index) {
+        self.columns.push(row);
+        self.values.push(0.0);
+    }
+
+    /// An off-diagonal entry of the open row.
+    fn push(&mut self, column: Index, value: f64) {
+        self.columns.push(column);
+        self.values.push(value);
+    }
+
+    /// Appends the entries of `rows`' last row flagged in `near` (indexed by the order
+    /// they were pushed in, the diagonal first), with `diagonal` as diagonal entry.
+    /// `scratch` holds that row's sort keys ([`sort_row`]), so the row comes out sorted
+    /// without a second sort.
+    fn push_near_part_of_last_row(
+        &mut self,
+        rows: &PoissonRows,
+        scratch: &SortScratch,
+        near: &[bool],
+        diagonal: f64,
+    ) {
+        let start = rows.offsets[rows.offsets.len() - 2];
+        for (k, &key) in scratch.keys.iter().enumerate() {
+            let pushed = key as u32 as usize;
+            if near[pushed] {
+                let value = if pushed == 0 {
+                    diagonal
+                } else {
+                    rows.values[start + k]
+                };
+                self.push(rows.columns[start + k], value);
+            }
+        }
+        self.offsets.push(self.columns.len());
+    }
+
+    /// Sets the open row's diagonal and sorts the row.
+    fn finish_row(&mut self, diagonal: f64, scratch: &mut SortScratch) {
+        let start = *self.offsets.last().expect("offsets start with 0");
+        self.values[start] = diagonal;
+        sort_row(
+            &mut self.columns[start..],
+            &mut self.values[start..],
+            scratch,
+        );
+        self.offsets.push(self.columns.len());
+    }
 }
 
 /// Sorts one row's entries by column, as PETSc's AIJ storage needs them
 /// ([`Matrix::from_rows`]). Each column is sorted as one integer key with its position in
 /// the low 32 bits, about three times faster than sorting (column, value) pairs; the
-/// values then follow. `scratch` is reused from row to row.
+/// values then follow. `scratch` is reused from row to row and keeps the sorted keys.
 fn sort_row(columns: &mut [Index], values: &mut [f64], scratch: &mut SortScratch) {
     let SortScratch { keys, entries } = scratch;
     keys.clear();
@@ -135,6 +219,8 @@ pub struct PressureSolution {
     pub solve_seconds: f64,
     /// Nonzeros of the assembled matrix over all ranks.
     pub nonzeros: usize,
+    /// Nonzeros of the matrix the preconditioner is built from, over all ranks.
+    pub preconditioner_nonzeros: usize,
     /// The preconditioner was built for this step's matrix (not reused).
     pub preconditioner_built: bool,
 }
@@ -149,6 +235,10 @@ pub struct PressureSolver {
     operator: Operator,
     /// Solves one preconditioner may serve (`solver.reuse_preconditioner_steps`).
     reuse_steps: usize,
+    /// Build the preconditioner from the near pairs only ([`preconditioner_cutoff`]).
+    preconditioner_cutoff: Option<f64>,
+    /// The share of A's nonzeros that matrix keeps has been logged.
+    sparsity_logged: bool,
     /// The list generation the preconditioner was built in, and the solves it has served.
     built_in: Option<usize>,
     served: usize,
@@ -165,10 +255,12 @@ pub fn petsc_preconditioner(
         // ICC(0) factors in the rows' own order: the ISPH scheme numbers them in sweep
         // order (`ParticleOrder::Sweep`), for ICC(0) as good as reverse Cuthill-McKee and
         // cheaper to set up (no reordering each step), and ~30% fewer CG iterations than
-        // the Hilbert-curve order (nr = 186: 205 instead of 300). Tried and rejected:
-        // dropping small entries from the matrix the factor is built from (costs more
-        // iterations than it saves), ICC(1) and ICC(2) (fewer, but dearer, iterations),
-        // SBAIJ storage (PETSc's symmetric product is 15-35% slower here than AIJ's).
+        // the Hilbert-curve order (nr = 186: 205 instead of 300). Factoring only the
+        // pairs within 2h (`solver.preconditioner_support = 2`, 47% of the nonzeros)
+        // costs 35% more iterations but halves the sweeps, a net gain now that CG's
+        // product is the symmetric shell. Tried and rejected: ICC(1) and ICC(2) (fewer,
+        // but dearer, iterations), SBAIJ storage (PETSc's symmetric product is 15-35%
+        // slower here than AIJ's).
         Preconditioner::Icc if ranks == 1 => ("icc", vec![]),
         Preconditioner::Icc => ("bjacobi", vec![("-sub_pc_type", "icc")]),
         Preconditioner::Gamg => ("gamg", vec![]),
@@ -214,6 +306,7 @@ impl PressureSolver {
         comm: &SimpleCommunicator,
         solver: &Solver,
         ranks: usize,
+        preconditioner_cutoff: Option<f64>,
     ) -> petsc::Result<Self> {
         let (pc_type, defaults) = petsc_preconditioner(solver.pc, ranks);
         // A user's `-pc_hypre_boomeramg_relax_type_all` must not be overridden by our
@@ -247,6 +340,8 @@ impl PressureSolver {
             initial_guess: solver.initial_guess,
             operator: solver.operator,
             reuse_steps: solver.reuse_preconditioner_steps,
+            preconditioner_cutoff,
+            sparsity_logged: false,
             built_in: None,
             served: 0,
         })
@@ -276,7 +371,8 @@ impl PressureSolver {
         let global = comm::sum(comm, owned as f64) as usize;
         let started = Instant::now();
         let pinned = (self.reference == PressureReference::PinCenter).then_some(PINNED_PARTICLE);
-        let poisson = assemble_poisson_rows(particles, neighbors, pinned);
+        let (poisson, near) =
+            assemble_poisson_rows(particles, neighbors, pinned, self.preconditioner_cutoff);
         let nonzeros = comm::sum(comm, poisson.columns.len() as f64) as usize;
         // Rows are numbered rank after rank (`Decomposition::assign_rows`), as PETSc lays
         // them out.
@@ -287,12 +383,35 @@ impl PressureSolver {
             &poisson.columns,
             &poisson.values,
         )?;
-        let mut matrix = Matrix::from_rows(raw, rows)?;
-        // CG multiplies by the same A stored once (`solver.operator = "symmetric"`); the
-        // preconditioner is built from the AIJ matrix.
-        let mut operator = match self.operator {
-            Operator::Symmetric => Some(SymmetricOperator::from_rows(raw, rows)?),
-            Operator::Aij => None,
+        // The preconditioner is built from an AIJ matrix: A itself, or its near-pair part
+        // (`solver.preconditioner_support`). CG multiplies by A: stored once as the
+        // symmetric shell (`solver.operator = "symmetric"`), or as AIJ.
+        let preconditioner_nonzeros = near.as_ref().map_or(nonzeros, |near| {
+            comm::sum(comm, near.columns.len() as f64) as usize
+        });
+        if near.is_some() && !self.sparsity_logged && comm.rank() == 0 {
+            log::info!(
+                "preconditioner built from the pairs closer than solver.preconditioner_support: \
+                 {preconditioner_nonzeros} of A's {nonzeros} nonzeros ({:.0}%)",
+                100.0 * preconditioner_nonzeros as f64 / nonzeros as f64
+            );
+        }
+        self.sparsity_logged = true;
+        let mut preconditioning = match &near {
+            Some(near) => Matrix::from_rows(
+                raw,
+                Rows::new(raw, global, &near.offsets, &near.columns, &near.values)?,
+            )?,
+            None => Matrix::from_rows(raw, rows)?,
+        };
+        let mut operator = match (self.operator, &near) {
+            (Operator::Symmetric, _) => Some(OwnedOperator::Symmetric(
+                SymmetricOperator::from_rows(raw, rows)?,
+            )),
+            (Operator::Aij, Some(_)) => {
+                Some(OwnedOperator::Assembled(Matrix::from_rows(raw, rows)?))
+            }
+            (Operator::Aij, None) => None,
         };
         // A has the constant null space (zero row sums), so A p = b is solvable only for
         // Σ b = 0. The SPH divergence does not sum to zero exactly; remove its mean so the
@@ -309,9 +428,13 @@ impl PressureSolver {
                 }
             }
             PressureReference::Nullspace => {
-                matrix.set_constant_null_space(raw)?;
-                if let Some(operator) = &mut operator {
-                    operator.set_constant_null_space(raw)?;
+                preconditioning.set_constant_null_space(raw)?;
+                match &mut operator {
+                    Some(OwnedOperator::Symmetric(shell)) => shell.set_constant_null_space(raw)?,
+                    Some(OwnedOperator::Assembled(matrix)) => {
+                        matrix.set_constant_null_space(raw)?
+                    }
+                    None => {}
                 }
             }
         }
@@ -333,13 +456,13 @@ impl PressureSolver {
         let mut setup_seconds = 0.0;
         let ksp = if reuse {
             let ksp = self.ksp.as_mut().expect("checked");
-            set_operators(ksp, operator.as_ref(), &matrix)?;
+            set_operators(ksp, operator.as_ref(), &preconditioning)?;
             ksp
         } else {
             self.ksp = None;
             let ksp = self.ksp.insert(Ksp::new(raw, &self.params)?);
             ksp.set_reuse_preconditioner(self.reuse_steps > 1)?;
-            set_operators(ksp, operator.as_ref(), &matrix)?;
+            set_operators(ksp, operator.as_ref(), &preconditioning)?;
             ksp.set_up()?;
             self.built_in = Some(generation);
             self.served = 0;
@@ -369,22 +492,31 @@ impl PressureSolver {
             setup_seconds,
             solve_seconds,
             nonzeros,
+            preconditioner_nonzeros,
             preconditioner_built: !reuse,
         })
     }
 }
 
-/// Hands the KSP its operator (`operator`, or else the AIJ `matrix`) and the matrix to
-/// build the preconditioner from.
+/// CG's operator when it is not the preconditioning matrix itself.
+enum OwnedOperator {
+    Symmetric(SymmetricOperator),
+    Assembled(Matrix),
+}
+
+/// Hands the KSP its operator (`operator`, or else `preconditioning`, which is then A)
+/// and the matrix to build the preconditioner from.
 fn set_operators(
     ksp: &mut Ksp,
-    operator: Option<&SymmetricOperator>,
-    matrix: &Matrix,
+    operator: Option<&OwnedOperator>,
+    preconditioning: &Matrix,
 ) -> petsc::Result<()> {
-    match operator {
-        Some(operator) => ksp.set_operators(operator, matrix),
-        None => ksp.set_operator(matrix),
-    }
+    let operator = match operator {
+        Some(OwnedOperator::Symmetric(shell)) => KrylovOperator::Symmetric(shell),
+        Some(OwnedOperator::Assembled(matrix)) => KrylovOperator::Assembled(matrix),
+        None => KrylovOperator::Assembled(preconditioning),
+    };
+    ksp.set_operators(operator, preconditioning)
 }
 
 /// The ISPH scheme: viscosity model, pressure solver and neighbour-list skin.
@@ -492,6 +624,7 @@ impl<const D: usize> Scheme<D> for Isph<D> {
             setup_seconds: solution.setup_seconds,
             solve_seconds: solution.solve_seconds,
             matrix_nonzeros: solution.nonzeros,
+            preconditioner_nonzeros: solution.preconditioner_nonzeros,
             preconditioner_built: solution.preconditioner_built,
             max_acceleration: comm::max(comm, max_acceleration),
         })
@@ -589,25 +722,26 @@ mod tests {
         }
     }
 
-    #[test]
-    fn matrix_is_symmetric_with_zero_row_sums_before_the_pin() {
-        let (particles, neighbors, _) = lattice(20, 1.33);
-        let rows = assemble_poisson_rows(&particles, &neighbors, None);
+    /// The diagonal entry of row `a`.
+    fn diagonal(rows: &PoissonRows, a: usize) -> f64 {
+        let range = rows.offsets[a]..rows.offsets[a + 1];
+        let k = range.clone().find(|&k| rows.columns[k] == a as Index);
+        rows.values[k.expect("a diagonal entry")]
+    }
+
+    /// Rows sorted, with zero sums and positive diagonals, and A[i,j] == A[j,i] exactly;
+    /// returns the entries by (row, column).
+    fn assert_symmetric_laplacian(rows: &PoissonRows) -> HashMap<(Index, Index), f64> {
         let mut entries = HashMap::new();
-        let diagonal = |rows: &PoissonRows, a: usize| {
-            let range = rows.offsets[a]..rows.offsets[a + 1];
-            let k = range.clone().find(|&k| rows.columns[k] == a as Index);
-            rows.values[k.expect("a diagonal entry")]
-        };
-        for a in 0..particles.owned() {
+        for a in 0..rows.offsets.len() - 1 {
             let range = rows.offsets[a]..rows.offsets[a + 1];
             assert!(rows.columns[range.clone()].is_sorted());
             let sum: f64 = rows.values[range.clone()].iter().sum();
             assert!(
-                sum.abs() < 1e-9 * diagonal(&rows, a),
+                sum.abs() < 1e-9 * diagonal(rows, a),
                 "row {a} sums to {sum}"
             );
-            assert!(diagonal(&rows, a) > 0.0);
+            assert!(diagonal(rows, a) > 0.0);
             for k in range {
                 entries.insert((a as Index, rows.columns[k]), rows.values[k]);
             }
@@ -619,10 +753,66 @@ mod tests {
                 "A[{i},{j}] != A[{j},{i}]"
             );
         }
+        entries
+    }
+
+    #[test]
+    fn matrix_is_symmetric_with_zero_row_sums_before_the_pin() {
+        let (particles, neighbors, _) = lattice(20, 1.33);
+        let (rows, near) = assemble_poisson_rows(&particles, &neighbors, None, None);
+        assert!(near.is_none());
+        assert_symmetric_laplacian(&rows);
         // Pinning removes row and column 0 except the diagonal, keeping symmetry.
-        let pinned = assemble_poisson_rows(&particles, &neighbors, Some(PINNED_PARTICLE));
+        let (pinned, _) =
+            assemble_poisson_rows(&particles, &neighbors, Some(PINNED_PARTICLE), None);
         assert_eq!(pinned.offsets[1] - pinned.offsets[0], 1);
         assert_eq!(pinned.values[0], diagonal(&rows, 0));
+        assert!(!pinned.columns[pinned.offsets[1]..].contains(&0));
+    }
+
+    #[test]
+    fn preconditioning_rows_are_the_laplacian_of_the_pairs_within_the_support() {
+        let (particles, neighbors, support) = lattice(20, 1.33);
+        let h = support / 3.0;
+        let kernel = GaussianKernel::<2>::new(h);
+        assert_eq!(preconditioner_cutoff(&kernel, 3.0), None);
+        let cutoff = preconditioner_cutoff(&kernel, 2.0);
+        assert_eq!(
+            cutoff,
+            Some(kernel.gradient_factor_from_squared(4.0 * h * h).abs())
+        );
+        let (full, _) = assemble_poisson_rows(&particles, &neighbors, None, None);
+        let (rows, near) = assemble_poisson_rows(&particles, &neighbors, None, cutoff);
+        // A itself is unchanged, to the bit.
+        assert_eq!((&rows.columns, &rows.values), (&full.columns, &full.values));
+        let near = near.expect("asked for");
+        let near_entries = assert_symmetric_laplacian(&near);
+        let full_entries = assert_symmetric_laplacian(&full);
+        let mut kept = 0;
+        for (&(i, j), &value) in &full_entries {
+            if i == j {
+                continue;
+            }
+            let distance = (particles.position[i as usize] - particles.position[j as usize]).norm();
+            assert_eq!(
+                near_entries.get(&(i, j)),
+                (distance < 2.0 * h).then_some(&value),
+                "pair {i}-{j} at r = {:.3} h",
+                distance / h
+            );
+            kept += usize::from(distance < 2.0 * h);
+        }
+        let off_diagonal = full_entries.len() - full.offsets.len() + 1;
+        assert!(
+            kept > off_diagonal / 3 && kept < off_diagonal / 2,
+            "{kept} of {off_diagonal}"
+        );
+        // The pin eliminates the centre's row and column from both.
+        let (_, pinned) =
+            assemble_poisson_rows(&particles, &neighbors, Some(PINNED_PARTICLE), cutoff);
+        let pinned = pinned.expect("asked for");
+        assert_eq!(pinned.offsets[1] - pinned.offsets[0], 1);
+        assert_eq!(pinned.values[0], diagonal(&near, 0));
         assert!(!pinned.columns[pinned.offsets[1]..].contains(&0));
     }
 }

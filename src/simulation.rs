@@ -51,6 +51,8 @@ pub struct StepReport {
     pub solve_seconds: f64,
     /// Nonzeros of the pressure matrix (ISPH).
     pub matrix_nonzeros: usize,
+    /// Nonzeros of the matrix the preconditioner is built from (ISPH).
+    pub preconditioner_nonzeros: usize,
     /// A new preconditioner was built this step (ISPH).
     pub preconditioner_built: bool,
     /// Largest particle acceleration over all ranks (for the next step's Δt).
@@ -335,6 +337,8 @@ pub struct RunTotals {
     pub particles: usize,
     /// Nonzeros of the last pressure matrix (ISPH).
     pub matrix_nonzeros: usize,
+    /// Nonzeros of the last matrix the preconditioner was built from (ISPH).
+    pub preconditioner_nonzeros: usize,
     /// Preconditioners built (ISPH).
     pub preconditioner_setups: usize,
     /// Rebuilds of the halo and neighbour lists.
@@ -484,6 +488,7 @@ pub fn run<const D: usize>(
         if let Some(solve) = &report.solve {
             totals.ksp_iterations.push(solve.iterations);
             totals.matrix_nonzeros = report.matrix_nonzeros;
+            totals.preconditioner_nonzeros = report.preconditioner_nonzeros;
         }
         totals.preconditioner_setups += usize::from(report.preconditioner_built);
         totals.list_builds = neighborhood.builds;

@@ -597,6 +597,56 @@ fn the_symmetric_operator_gives_the_flow_and_iterations_of_petsc_aij() {
     }
 }
 
+#[test]
+fn a_preconditioner_from_the_near_pairs_changes_iterations_not_the_flow() {
+    // ICC (block Jacobi on 2 ranks) built from the pairs within 2h only, with CG on the
+    // whole A through the shell or through PETSc's AIJ (then two AIJ matrices).
+    let runs: Vec<tempfile::TempDir> = (0..3).map(|_| tempfile::tempdir().unwrap()).collect();
+    let settings: [&[&str]; 3] = [
+        &[],
+        &["--set", "solver.preconditioner_support=2"],
+        &[
+            "--set",
+            "solver.preconditioner_support=2",
+            "--set",
+            "solver.operator=aij",
+        ],
+    ];
+    for (dir, extra) in runs.iter().zip(settings) {
+        assert_success(&small_dipole(2, dir.path(), extra));
+    }
+    let whole = summary(runs[0].path());
+    assert_eq!(whole["preconditioner_support"], 3.0);
+    assert_eq!(
+        whole["preconditioner_matrix_nonzeros"],
+        whole["pressure_matrix_nonzeros"]
+    );
+    let full_iterations = diagnostics(runs[0].path(), "ksp_iterations");
+    for near in &runs[1..] {
+        let near_summary = summary(near.path());
+        assert_eq!(near_summary["preconditioner_support"], 2.0);
+        let (kept, all) = (
+            near_summary["preconditioner_matrix_nonzeros"]
+                .as_f64()
+                .unwrap(),
+            near_summary["pressure_matrix_nonzeros"].as_f64().unwrap(),
+        );
+        assert!(kept > 0.3 * all && kept < 0.6 * all, "{kept} of {all}");
+        let (dv, dp) = relative_differences(runs[0].path(), near.path());
+        assert!(dv < 1e-10, "velocity differs by {dv:e} (relative)");
+        assert!(dp < 1e-9, "pressure differs by {dp:e} (relative)");
+        let iterations = diagnostics(near.path(), "ksp_iterations");
+        let (sum_near, sum_full) = (
+            iterations.iter().sum::<f64>(),
+            full_iterations.iter().sum::<f64>(),
+        );
+        assert!(
+            sum_near > sum_full,
+            "a sparser ICC factor takes more iterations: {sum_near} against {sum_full}"
+        );
+    }
+}
+
 /// Runs `case_file` (at `rings`) to t = 2 `half` in one go, and to t = `half` and then
 /// `--resume`d to 2 `half` after a simulated kill (a diagnostics line beyond the
 /// snapshot, a later snapshot cut short); returns the relative velocity and pressure

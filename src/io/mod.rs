@@ -215,6 +215,11 @@ pub struct Summary {
     pub krylov_operator: String,
     /// Nonzeros of the last pressure matrix (ISPH; 0 for WCSPH).
     pub pressure_matrix_nonzeros: usize,
+    /// `solver.preconditioner_support` in units of h (ISPH; None for WCSPH).
+    pub preconditioner_support: Option<f64>,
+    /// Nonzeros of the last matrix the preconditioner was built from: A's, or fewer with
+    /// `preconditioner_support` < 3 (ISPH; 0 for WCSPH).
+    pub preconditioner_matrix_nonzeros: usize,
     /// Pressure preconditioners built (ISPH; fewer than `steps` when reused).
     pub preconditioner_setups: usize,
     /// Rebuilds of the halo and neighbour lists (fewer than `steps` with a skin).

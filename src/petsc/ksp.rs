@@ -39,6 +39,15 @@ pub struct NotConverged {
     pub residual: f64,
 }
 
+/// The matrix the Krylov method multiplies by.
+#[derive(Clone, Copy)]
+pub enum KrylovOperator<'a> {
+    /// An assembled AIJ matrix (PETSc's MatMult).
+    Assembled(&'a Matrix),
+    /// The shell product of [`SymmetricOperator`].
+    Symmetric(&'a SymmetricOperator),
+}
+
 /// A KSP with its PC, configured once and reused for every step's matrix.
 pub struct Ksp {
     raw: ffi::KSP,
@@ -118,23 +127,28 @@ impl Ksp {
     /// Uses `matrix` as operator and preconditioning matrix for the next solves. A KSP
     /// cannot change the local sizes of its operator: create a new one for that.
     pub fn set_operator(&mut self, matrix: &Matrix) -> Result<()> {
-        // SAFETY: KSP takes its own reference to the matrix, so it may be dropped after.
-        check("KSPSetOperators", unsafe {
-            ffi::KSPSetOperators(self.raw, matrix.raw, matrix.raw)
-        })
+        self.set_operators(KrylovOperator::Assembled(matrix), matrix)
     }
 
-    /// Uses `operator` for the Krylov iterations and `matrix` (the same A, assembled) to
-    /// build the preconditioner from, for the next solves.
-    pub fn set_operators(&mut self, operator: &SymmetricOperator, matrix: &Matrix) -> Result<()> {
+    /// Uses `operator` for the Krylov iterations and `preconditioning` to build the
+    /// preconditioner from (the same A, or an approximation of it), for the next solves.
+    pub fn set_operators(
+        &mut self,
+        operator: KrylovOperator,
+        preconditioning: &Matrix,
+    ) -> Result<()> {
+        let amat = match operator {
+            KrylovOperator::Assembled(matrix) => matrix.raw,
+            KrylovOperator::Symmetric(shell) => shell.raw,
+        };
         // SAFETY: KSP takes its own references to both, so they may be dropped after.
         check("KSPSetOperators", unsafe {
-            ffi::KSPSetOperators(self.raw, operator.raw, matrix.raw)
+            ffi::KSPSetOperators(self.raw, amat, preconditioning.raw)
         })
     }
 
     /// With `reuse`, keeps the preconditioner already built through later
-    /// [`Ksp::set_operator`] calls (KSPSetReusePreconditioner): the next solves apply it
+    /// [`Ksp::set_operators`] calls (KSPSetReusePreconditioner): the next solves apply it
     /// to the new operator. The operator's local sizes must not change.
     pub fn set_reuse_preconditioner(&mut self, reuse: bool) -> Result<()> {
         let flag = if reuse {

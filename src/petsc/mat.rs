@@ -353,7 +353,9 @@ fn give_arrays(block: ffi::Mat, arrays: Box<CompressedRows>) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{Comm, Ksp, Petsc, PetscError, SolveParams, SymmetricOperator, Vector};
+    use super::super::{
+        Comm, KrylovOperator, Ksp, Petsc, PetscError, SolveParams, SymmetricOperator, Vector,
+    };
     use super::*;
 
     /// Rows of tridiag(-1, 2, -1) of size n (one rank), in global columns.
@@ -442,7 +444,9 @@ mod tests {
         let operator = SymmetricOperator::from_rows(comm, rows).unwrap();
         let matrix = Matrix::from_rows(comm, rows).unwrap();
         let mut shell_ksp = Ksp::new(comm, &params).unwrap();
-        shell_ksp.set_operators(&operator, &matrix).unwrap();
+        shell_ksp
+            .set_operators(KrylovOperator::Symmetric(&operator), &matrix)
+            .unwrap();
         drop((operator, matrix));
         shell_ksp.set_up().unwrap();
         let mut y = Vector::new(comm, n, n).unwrap();

@@ -30,7 +30,7 @@ mod symmetric;
 mod vec;
 
 pub use error::{PetscError, Result};
-pub use ksp::{Ksp, NotConverged, SolveInfo, SolveParams};
+pub use ksp::{KrylovOperator, Ksp, NotConverged, SolveInfo, SolveParams};
 pub use mat::{Matrix, Rows};
 pub use symmetric::SymmetricOperator;
 pub use vec::Vector;

@@ -62,7 +62,7 @@ impl SymmetricOperator {
             None
         };
         let product = Box::new(Product {
-            upper,
+            upper: UpperTriangle::new(upper),
             coupling,
             exchange,
         });
@@ -125,7 +125,7 @@ impl Drop for SymmetricOperator {
 /// What the shell's MatMult needs: the stored blocks and the ghost exchange.
 struct Product {
     /// Upper triangle of the diagonal block, diagonal included, in local columns.
-    upper: CompressedRows,
+    upper: UpperTriangle,
     /// This rank's rows in the other ranks' columns, numbered as the ghost vector.
     coupling: CouplingRows,
     /// Scatter of x's ghost entries (none on one rank).
@@ -299,28 +299,77 @@ impl Drop for GhostExchange {
     }
 }
 
-/// y = A x for the symmetric A whose upper triangle, diagonal included, is `upper`
-/// (local columns, increasing in each row, so a diagonal entry comes first): each
-/// off-diagonal aᵢⱼ adds aᵢⱼ xⱼ to yᵢ and aᵢⱼ xᵢ to yⱼ.
-fn multiply_upper_symmetric(upper: &CompressedRows, x: &[f64], y: &mut [f64]) {
+/// The upper triangle of a symmetric block, diagonal included, in local columns:
+/// checked on construction that every column lies in `row..rows`, increasing along each
+/// row (so a diagonal entry comes first), which lets [`multiply_upper_symmetric`] index
+/// without bounds checks.
+struct UpperTriangle(CompressedRows);
+
+impl UpperTriangle {
+    fn new(rows: CompressedRows) -> UpperTriangle {
+        let n = rows.rows();
+        for (i, row) in rows.offsets.windows(2).enumerate() {
+            let columns = &rows.columns[row[0] as usize..row[1] as usize];
+            assert!(
+                columns.iter().all(|&j| (i..n).contains(&(j as usize)))
+                    && columns.windows(2).all(|w| w[0] < w[1]),
+                "row {i} of an upper triangle holds a column outside {i}..{n} or out of order"
+            );
+        }
+        UpperTriangle(rows)
+    }
+
+    fn rows(&self) -> usize {
+        self.0.rows()
+    }
+}
+
+/// y = A x for the symmetric A whose upper triangle is `upper`: each off-diagonal aᵢⱼ
+/// adds aᵢⱼ xⱼ to yᵢ and aᵢⱼ xᵢ to yⱼ. Row sums run in four interleaved partial sums, so
+/// consecutive additions do not wait on each other (one chain made the product
+/// latency-bound: ~4 cycles per entry).
+fn multiply_upper_symmetric(upper: &UpperTriangle, x: &[f64], y: &mut [f64]) {
+    let n = upper.rows();
+    assert!(x.len() == n && y.len() == n, "vectors of {n} entries");
+    let CompressedRows {
+        offsets,
+        columns,
+        values,
+    } = &upper.0;
     y.fill(0.0);
-    for (i, row) in upper.offsets.windows(2).enumerate() {
+    for (i, row) in offsets.windows(2).enumerate() {
         let (mut start, end) = (row[0] as usize, row[1] as usize);
         let x_i = x[i];
-        let mut sum = 0.0;
-        if start < end && upper.columns[start] as usize == i {
-            sum = upper.values[start] * x_i;
+        let mut diagonal = 0.0;
+        if start < end && columns[start] as usize == i {
+            diagonal = values[start] * x_i;
             start += 1;
         }
-        for (&j, &a) in upper.columns[start..end]
+        let (columns, values) = (&columns[start..end], &values[start..end]);
+        let mut sums = [0.0; 4];
+        let mut column_chunks = columns.chunks_exact(4);
+        let mut value_chunks = values.chunks_exact(4);
+        for (j4, a4) in (&mut column_chunks).zip(&mut value_chunks) {
+            for k in 0..4 {
+                let (j, a) = (j4[k] as usize, a4[k]);
+                // SAFETY: j < n = x.len() = y.len(), checked in `UpperTriangle::new` and
+                // above.
+                unsafe {
+                    sums[k] += a * *x.get_unchecked(j);
+                    *y.get_unchecked_mut(j) += a * x_i;
+                }
+            }
+        }
+        for (&j, &a) in column_chunks
+            .remainder()
             .iter()
-            .zip(&upper.values[start..end])
+            .zip(value_chunks.remainder())
         {
             let j = j as usize;
-            sum += a * x[j];
+            sums[0] += a * x[j];
             y[j] += a * x_i;
         }
-        y[i] += sum;
+        y[i] += diagonal + ((sums[0] + sums[1]) + (sums[2] + sums[3]));
     }
 }
 
@@ -388,7 +437,7 @@ mod tests {
         }
         let x = [1.0, -2.0, 0.25, 3.0, -0.5];
         let mut y = [f64::NAN; 5];
-        multiply_upper_symmetric(&upper, &x, &mut y);
+        multiply_upper_symmetric(&UpperTriangle::new(upper), &x, &mut y);
         for (i, row) in dense.iter().enumerate() {
             let exact: f64 = row.iter().zip(&x).map(|(a, x)| a * x).sum();
             assert_eq!(y[i], exact, "row {i}");
@@ -415,5 +464,51 @@ mod tests {
         assert_eq!(y[1], before[1] + 200.0);
         assert_eq!(y[3], before[3] - 10.0 + 100.0);
         assert_eq!([y[0], y[2], y[4]], [before[0], before[2], before[4]]);
+    }
+
+    /// Rows long enough for the four partial sums and their remainder, against the
+    /// dense product.
+    #[test]
+    fn long_rows_give_the_dense_symmetric_product() {
+        let n = 60;
+        // A symmetric pattern: i and j coupled when (i + j) % 3 != 0 or |i - j| < 2,
+        // with values that name their pair.
+        let value = |i: usize, j: usize| {
+            let (lo, hi) = (i.min(j), i.max(j));
+            if (lo + hi) % 3 != 0 || hi - lo < 2 {
+                1.0 + ((7 * lo + 13 * hi) % 17) as f64 / 8.0
+            } else {
+                0.0
+            }
+        };
+        let mut upper = CompressedRows::with_capacity(n, 0);
+        for i in 0..n {
+            for j in i..n {
+                if value(i, j) != 0.0 {
+                    upper.push(j as Index, value(i, j));
+                }
+            }
+            upper.end_row();
+        }
+        let x: Vec<f64> = (0..n).map(|i| ((i * 37) % 11) as f64 - 5.25).collect();
+        let mut y = vec![f64::NAN; n];
+        multiply_upper_symmetric(&UpperTriangle::new(upper), &x, &mut y);
+        for (i, &y_i) in y.iter().enumerate() {
+            let exact: f64 = (0..n).map(|j| value(i, j) * x[j]).sum();
+            assert!(
+                (y_i - exact).abs() <= 1e-12 * exact.abs().max(1.0),
+                "row {i}: {y_i} against {exact}"
+            );
+        }
+    }
+
+    #[test]
+    #[should_panic(expected = "outside")]
+    fn an_upper_triangle_refuses_a_column_below_the_diagonal() {
+        let mut rows = CompressedRows::with_capacity(2, 0);
+        rows.end_row();
+        rows.push(0, 1.0);
+        rows.end_row();
+        UpperTriangle::new(rows);
     }
 }
