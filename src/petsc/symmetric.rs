@@ -299,77 +299,148 @@ impl Drop for GhostExchange {
     }
 }
 
-/// The upper triangle of a symmetric block, diagonal included, in local columns:
-/// checked on construction that every column lies in `row..rows`, increasing along each
-/// row (so a diagonal entry comes first), which lets [`multiply_upper_symmetric`] index
-/// without bounds checks.
-struct UpperTriangle(CompressedRows);
+/// The upper triangle of a symmetric block in local columns: the diagonal apart, and
+/// the strictly upper entries row by row. A column j of row i is stored as the distance
+/// j - i in 16 bits when every row's fit (rows numbered in sweep order couple only
+/// particles a few thousand rows apart), else as j in 32 bits: 10 instead of 12 bytes per
+/// entry for the bandwidth-bound product. Checked on construction that every column
+/// lies in `row + 1..rows`, increasing along each row, which lets
+/// [`multiply_upper_symmetric`] index without bounds checks.
+struct UpperTriangle {
+    /// Row i's strictly upper entries are `offsets[i]..offsets[i + 1]`.
+    offsets: Vec<usize>,
+    diagonal: Vec<f64>,
+    columns: UpperColumns,
+    values: Vec<f64>,
+}
+
+enum UpperColumns {
+    /// j - i.
+    Distances(Vec<u16>),
+    /// j.
+    Columns(Vec<u32>),
+}
+
+/// How [`UpperColumns`] encode a column of row `row`.
+trait ColumnCode: Copy {
+    fn column(self, row: usize) -> usize;
+}
+
+impl ColumnCode for u16 {
+    fn column(self, row: usize) -> usize {
+        row + self as usize
+    }
+}
+
+impl ColumnCode for u32 {
+    fn column(self, _row: usize) -> usize {
+        self as usize
+    }
+}
 
 impl UpperTriangle {
+    /// From rows holding the upper triangle, diagonal included (a missing diagonal is 0).
     fn new(rows: CompressedRows) -> UpperTriangle {
         let n = rows.rows();
+        let mut offsets = Vec::with_capacity(n + 1);
+        let mut diagonal = vec![0.0; n];
+        let mut columns = Vec::with_capacity(rows.columns.len());
+        let mut values = Vec::with_capacity(rows.values.len());
+        offsets.push(0);
         for (i, row) in rows.offsets.windows(2).enumerate() {
-            let columns = &rows.columns[row[0] as usize..row[1] as usize];
+            let range = row[0] as usize..row[1] as usize;
+            let row_columns = &rows.columns[range.clone()];
             assert!(
-                columns.iter().all(|&j| (i..n).contains(&(j as usize)))
-                    && columns.windows(2).all(|w| w[0] < w[1]),
+                row_columns.iter().all(|&j| (i..n).contains(&(j as usize)))
+                    && row_columns.windows(2).all(|w| w[0] < w[1]),
                 "row {i} of an upper triangle holds a column outside {i}..{n} or out of order"
             );
+            for (&j, &a) in row_columns.iter().zip(&rows.values[range]) {
+                if j as usize == i {
+                    diagonal[i] = a;
+                } else {
+                    columns.push(j as u32);
+                    values.push(a);
+                }
+            }
+            offsets.push(columns.len());
         }
-        UpperTriangle(rows)
+        let narrow = offsets.windows(2).enumerate().all(|(i, row)| {
+            columns[row[0]..row[1]]
+                .last()
+                .is_none_or(|&j| j as usize - i <= u16::MAX as usize)
+        });
+        let columns = if narrow {
+            let mut distances = Vec::with_capacity(columns.len());
+            for (i, row) in offsets.windows(2).enumerate() {
+                distances.extend(
+                    columns[row[0]..row[1]]
+                        .iter()
+                        .map(|&j| (j as usize - i) as u16),
+                );
+            }
+            UpperColumns::Distances(distances)
+        } else {
+            UpperColumns::Columns(columns)
+        };
+        UpperTriangle {
+            offsets,
+            diagonal,
+            columns,
+            values,
+        }
     }
 
     fn rows(&self) -> usize {
-        self.0.rows()
+        self.diagonal.len()
     }
 }
 
 /// y = A x for the symmetric A whose upper triangle is `upper`: each off-diagonal aᵢⱼ
-/// adds aᵢⱼ xⱼ to yᵢ and aᵢⱼ xᵢ to yⱼ. Row sums run in four interleaved partial sums, so
-/// consecutive additions do not wait on each other (one chain made the product
-/// latency-bound: ~4 cycles per entry).
+/// adds aᵢⱼ xⱼ to yᵢ and aᵢⱼ xᵢ to yⱼ.
 fn multiply_upper_symmetric(upper: &UpperTriangle, x: &[f64], y: &mut [f64]) {
     let n = upper.rows();
     assert!(x.len() == n && y.len() == n, "vectors of {n} entries");
-    let CompressedRows {
+    match &upper.columns {
+        UpperColumns::Distances(codes) => multiply_coded(upper, codes, x, y),
+        UpperColumns::Columns(codes) => multiply_coded(upper, codes, x, y),
+    }
+}
+
+/// [`multiply_upper_symmetric`] for one column encoding. Row sums run in four
+/// interleaved partial sums, so consecutive additions do not wait on each other (one
+/// chain made the product latency-bound: ~4 cycles per entry).
+fn multiply_coded<C: ColumnCode>(upper: &UpperTriangle, codes: &[C], x: &[f64], y: &mut [f64]) {
+    let UpperTriangle {
         offsets,
-        columns,
+        diagonal,
         values,
-    } = &upper.0;
+        ..
+    } = upper;
     y.fill(0.0);
     for (i, row) in offsets.windows(2).enumerate() {
-        let (mut start, end) = (row[0] as usize, row[1] as usize);
+        let (codes, values) = (&codes[row[0]..row[1]], &values[row[0]..row[1]]);
         let x_i = x[i];
-        let mut diagonal = 0.0;
-        if start < end && columns[start] as usize == i {
-            diagonal = values[start] * x_i;
-            start += 1;
-        }
-        let (columns, values) = (&columns[start..end], &values[start..end]);
         let mut sums = [0.0; 4];
-        let mut column_chunks = columns.chunks_exact(4);
+        let mut code_chunks = codes.chunks_exact(4);
         let mut value_chunks = values.chunks_exact(4);
-        for (j4, a4) in (&mut column_chunks).zip(&mut value_chunks) {
+        for (c4, a4) in (&mut code_chunks).zip(&mut value_chunks) {
             for k in 0..4 {
-                let (j, a) = (j4[k] as usize, a4[k]);
-                // SAFETY: j < n = x.len() = y.len(), checked in `UpperTriangle::new` and
-                // above.
+                let (j, a) = (c4[k].column(i), a4[k]);
+                // SAFETY: j < n = x.len() = y.len(), checked in `UpperTriangle::new` (the
+                // distances are those of checked columns) and in the caller.
                 unsafe {
                     sums[k] += a * *x.get_unchecked(j);
                     *y.get_unchecked_mut(j) += a * x_i;
                 }
             }
         }
-        for (&j, &a) in column_chunks
-            .remainder()
-            .iter()
-            .zip(value_chunks.remainder())
-        {
-            let j = j as usize;
+        for (&c, &a) in code_chunks.remainder().iter().zip(value_chunks.remainder()) {
+            let j = c.column(i);
             sums[0] += a * x[j];
             y[j] += a * x_i;
         }
-        y[i] += diagonal + ((sums[0] + sums[1]) + (sums[2] + sums[3]));
+        y[i] += diagonal[i] * x_i + ((sums[0] + sums[1]) + (sums[2] + sums[3]));
     }
 }
 
@@ -498,6 +569,69 @@ mod tests {
             assert!(
                 (y_i - exact).abs() <= 1e-12 * exact.abs().max(1.0),
                 "row {i}: {y_i} against {exact}"
+            );
+        }
+    }
+
+    /// A coupling farther than 16 bits reach stores 32-bit columns; both encodings give
+    /// the product of the same triangle.
+    #[test]
+    fn far_couplings_store_full_columns_and_give_the_same_product() {
+        let n = 70_000;
+        // Row i couples to i + 1 and i + 7; row 0 also to n - 1, unless `near_only`.
+        let build = |near_only: bool| {
+            let mut upper = CompressedRows::with_capacity(n, 0);
+            for i in 0..n {
+                upper.push(i as Index, 4.0 + (i % 3) as f64);
+                for j in [i + 1, i + 7] {
+                    if j < n {
+                        upper.push(j as Index, -1.0 - (j % 5) as f64 / 4.0);
+                    }
+                }
+                if i == 0 && !near_only {
+                    upper.push((n - 1) as Index, -0.5);
+                }
+                upper.end_row();
+            }
+            UpperTriangle::new(upper)
+        };
+        let (near, far) = (build(true), build(false));
+        assert!(matches!(near.columns, UpperColumns::Distances(_)));
+        assert!(matches!(far.columns, UpperColumns::Columns(_)));
+        let x: Vec<f64> = (0..n).map(|i| ((i * 37) % 11) as f64 - 5.25).collect();
+        let (mut y_near, mut y_far) = (vec![f64::NAN; n], vec![f64::NAN; n]);
+        multiply_upper_symmetric(&near, &x, &mut y_near);
+        multiply_upper_symmetric(&far, &x, &mut y_far);
+        for i in 0..n {
+            let mut expected = y_near[i];
+            if i == 0 {
+                expected += -0.5 * x[n - 1];
+            }
+            if i == n - 1 {
+                expected += -0.5 * x[0];
+            }
+            assert!(
+                (y_far[i] - expected).abs() <= 1e-12 * expected.abs().max(1.0),
+                "row {i}: {} against {expected}",
+                y_far[i]
+            );
+        }
+        // And y_near is the product of its triangle, checked row by row.
+        for i in [0, 1, 6, 7, 500, n - 8, n - 1] {
+            let mut exact = (4.0 + (i % 3) as f64) * x[i];
+            for j in [i + 1, i + 7] {
+                if j < n {
+                    exact += (-1.0 - (j % 5) as f64 / 4.0) * x[j];
+                }
+            }
+            for j in [i.wrapping_sub(1), i.wrapping_sub(7)] {
+                if j < n {
+                    exact += (-1.0 - (i % 5) as f64 / 4.0) * x[j];
+                }
+            }
+            assert!(
+                (y_near[i] - exact).abs() <= 1e-12 * exact.abs().max(1.0),
+                "row {i}"
             );
         }
     }
