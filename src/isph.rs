@@ -52,8 +52,8 @@ pub struct PoissonRows {
 /// With `preconditioner_cutoff = Some(g)` it also returns, from the same pass, the rows
 /// of the same Laplacian over the nearer pairs only, those with |G(rₐᵦ)| > g (see
 /// [`preconditioner_cutoff`]): symmetric with zero row sums too, so the dropped
-/// couplings are in effect lumped into the diagonal and the constant stays its null
-/// vector.
+/// couplings are in effect lumped into the diagonal and the constant stays in its null
+/// space.
 pub fn assemble_poisson_rows<const D: usize>(
     particles: &Particles<D>,
     neighbors: &NeighborList,
@@ -62,7 +62,9 @@ pub fn assemble_poisson_rows<const D: usize>(
 ) -> (PoissonRows, Option<PoissonRows>) {
     let owned = particles.owned();
     let mut rows = PoissonRows::with_capacity(owned, neighbors.pairs() + owned);
-    let mut near_rows = preconditioner_cutoff.map(|_| PoissonRows::with_capacity(owned, 0));
+    // At c = 2 about half the pairs are near ones.
+    let mut near_rows = preconditioner_cutoff
+        .map(|_| PoissonRows::with_capacity(owned, neighbors.pairs() / 2 + owned));
     let cutoff = preconditioner_cutoff.unwrap_or(0.0);
     let mut scratch = SortScratch::default();
     // Which of the open row's entries (in pushed order, diagonal first) are near pairs.
@@ -126,8 +128,8 @@ impl PoissonRows {
         }
     }
 
-    /// Opens the row of PETSc row `row` with its diagonal entry, set by
-    /// [`PoissonRows::finish_row`].
+    /// Opens PETSc row `row` with its diagonal entry, whose value
+    /// [`PoissonRows::finish_row`] sets.
     fn start_row(&mut self, row: Index) {
         self.columns.push(row);
         self.values.push(0.0);
