@@ -290,10 +290,6 @@ impl CompressedRows {
         }
     }
 
-    pub(super) fn rows(&self) -> usize {
-        self.offsets.len() - 1
-    }
-
     pub(super) fn push(&mut self, column: Index, value: f64) {
         self.columns.push(column);
         self.values.push(value);

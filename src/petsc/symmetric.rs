@@ -9,7 +9,7 @@
 //! is still built from the assembled AIJ matrix ([`super::Matrix`]), handed to the KSP as
 //! the preconditioning matrix.
 use super::error::{check, Result};
-use super::mat::{attach_constant_null_space, CompressedRows, Rows};
+use super::mat::{attach_constant_null_space, Rows};
 use super::{ffi, Comm, Index, Vector};
 use std::os::raw::c_void;
 
@@ -26,7 +26,7 @@ impl SymmetricOperator {
         let (local_rows, owned) = (rows.local_rows(), rows.owned_range(comm)?);
         let (global_rows, offsets, columns, values) =
             (rows.global_rows, rows.offsets, rows.columns, rows.values);
-        let mut upper = CompressedRows::with_capacity(local_rows, columns.len() / 2 + local_rows);
+        let mut upper = UpperTriangleBuilder::with_capacity(local_rows, columns.len() / 2);
         let mut coupling = CouplingRows::default();
         for (local_row, row) in offsets.windows(2).enumerate() {
             let row_column = owned.start + local_row as Index;
@@ -62,7 +62,7 @@ impl SymmetricOperator {
             None
         };
         let product = Box::new(Product {
-            upper: UpperTriangle::new(upper),
+            upper: upper.finish(),
             coupling,
             exchange,
         });
@@ -304,7 +304,8 @@ impl Drop for GhostExchange {
 /// j - i in 16 bits when every row's fit (rows numbered in sweep order couple only
 /// particles a few thousand rows apart), else as j in 32 bits: 10 instead of 12 bytes per
 /// entry for the bandwidth-bound product. Checked on construction that every column
-/// lies in `row + 1..rows`, increasing along each row, which lets
+/// lies in `row + 1..rows`, increasing along each row ([`UpperTriangleBuilder::finish`]),
+/// which lets
 /// [`multiply_upper_symmetric`] index without bounds checks.
 struct UpperTriangle {
     /// Row i's strictly upper entries are `offsets[i]..offsets[i + 1]`.
@@ -338,32 +339,62 @@ impl ColumnCode for u32 {
     }
 }
 
-impl UpperTriangle {
-    /// From rows holding the upper triangle, diagonal included (a missing diagonal is 0).
-    fn new(rows: CompressedRows) -> UpperTriangle {
-        let n = rows.rows();
-        let mut offsets = Vec::with_capacity(n + 1);
-        let mut diagonal = vec![0.0; n];
-        let mut columns = Vec::with_capacity(rows.columns.len());
-        let mut values = Vec::with_capacity(rows.values.len());
+/// Collects an [`UpperTriangle`] row by row, the diagonal apart as it comes.
+struct UpperTriangleBuilder {
+    offsets: Vec<usize>,
+    diagonal: Vec<f64>,
+    columns: Vec<u32>,
+    values: Vec<f64>,
+}
+
+impl UpperTriangleBuilder {
+    fn with_capacity(rows: usize, entries: usize) -> Self {
+        let mut offsets = Vec::with_capacity(rows + 1);
         offsets.push(0);
-        for (i, row) in rows.offsets.windows(2).enumerate() {
-            let range = row[0] as usize..row[1] as usize;
-            let row_columns = &rows.columns[range.clone()];
+        UpperTriangleBuilder {
+            offsets,
+            diagonal: Vec::with_capacity(rows),
+            columns: Vec::with_capacity(entries),
+            values: Vec::with_capacity(entries),
+        }
+    }
+
+    /// An entry of the open row, in local columns (its diagonal, or one to its right).
+    fn push(&mut self, column: Index, value: f64) {
+        let row = self.offsets.len() - 1;
+        if column as usize == row {
+            self.diagonal.push(value);
+        } else {
+            self.columns.push(column as u32);
+            self.values.push(value);
+        }
+    }
+
+    /// Closes the open row (a missing diagonal is 0).
+    fn end_row(&mut self) {
+        let row = self.offsets.len() - 1;
+        self.diagonal.resize(row + 1, 0.0);
+        self.offsets.push(self.columns.len());
+    }
+
+    /// Checks the triangle and picks the column encoding.
+    fn finish(self) -> UpperTriangle {
+        let UpperTriangleBuilder {
+            offsets,
+            diagonal,
+            columns,
+            values,
+        } = self;
+        let n = diagonal.len();
+        for (i, row) in offsets.windows(2).enumerate() {
+            let row_columns = &columns[row[0]..row[1]];
             assert!(
-                row_columns.iter().all(|&j| (i..n).contains(&(j as usize)))
+                row_columns
+                    .iter()
+                    .all(|&j| (i + 1..n).contains(&(j as usize)))
                     && row_columns.windows(2).all(|w| w[0] < w[1]),
                 "row {i} of an upper triangle holds a column outside {i}..{n} or out of order"
             );
-            for (&j, &a) in row_columns.iter().zip(&rows.values[range]) {
-                if j as usize == i {
-                    diagonal[i] = a;
-                } else {
-                    columns.push(j as u32);
-                    values.push(a);
-                }
-            }
-            offsets.push(columns.len());
         }
         let narrow = offsets.windows(2).enumerate().all(|(i, row)| {
             columns[row[0]..row[1]]
@@ -390,7 +421,9 @@ impl UpperTriangle {
             values,
         }
     }
+}
 
+impl UpperTriangle {
     fn rows(&self) -> usize {
         self.diagonal.len()
     }
@@ -427,7 +460,7 @@ fn multiply_coded<C: ColumnCode>(upper: &UpperTriangle, codes: &[C], x: &[f64], 
         for (c4, a4) in (&mut code_chunks).zip(&mut value_chunks) {
             for k in 0..4 {
                 let (j, a) = (c4[k].column(i), a4[k]);
-                // SAFETY: j < n = x.len() = y.len(), checked in `UpperTriangle::new` (the
+                // SAFETY: j < n = x.len() = y.len(), checked in `UpperTriangleBuilder::finish` (the
                 // distances are those of checked columns) and in the caller.
                 unsafe {
                     sums[k] += a * *x.get_unchecked(j);
@@ -497,7 +530,7 @@ mod tests {
             [-2.0, 0.0, 0.0, 0.0, 0.0],
             [0.0, 0.0, -1.5, 0.0, 0.0],
         ];
-        let mut upper = CompressedRows::with_capacity(5, 0);
+        let mut upper = UpperTriangleBuilder::with_capacity(5, 0);
         for (i, row) in dense.iter().enumerate() {
             for (j, &a) in row.iter().enumerate().skip(i) {
                 if a != 0.0 {
@@ -508,7 +541,7 @@ mod tests {
         }
         let x = [1.0, -2.0, 0.25, 3.0, -0.5];
         let mut y = [f64::NAN; 5];
-        multiply_upper_symmetric(&UpperTriangle::new(upper), &x, &mut y);
+        multiply_upper_symmetric(&upper.finish(), &x, &mut y);
         for (i, row) in dense.iter().enumerate() {
             let exact: f64 = row.iter().zip(&x).map(|(a, x)| a * x).sum();
             assert_eq!(y[i], exact, "row {i}");
@@ -552,7 +585,7 @@ mod tests {
                 0.0
             }
         };
-        let mut upper = CompressedRows::with_capacity(n, 0);
+        let mut upper = UpperTriangleBuilder::with_capacity(n, 0);
         for i in 0..n {
             for j in i..n {
                 if value(i, j) != 0.0 {
@@ -563,7 +596,7 @@ mod tests {
         }
         let x: Vec<f64> = (0..n).map(|i| ((i * 37) % 11) as f64 - 5.25).collect();
         let mut y = vec![f64::NAN; n];
-        multiply_upper_symmetric(&UpperTriangle::new(upper), &x, &mut y);
+        multiply_upper_symmetric(&upper.finish(), &x, &mut y);
         for (i, &y_i) in y.iter().enumerate() {
             let exact: f64 = (0..n).map(|j| value(i, j) * x[j]).sum();
             assert!(
@@ -580,7 +613,7 @@ mod tests {
         let n = 70_000;
         // Row i couples to i + 1 and i + 7; row 0 also to n - 1, unless `near_only`.
         let build = |near_only: bool| {
-            let mut upper = CompressedRows::with_capacity(n, 0);
+            let mut upper = UpperTriangleBuilder::with_capacity(n, 0);
             for i in 0..n {
                 upper.push(i as Index, 4.0 + (i % 3) as f64);
                 for j in [i + 1, i + 7] {
@@ -593,7 +626,7 @@ mod tests {
                 }
                 upper.end_row();
             }
-            UpperTriangle::new(upper)
+            upper.finish()
         };
         let (near, far) = (build(true), build(false));
         assert!(matches!(near.columns, UpperColumns::Distances(_)));
@@ -639,10 +672,10 @@ mod tests {
     #[test]
     #[should_panic(expected = "outside")]
     fn an_upper_triangle_refuses_a_column_below_the_diagonal() {
-        let mut rows = CompressedRows::with_capacity(2, 0);
+        let mut rows = UpperTriangleBuilder::with_capacity(2, 0);
         rows.end_row();
         rows.push(0, 1.0);
         rows.end_row();
-        UpperTriangle::new(rows);
+        rows.finish();
     }
 }
