@@ -1,9 +1,11 @@
 #!/usr/bin/env python3
 """Plots vmax(t) and y_v(t) (eq. 17) of one or several runs to a PNG (the paper's Figs. 6, 8).
 
-usage: plot_diagnostics.py RUN_DIR [RUN_DIR ...] -o out.png [--exact-lamb-oseen]
+usage: plot_diagnostics.py RUN_DIR [RUN_DIR ...] -o out.png [--exact-lamb-oseen] [--solver]
 Each RUN_DIR holds a diagnostics.csv; the legend uses the directory name, or
-summary.json's case and viscosity when present.
+summary.json's case and viscosity when present. --solver adds a second row: KSP
+iterations per pressure solve (ISPH runs; WCSPH has no solve) and wall seconds per step
+against t.
 """
 import argparse
 import csv
@@ -20,7 +22,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 def read(run_dir):
     with open(run_dir / "diagnostics.csv") as f:
         rows = list(csv.DictReader(f))
-    return {key: [float(r[key]) for r in rows] for key in ("time", "vmax", "y_v")}
+    data = {key: [float(r[key]) for r in rows] for key in ("time", "vmax", "y_v", "step_seconds")}
+    # Row 0 is the initial state; a step without a pressure solve has ksp_reason "-".
+    if any(r["ksp_reason"] != "-" for r in rows[1:]):
+        data["ksp_iterations"] = [float(r["ksp_iterations"]) for r in rows]
+    return data
 
 
 def label(run_dir):
@@ -37,12 +43,22 @@ def main():
     parser.add_argument("-o", "--output", type=Path, default=Path("diagnostics.png"))
     parser.add_argument("--exact-lamb-oseen", action="store_true",
                         help="overlay the exact vmax of an isolated Lamb-Oseen vortex (q=0.5, Re=100)")
+    parser.add_argument("--solver", action="store_true",
+                        help="add KSP iterations per solve and seconds per step against t")
     args = parser.parse_args()
-    fig, (ax_v, ax_y) = plt.subplots(1, 2, figsize=(12, 4.5))
+    if args.solver:
+        fig, axes = plt.subplots(2, 2, figsize=(12, 9))
+        (ax_v, ax_y), (ax_its, ax_sec) = axes
+    else:
+        fig, (ax_v, ax_y) = plt.subplots(1, 2, figsize=(12, 4.5))
     for run in args.runs:
         data = read(run)
         ax_v.plot(data["time"], data["vmax"], label=label(run))
         ax_y.plot(data["time"], data["y_v"], label=label(run))
+        if args.solver:
+            if "ksp_iterations" in data:
+                ax_its.plot(data["time"][1:], data["ksp_iterations"][1:], lw=0.8, label=label(run))
+            ax_sec.plot(data["time"][1:], data["step_seconds"][1:], lw=0.5, label=label(run))
     if args.exact_lamb_oseen:
         nu = 2 * math.pi * 0.5 / 100
         end = max(max(read(r)["time"]) for r in args.runs)
@@ -50,9 +66,15 @@ def main():
         ax_v.plot(ts, [0.5 * 0.6381726863 / math.sqrt(1 + 4 * nu * t) for t in ts], "k--", label="exact")
     ax_v.set(xlabel="t", ylabel="max |v|", title="Maximum velocity")
     ax_y.set(xlabel="t", ylabel="$y_V$", title="Velocity centroid, eq. (17)")
-    for ax in (ax_v, ax_y):
+    panels = [ax_v, ax_y]
+    if args.solver:
+        ax_its.set(xlabel="t", ylabel="iterations", title="KSP iterations per pressure solve")
+        ax_sec.set(xlabel="t", ylabel="s", title="Wall seconds per step")
+        panels += [ax_its, ax_sec]
+    for ax in panels:
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(args.output, dpi=120)
     print(f"wrote {args.output}")
