@@ -305,8 +305,7 @@ impl Drop for GhostExchange {
 /// particles a few thousand rows apart), else as j in 32 bits: 10 instead of 12 bytes per
 /// entry for the bandwidth-bound product. Checked on construction that every column
 /// lies in `row + 1..rows`, increasing along each row ([`UpperTriangleBuilder::finish`]),
-/// which lets
-/// [`multiply_upper_symmetric`] index without bounds checks.
+/// which lets [`multiply_upper_symmetric`] index without bounds checks.
 struct UpperTriangle {
     /// Row i's strictly upper entries are `offsets[i]..offsets[i + 1]`.
     offsets: Vec<usize>,
@@ -386,6 +385,7 @@ impl UpperTriangleBuilder {
             values,
         } = self;
         let n = diagonal.len();
+        let mut narrow = true;
         for (i, row) in offsets.windows(2).enumerate() {
             let row_columns = &columns[row[0]..row[1]];
             assert!(
@@ -393,14 +393,14 @@ impl UpperTriangleBuilder {
                     .iter()
                     .all(|&j| (i + 1..n).contains(&(j as usize)))
                     && row_columns.windows(2).all(|w| w[0] < w[1]),
-                "row {i} of an upper triangle holds a column outside {i}..{n} or out of order"
+                "row {i} of an upper triangle holds a column outside {}..{n} or out of order",
+                i + 1
             );
-        }
-        let narrow = offsets.windows(2).enumerate().all(|(i, row)| {
-            columns[row[0]..row[1]]
+            // The row's columns increase, so its last is its farthest.
+            narrow &= row_columns
                 .last()
-                .is_none_or(|&j| j as usize - i <= u16::MAX as usize)
-        });
+                .is_none_or(|&j| j as usize - i <= u16::MAX as usize);
+        }
         let columns = if narrow {
             let mut distances = Vec::with_capacity(columns.len());
             for (i, row) in offsets.windows(2).enumerate() {
