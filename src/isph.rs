@@ -335,6 +335,11 @@ impl PressureSolver {
         };
         // Fail early, on every rank alike, if the options are unusable.
         let ksp = Ksp::new(petsc::Comm::new(comm), &params)?;
+        if let Some(warning) = ksp.symmetry_warning()? {
+            if comm.rank() == 0 {
+                log::warn!("{warning}");
+            }
+        }
         Ok(PressureSolver {
             params,
             ksp: Some(ksp),

@@ -397,6 +397,36 @@ fn petsc_options_from_the_command_line_and_environment_win() {
 }
 
 #[test]
+fn cg_with_restricted_additive_schwarz_warns_that_it_is_not_symmetric() {
+    let warning = "-pc_asm_type basic";
+    for (asm_type, warns) in [("restrict", true), ("basic", false)] {
+        let dir = tempfile::tempdir().unwrap();
+        let output = small_dipole(
+            2,
+            dir.path(),
+            &[
+                "--set",
+                "time.max_steps=1",
+                "--",
+                "-pc_type",
+                "asm",
+                "-pc_asm_type",
+                asm_type,
+                "-sub_pc_type",
+                "icc",
+            ],
+        );
+        assert_eq!(stderr(&output).contains(warning), warns, "{asm_type}");
+        // The symmetric variant converges; the restricted one may not (on this lattice
+        // CG stalls at its 10 000-iteration cap), which is why the warning is given.
+        if !warns {
+            assert_success(&output);
+            assert_eq!(summary(dir.path())["preconditioner"], "asm+icc");
+        }
+    }
+}
+
+#[test]
 fn a_failed_pressure_solve_stops_with_a_message_after_writing_the_state() {
     let dir = tempfile::tempdir().unwrap();
     let output = small_dipole(2, dir.path(), &["--set", "solver.max_iterations=3"]);

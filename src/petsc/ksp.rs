@@ -247,6 +247,34 @@ impl Ksp {
             Ok(name)
         }
     }
+    /// Why the preconditioner breaks the symmetry CG relies on, if it does: PETSc's
+    /// default restricted additive Schwarz (`-pc_type asm`, `-pc_asm_type restrict`) is
+    /// not a symmetric operator, so CG loses its convergence theory and may take more
+    /// iterations than no preconditioner at all. Checked for `cg` only.
+    pub fn symmetry_warning(&self) -> Result<Option<String>> {
+        // SAFETY: the KSP is valid; the PC is owned by it; type names are static strings
+        // owned by PETSc; PCASMGetType writes one value and is only called on an ASM PC.
+        unsafe {
+            let mut ksp_type: ffi::KSPType = std::ptr::null();
+            check("KSPGetType", ffi::KSPGetType(self.raw, &mut ksp_type))?;
+            if ksp_type.is_null() || CStr::from_ptr(ksp_type).to_bytes() != b"cg" {
+                return Ok(None);
+            }
+            let mut pc: ffi::PC = std::ptr::null_mut();
+            check("KSPGetPC", ffi::KSPGetPC(self.raw, &mut pc))?;
+            if pc_type_name(pc)? != "asm" {
+                return Ok(None);
+            }
+            let mut asm_type: ffi::PCASMType = ffi::PCASMType_PC_ASM_BASIC;
+            check("PCASMGetType", ffi::PCASMGetType(pc, &mut asm_type))?;
+            Ok((asm_type != ffi::PCASMType_PC_ASM_BASIC).then(|| {
+                "CG with a non-symmetric preconditioner: PETSc's default \
+                 -pc_asm_type restrict is not symmetric, so CG may need more iterations \
+                 than with no preconditioner; add -pc_asm_type basic"
+                    .to_string()
+            }))
+        }
+    }
 }
 
 /// # Safety
