@@ -241,6 +241,10 @@ pub struct PressureSolver {
     preconditioner_cutoff: Option<f64>,
     /// The share of A's nonzeros that matrix keeps has been logged.
     sparsity_logged: bool,
+    /// The matrix the current preconditioner was built from, and its nonzeros over all
+    /// ranks.
+    preconditioning: Option<Matrix>,
+    preconditioner_nonzeros: usize,
     /// The list generation the preconditioner was built in, and the solves it has served.
     built_in: Option<usize>,
     served: usize,
@@ -349,6 +353,8 @@ impl PressureSolver {
             reuse_steps: solver.reuse_preconditioner_steps,
             preconditioner_cutoff,
             sparsity_logged: false,
+            preconditioning: None,
+            preconditioner_nonzeros: 0,
             built_in: None,
             served: 0,
         })
@@ -376,10 +382,24 @@ impl PressureSolver {
         let raw = petsc::Comm::new(comm);
         let owned = particles.owned();
         let global = comm::sum(comm, owned as f64) as usize;
+        // The preconditioner of an earlier step still fits while the rows mean the same
+        // particles (same list generation): it is then applied to this step's matrix,
+        // and the matrix it was built from is kept instead of building one PETSc would
+        // ignore (KSPSetReusePreconditioner). A new one gets a fresh KSP, since local
+        // sizes may have changed and GAMG keeps coarse-level solvers sized for the old
+        // matrix even through KSPReset (PETSc 3.18).
+        let reuse = self.ksp.is_some()
+            && self.preconditioning.is_some()
+            && self.built_in == Some(generation)
+            && self.served < self.reuse_steps;
         let started = Instant::now();
         let pinned = (self.reference == PressureReference::PinCenter).then_some(PINNED_PARTICLE);
-        let (poisson, near) =
-            assemble_poisson_rows(particles, neighbors, pinned, self.preconditioner_cutoff);
+        let cutoff = if reuse {
+            None
+        } else {
+            self.preconditioner_cutoff
+        };
+        let (poisson, near) = assemble_poisson_rows(particles, neighbors, pinned, cutoff);
         let nonzeros = comm::sum(comm, poisson.columns.len() as f64) as usize;
         // Rows are numbered rank after rank (`Decomposition::assign_rows`), as PETSc lays
         // them out.
@@ -393,32 +413,37 @@ impl PressureSolver {
         // The preconditioner is built from an AIJ matrix: A itself, or its near-pair part
         // (`solver.preconditioner_support`). CG multiplies by A: stored once as the
         // symmetric shell (`solver.operator = "symmetric"`), or as AIJ.
-        let preconditioner_nonzeros = near.as_ref().map_or(nonzeros, |near| {
-            comm::sum(comm, near.columns.len() as f64) as usize
-        });
-        if near.is_some() && !self.sparsity_logged && comm.rank() == 0 {
-            log::info!(
-                "preconditioner built from the pairs closer than solver.preconditioner_support: \
-                 {preconditioner_nonzeros} of A's {nonzeros} nonzeros ({:.0}%)",
-                100.0 * preconditioner_nonzeros as f64 / nonzeros as f64
-            );
-        }
-        self.sparsity_logged = true;
-        let mut preconditioning = match &near {
-            Some(near) => Matrix::from_rows(
-                raw,
-                Rows::new(raw, global, &near.offsets, &near.columns, &near.values)?,
-            )?,
-            None => Matrix::from_rows(raw, rows)?,
-        };
-        let mut operator = match (self.operator, &near) {
-            (Operator::Symmetric, _) => Some(OwnedOperator::Symmetric(
-                SymmetricOperator::from_rows(raw, rows)?,
-            )),
-            (Operator::Aij, Some(_)) => {
-                Some(OwnedOperator::Assembled(Matrix::from_rows(raw, rows)?))
+        let mut built = if reuse {
+            None
+        } else {
+            let preconditioner_nonzeros = near.as_ref().map_or(nonzeros, |near| {
+                comm::sum(comm, near.columns.len() as f64) as usize
+            });
+            if near.is_some() && !self.sparsity_logged && comm.rank() == 0 {
+                log::info!(
+                    "preconditioner built from the pairs closer than solver.preconditioner_support: \
+                     {preconditioner_nonzeros} of A's {nonzeros} nonzeros ({:.0}%)",
+                    100.0 * preconditioner_nonzeros as f64 / nonzeros as f64
+                );
             }
-            (Operator::Aij, None) => None,
+            self.sparsity_logged = true;
+            self.preconditioner_nonzeros = preconditioner_nonzeros;
+            Some(match &near {
+                Some(near) => Matrix::from_rows(
+                    raw,
+                    Rows::new(raw, global, &near.offsets, &near.columns, &near.values)?,
+                )?,
+                None => Matrix::from_rows(raw, rows)?,
+            })
+        };
+        // A is the preconditioning matrix itself only when it was just built from A as AIJ.
+        let a_is_preconditioning = built.is_some() && near.is_none();
+        let mut operator = match self.operator {
+            Operator::Symmetric => Some(OwnedOperator::Symmetric(SymmetricOperator::from_rows(
+                raw, rows,
+            )?)),
+            Operator::Aij if a_is_preconditioning => None,
+            Operator::Aij => Some(OwnedOperator::Assembled(Matrix::from_rows(raw, rows)?)),
         };
         // A has the constant null space (zero row sums), so A p = b is solvable only for
         // Σ b = 0. The SPH divergence does not sum to zero exactly; remove its mean so the
@@ -435,7 +460,9 @@ impl PressureSolver {
                 }
             }
             PressureReference::Nullspace => {
-                preconditioning.set_constant_null_space(raw)?;
+                if let Some(preconditioning) = &mut built {
+                    preconditioning.set_constant_null_space(raw)?;
+                }
                 match &mut operator {
                     Some(OwnedOperator::Symmetric(shell)) => shell.set_constant_null_space(raw)?,
                     Some(OwnedOperator::Assembled(matrix)) => {
@@ -452,30 +479,24 @@ impl PressureSolver {
             x.set_local(&particles.pressure[..owned])?;
         }
         let assembly_seconds = started.elapsed().as_secs_f64();
-        // The preconditioner of an earlier step still fits while the rows mean the same
-        // particles (same list generation): it is then applied to this step's matrix. A
-        // new one gets a fresh KSP, since local sizes may have changed and GAMG keeps
-        // coarse-level solvers sized for the old matrix even through KSPReset (PETSc 3.18).
-        let reuse = self.ksp.is_some()
-            && self.built_in == Some(generation)
-            && self.served < self.reuse_steps;
         let started = Instant::now();
         let mut setup_seconds = 0.0;
-        let ksp = if reuse {
-            let ksp = self.ksp.as_mut().expect("checked");
-            set_operators(ksp, operator.as_ref(), &preconditioning)?;
-            ksp
-        } else {
+        if let Some(preconditioning) = built {
             self.ksp = None;
             let ksp = self.ksp.insert(Ksp::new(raw, &self.params)?);
             ksp.set_reuse_preconditioner(self.reuse_steps > 1)?;
             set_operators(ksp, operator.as_ref(), &preconditioning)?;
             ksp.set_up()?;
+            self.preconditioning = Some(preconditioning);
             self.built_in = Some(generation);
             self.served = 0;
             setup_seconds = started.elapsed().as_secs_f64();
-            ksp
-        };
+        } else {
+            let preconditioning = self.preconditioning.as_ref().expect("checked by reuse");
+            let ksp = self.ksp.as_mut().expect("checked by reuse");
+            set_operators(ksp, operator.as_ref(), preconditioning)?;
+        }
+        let ksp = self.ksp.as_mut().expect("set above");
         self.served += 1;
         let started = Instant::now();
         let info = ksp.solve(&b, &mut x)?;
@@ -499,7 +520,7 @@ impl PressureSolver {
             setup_seconds,
             solve_seconds,
             nonzeros,
-            preconditioner_nonzeros,
+            preconditioner_nonzeros: self.preconditioner_nonzeros,
             preconditioner_built: !reuse,
         })
     }
