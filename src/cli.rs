@@ -295,6 +295,14 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         &mut totals,
     );
     progress.finish();
+    // A misspelt or inapplicable PETSc option is silently ignored by PETSc: say so.
+    if rank == 0 {
+        for option in petsc.unused_options().unwrap_or_default() {
+            log::warn!(
+                "PETSc option {option} was never used: misspelt, or not read by this run's solver"
+            );
+        }
+    }
 
     let wall_seconds = wall.elapsed().as_secs_f64();
     let steps_here = totals

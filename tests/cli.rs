@@ -397,6 +397,48 @@ fn petsc_options_from_the_command_line_and_environment_win() {
 }
 
 #[test]
+fn a_petsc_option_nothing_reads_is_named_in_a_warning() {
+    let never_used = |case_file: &str, options: &[&str]| {
+        let dir = tempfile::tempdir().unwrap();
+        let mut args = case_args(
+            case_file,
+            dir.path(),
+            &[],
+            &["domain.rings=20", "time.max_steps=1"],
+        );
+        args.push("--".into());
+        args.extend(options.iter().map(|s| s.to_string()));
+        let output = isph_args(2, &args);
+        assert_success(&output);
+        stderr(&output)
+            .lines()
+            .filter(|line| line.contains("was never used"))
+            .map(str::to_string)
+            .collect::<Vec<_>>()
+    };
+    // A misspelt option is named with its value; the ones PETSc reads are not, nor our
+    // own BoomerAMG defaults, nor -options_left (read in PetscFinalize).
+    let warnings = never_used(
+        "lamb_oseen_dipole.toml",
+        &[
+            "-pc_typ",
+            "jacobi",
+            "-ksp_monitor",
+            "-pc_type",
+            "hypre",
+            "-options_left",
+            "no",
+        ],
+    );
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("-pc_typ jacobi"), "{warnings:?}");
+    // WCSPH has no pressure solve, so no KSP option is read.
+    let warnings = never_used("lamb_oseen_dipole_wcsph.toml", &["-ksp_monitor"]);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("-ksp_monitor"), "{warnings:?}");
+}
+
+#[test]
 fn cg_with_restricted_additive_schwarz_warns_that_it_is_not_symmetric() {
     let warning = "-pc_asm_type basic";
     for (asm_type, warns) in [("restrict", true), ("basic", false)] {

@@ -35,6 +35,8 @@ pub use mat::{Matrix, Rows};
 pub use symmetric::SymmetricOperator;
 pub use vec::Vector;
 
+use std::cell::RefCell;
+use std::collections::HashSet;
 use std::ffi::{CStr, CString};
 use std::os::raw::c_char;
 
@@ -88,6 +90,9 @@ pub struct Petsc {
     // Keeps the argument strings alive for as long as PETSc may look at them.
     _args: Vec<CString>,
     _argv: Vec<*mut c_char>,
+    /// Options set by [`Petsc::set_default_option`] (without the leading '-'): ours, so
+    /// [`Petsc::unused_options`] does not report them.
+    defaults: RefCell<HashSet<String>>,
 }
 
 impl Petsc {
@@ -124,6 +129,7 @@ impl Petsc {
         Ok(Petsc {
             _args: args,
             _argv: argv,
+            defaults: RefCell::default(),
         })
     }
 
@@ -161,6 +167,9 @@ impl Petsc {
         if self.has_option(name)? {
             return Ok(());
         }
+        self.defaults
+            .borrow_mut()
+            .insert(name.trim_start_matches('-').to_string());
         let name = CString::new(name).map_err(|_| PetscError::invalid("option holds NUL"))?;
         let value = CString::new(value).map_err(|_| PetscError::invalid("value holds NUL"))?;
         // SAFETY: both strings are NUL-terminated and live across the call.
@@ -170,6 +179,57 @@ impl Petsc {
         error::check("PetscOptionsSetValue", code)
     }
 }
+
+impl Petsc {
+    /// The options given on the command line or in `PETSC_OPTIONS` that nothing has read
+    /// so far (PetscOptionsLeftGet), e.g. a misspelt `-pc_typ`, or `-ksp_monitor` in a
+    /// WCSPH run, as "-name" or "-name value". Left out: our own defaults, and the options
+    /// PETSc 3.18 reads only in PetscFinalize ([`READ_AT_FINALIZE`]). An option the
+    /// case's defaults were checked against counts as read, even if its PC never reads it.
+    pub fn unused_options(&self) -> Result<Vec<String>> {
+        let mut count: Index = 0;
+        let mut names: *mut *mut c_char = std::ptr::null_mut();
+        let mut values: *mut *mut c_char = std::ptr::null_mut();
+        // SAFETY: a NULL options object means the global database; PETSc allocates the
+        // two arrays of `count` strings, which are read here and handed back below.
+        let code = unsafe {
+            ffi::PetscOptionsLeftGet(std::ptr::null_mut(), &mut count, &mut names, &mut values)
+        };
+        error::check("PetscOptionsLeftGet", code)?;
+        let defaults = self.defaults.borrow();
+        let mut unused = Vec::new();
+        for k in 0..count.max(0) as usize {
+            // SAFETY: both arrays hold `count` entries; names are NUL-terminated strings,
+            // values NUL-terminated or NULL (an option without a value).
+            let (name, value) = unsafe {
+                let value = *values.add(k);
+                (
+                    CStr::from_ptr(*names.add(k)).to_string_lossy().into_owned(),
+                    (!value.is_null())
+                        .then(|| CStr::from_ptr(value).to_string_lossy().into_owned()),
+                )
+            };
+            let name = name.trim_start_matches('-').to_string();
+            if defaults.contains(&name) || READ_AT_FINALIZE.contains(&name.as_str()) {
+                continue;
+            }
+            unused.push(match value {
+                Some(value) => format!("-{name} {value}"),
+                None => format!("-{name}"),
+            });
+        }
+        // SAFETY: returns the arrays PetscOptionsLeftGet allocated, once.
+        let code = unsafe {
+            ffi::PetscOptionsLeftRestore(std::ptr::null_mut(), &mut count, &mut names, &mut values)
+        };
+        error::check("PetscOptionsLeftRestore", code)?;
+        Ok(unused)
+    }
+}
+
+/// Options that PETSc 3.18 reads only in PetscFinalize (or, for `-checkstack`, only in
+/// debug builds), so they are still unread before it: seen by running with each.
+pub const READ_AT_FINALIZE: &[&str] = &["options_left", "options_view", "checkstack"];
 
 impl Drop for Petsc {
     fn drop(&mut self) {
