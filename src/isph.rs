@@ -324,11 +324,6 @@ impl PressureSolver {
             }
             petsc.set_default_option(name, value)?;
         }
-        if solver.pc == Preconditioner::Icc && ranks > 1 {
-            log::info!(
-                "pc = \"icc\" on {ranks} ranks: block Jacobi with ICC(0) on each rank's block"
-            );
-        }
         let params = SolveParams {
             ksp_type: solver.ksp.clone(),
             pc_type: pc_type.to_string(),
@@ -339,6 +334,24 @@ impl PressureSolver {
         };
         // Fail early, on every rank alike, if the options are unusable.
         let ksp = Ksp::new(petsc::Comm::new(comm), &params)?;
+        // PETSc's own ICC and ILU factor one process's matrix only; on several ranks
+        // KSPSetUp would fail in the first step with a pointer to its solver table.
+        let pc_type = ksp.preconditioner_description()?;
+        if ranks > 1
+            && matches!(pc_type.as_str(), "icc" | "ilu")
+            && !petsc.has_option("-pc_factor_mat_solver_type")?
+        {
+            return Err(petsc::PetscError::Invalid(format!(
+                "-pc_type {pc_type} has no parallel implementation in PETSc ({ranks} ranks): \
+                 use solver.pc = \"icc\" (block Jacobi with ICC(0) on each rank's block), \
+                 or -pc_type bjacobi -sub_pc_type {pc_type}"
+            )));
+        }
+        if solver.pc == Preconditioner::Icc && ranks > 1 && pc_type == "bjacobi" {
+            log::info!(
+                "pc = \"icc\" on {ranks} ranks: block Jacobi with ICC(0) on each rank's block"
+            );
+        }
         if let Some(warning) = ksp.symmetry_warning()? {
             if comm.rank() == 0 {
                 log::warn!("{warning}");

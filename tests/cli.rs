@@ -439,6 +439,28 @@ fn a_petsc_option_nothing_reads_is_named_in_a_warning() {
 }
 
 #[test]
+fn petsc_icc_on_several_ranks_is_a_one_line_error_before_the_first_step() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = small_dipole(2, dir.path(), &["--", "-pc_type", "icc"]);
+    assert!(!output.status.success());
+    let text = stderr(&output);
+    let errors: Vec<&str> = text.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(errors.len(), 1, "{text}");
+    assert!(
+        errors[0].contains("-pc_type icc has no parallel implementation"),
+        "{text}"
+    );
+    assert!(!text.contains("step 1"), "{text}");
+    // On one rank it is PETSc's ICC.
+    let dir = tempfile::tempdir().unwrap();
+    assert_success(&small_dipole(
+        1,
+        dir.path(),
+        &["--set", "time.max_steps=1", "--", "-pc_type", "icc"],
+    ));
+}
+
+#[test]
 fn cg_with_restricted_additive_schwarz_warns_that_it_is_not_symmetric() {
     let warning = "-pc_asm_type basic";
     for (asm_type, warns) in [("restrict", true), ("basic", false)] {
