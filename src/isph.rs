@@ -241,12 +241,17 @@ pub struct PressureSolver {
     preconditioner_cutoff: Option<f64>,
     /// The share of A's nonzeros that matrix keeps has been logged.
     sparsity_logged: bool,
-    /// The matrix the current preconditioner was built from, and its nonzeros over all
-    /// ranks.
-    preconditioning: Option<Matrix>,
-    preconditioner_nonzeros: usize,
-    /// The list generation the preconditioner was built in, and the solves it has served.
-    built_in: Option<usize>,
+    /// The preconditioner in `ksp`, once one has been built.
+    built: Option<BuiltPreconditioner>,
+}
+
+/// A preconditioner in use: the matrix it was built from (kept, since reusing steps hand
+/// it to PETSc again instead of a new one), that matrix's nonzeros over all ranks, the
+/// neighbour-list generation it was built in and the solves it has served.
+struct BuiltPreconditioner {
+    matrix: Matrix,
+    nonzeros: usize,
+    generation: usize,
     served: usize,
 }
 
@@ -336,7 +341,7 @@ impl PressureSolver {
         let ksp = Ksp::new(petsc::Comm::new(comm), &params)?;
         // PETSc's own ICC and ILU factor one process's matrix only; on several ranks
         // KSPSetUp would fail in the first step with a pointer to its solver table.
-        let pc_type = ksp.preconditioner_description()?;
+        let pc_type = ksp.pc_type()?;
         if ranks > 1
             && matches!(pc_type.as_str(), "icc" | "ilu")
             && !petsc.has_option("-pc_factor_mat_solver_type")?
@@ -366,10 +371,7 @@ impl PressureSolver {
             reuse_steps: solver.reuse_preconditioner_steps,
             preconditioner_cutoff,
             sparsity_logged: false,
-            preconditioning: None,
-            preconditioner_nonzeros: 0,
-            built_in: None,
-            served: 0,
+            built: None,
         })
     }
 
@@ -401,10 +403,10 @@ impl PressureSolver {
         // ignore (KSPSetReusePreconditioner). A new one gets a fresh KSP, since local
         // sizes may have changed and GAMG keeps coarse-level solvers sized for the old
         // matrix even through KSPReset (PETSc 3.18).
-        let reuse = self.ksp.is_some()
-            && self.preconditioning.is_some()
-            && self.built_in == Some(generation)
-            && self.served < self.reuse_steps;
+        let reuse = self
+            .built
+            .as_ref()
+            .is_some_and(|built| built.generation == generation && built.served < self.reuse_steps);
         let started = Instant::now();
         let pinned = (self.reference == PressureReference::PinCenter).then_some(PINNED_PARTICLE);
         let cutoff = if reuse {
@@ -426,7 +428,7 @@ impl PressureSolver {
         // The preconditioner is built from an AIJ matrix: A itself, or its near-pair part
         // (`solver.preconditioner_support`). CG multiplies by A: stored once as the
         // symmetric shell (`solver.operator = "symmetric"`), or as AIJ.
-        let mut built = if reuse {
+        let mut new_preconditioning = if reuse {
             None
         } else {
             let preconditioner_nonzeros = near.as_ref().map_or(nonzeros, |near| {
@@ -440,17 +442,17 @@ impl PressureSolver {
                 );
             }
             self.sparsity_logged = true;
-            self.preconditioner_nonzeros = preconditioner_nonzeros;
-            Some(match &near {
+            let matrix = match &near {
                 Some(near) => Matrix::from_rows(
                     raw,
                     Rows::new(raw, global, &near.offsets, &near.columns, &near.values)?,
                 )?,
                 None => Matrix::from_rows(raw, rows)?,
-            })
+            };
+            Some((matrix, preconditioner_nonzeros))
         };
         // A is the preconditioning matrix itself only when it was just built from A as AIJ.
-        let a_is_preconditioning = built.is_some() && near.is_none();
+        let a_is_preconditioning = new_preconditioning.is_some() && near.is_none();
         let mut operator = match self.operator {
             Operator::Symmetric => Some(OwnedOperator::Symmetric(SymmetricOperator::from_rows(
                 raw, rows,
@@ -473,8 +475,8 @@ impl PressureSolver {
                 }
             }
             PressureReference::Nullspace => {
-                if let Some(preconditioning) = &mut built {
-                    preconditioning.set_constant_null_space(raw)?;
+                if let Some((matrix, _)) = &mut new_preconditioning {
+                    matrix.set_constant_null_space(raw)?;
                 }
                 match &mut operator {
                     Some(OwnedOperator::Symmetric(shell)) => shell.set_constant_null_space(raw)?,
@@ -494,23 +496,29 @@ impl PressureSolver {
         let assembly_seconds = started.elapsed().as_secs_f64();
         let started = Instant::now();
         let mut setup_seconds = 0.0;
-        if let Some(preconditioning) = built {
+        if let Some((matrix, nonzeros)) = new_preconditioning {
             self.ksp = None;
+            self.built = None;
             let ksp = self.ksp.insert(Ksp::new(raw, &self.params)?);
             ksp.set_reuse_preconditioner(self.reuse_steps > 1)?;
-            set_operators(ksp, operator.as_ref(), &preconditioning)?;
+            set_operators(ksp, operator.as_ref(), &matrix)?;
             ksp.set_up()?;
-            self.preconditioning = Some(preconditioning);
-            self.built_in = Some(generation);
-            self.served = 0;
+            self.built = Some(BuiltPreconditioner {
+                matrix,
+                nonzeros,
+                generation,
+                served: 0,
+            });
             setup_seconds = started.elapsed().as_secs_f64();
-        } else {
-            let preconditioning = self.preconditioning.as_ref().expect("checked by reuse");
-            let ksp = self.ksp.as_mut().expect("checked by reuse");
-            set_operators(ksp, operator.as_ref(), preconditioning)?;
         }
-        let ksp = self.ksp.as_mut().expect("set above");
-        self.served += 1;
+        let (Some(ksp), Some(built)) = (self.ksp.as_mut(), self.built.as_mut()) else {
+            unreachable!("a preconditioner is built above unless one is reused");
+        };
+        if reuse {
+            set_operators(ksp, operator.as_ref(), &built.matrix)?;
+        }
+        built.served += 1;
+        let preconditioner_nonzeros = built.nonzeros;
         let started = Instant::now();
         let info = ksp.solve(&b, &mut x)?;
         let solve_seconds = started.elapsed().as_secs_f64();
@@ -533,7 +541,7 @@ impl PressureSolver {
             setup_seconds,
             solve_seconds,
             nonzeros,
-            preconditioner_nonzeros: self.preconditioner_nonzeros,
+            preconditioner_nonzeros,
             preconditioner_built: !reuse,
         })
     }

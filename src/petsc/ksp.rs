@@ -215,6 +215,16 @@ impl Ksp {
         Ok(info)
     }
 
+    /// The PC type, e.g. "icc", "bjacobi" or "hypre" (set from the options already).
+    pub fn pc_type(&self) -> Result<String> {
+        let mut pc: ffi::PC = std::ptr::null_mut();
+        // SAFETY: the PC is owned by this valid KSP; it is only read.
+        unsafe {
+            check("KSPGetPC", ffi::KSPGetPC(self.raw, &mut pc))?;
+            pc_type_name(pc)
+        }
+    }
+
     /// The preconditioner actually in use after set-up, e.g. "icc" or "bjacobi+icc".
     pub fn preconditioner_description(&self) -> Result<String> {
         // SAFETY: the PC and, for block Jacobi, the sub-KSPs are owned by this KSP;
@@ -247,6 +257,7 @@ impl Ksp {
             Ok(name)
         }
     }
+
     /// Why the preconditioner breaks the symmetry CG relies on, if it does: PETSc's
     /// default restricted additive Schwarz (`-pc_type asm`, `-pc_asm_type restrict`) is
     /// not a symmetric operator, so CG loses its convergence theory and may take more
@@ -260,11 +271,11 @@ impl Ksp {
             if ksp_type.is_null() || CStr::from_ptr(ksp_type).to_bytes() != b"cg" {
                 return Ok(None);
             }
-            let mut pc: ffi::PC = std::ptr::null_mut();
-            check("KSPGetPC", ffi::KSPGetPC(self.raw, &mut pc))?;
-            if pc_type_name(pc)? != "asm" {
+            if self.pc_type()? != "asm" {
                 return Ok(None);
             }
+            let mut pc: ffi::PC = std::ptr::null_mut();
+            check("KSPGetPC", ffi::KSPGetPC(self.raw, &mut pc))?;
             let mut asm_type: ffi::PCASMType = ffi::PCASMType_PC_ASM_BASIC;
             check("PCASMGetType", ffi::PCASMGetType(pc, &mut asm_type))?;
             Ok((asm_type != ffi::PCASMType_PC_ASM_BASIC).then(|| {

@@ -178,9 +178,7 @@ impl Petsc {
         };
         error::check("PetscOptionsSetValue", code)
     }
-}
 
-impl Petsc {
     /// The options given on the command line or in `PETSC_OPTIONS` that nothing has read
     /// so far (PetscOptionsLeftGet), e.g. a misspelt `-pc_typ`, or `-ksp_monitor` in a
     /// WCSPH run, as "-name" or "-name value". Left out: our own defaults, and the options
