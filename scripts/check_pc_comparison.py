@@ -2,9 +2,11 @@
 """Checks the output of scripts/compare-preconditioners (used by scripts/test).
 
 usage: check_pc_comparison.py DIR --ranks N --pcs NAME,NAME,... [--failing NAME,...]
+                              [--norm preconditioned|unpreconditioned]
 Fails unless DIR/pc-comparison.csv has the columns the script promises, one row per
 expected preconditioner name in order (as the run reports it: `icc` on several ranks must
-be named `bjacobi+icc`), positive iteration counts and times, a small final residual, and
+be named `bjacobi+icc`), positive iteration counts and times, a small final residual, the residual norm asked
+for, a true relative residual ||b - A p|| / ||b|| near the solver's 1e-13, and
 iterations that fall from unpreconditioned CG to incomplete Cholesky to BoomerAMG; unless
 exactly the --failing rows report a solve that did not converge (their row kept, with the
 failed solve's iterations); and unless DIR/pc-comparison.png is a PNG.
@@ -16,7 +18,8 @@ import sys
 from pathlib import Path
 
 COLUMNS = ["pc", "ranks", "particles", "mean_iterations", "max_iterations", "setup_seconds",
-           "solve_seconds", "step_seconds", "final_residual", "status"]
+           "solve_seconds", "step_seconds", "final_residual", "residual_norm", "max_true_residual",
+           "status"]
 
 
 def fail(message):
@@ -29,6 +32,7 @@ def main():
     parser.add_argument("--ranks", type=int, required=True)
     parser.add_argument("--pcs", required=True, help="expected pc column, in order")
     parser.add_argument("--failing", default="", help="rows whose solve must not converge")
+    parser.add_argument("--norm", default="preconditioned", help="expected residual_norm column")
     args = parser.parse_args()
     expected = args.pcs.split(",")
     failing = set(filter(None, args.failing.split(",")))
@@ -61,6 +65,12 @@ def main():
             fail(f"{r['pc']}: solve {r['solve_seconds']} s exceeds the step's {r['step_seconds']} s")
         if not (0 <= float(r["final_residual"]) < 1e-6):
             fail(f"{r['pc']}: final residual {r['final_residual']}")
+        if r["residual_norm"] != args.norm:
+            fail(f"{r['pc']}: residual norm {r['residual_norm']!r}, expected {args.norm!r}")
+        # rtol 1e-13 is near what CG attains in double precision: its recursive residual
+        # meets it while the true one stays a few times above.
+        if not (0 <= float(r["max_true_residual"]) < 1e-11):
+            fail(f"{r['pc']}: true relative residual {r['max_true_residual']}")
     iterations = {r["pc"]: float(r["mean_iterations"]) for r in rows}  # failed ones too
     icc = "icc" if args.ranks == 1 else "bjacobi+icc"
     if {"none", icc, "hypre+boomeramg"} <= iterations.keys():

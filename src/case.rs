@@ -175,6 +175,19 @@ pub enum InitialGuess {
     Previous,
 }
 
+/// Which residual norm `solver.rtol` is measured in (KSPSetNormType).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ResidualNorm {
+    /// ‖B r‖ ≤ rtol ‖B b‖, B the preconditioner: PETSc's default for CG. Each
+    /// preconditioner then measures a different norm, and with a nonzero initial guess
+    /// PETSc applies B once more per solve to find ‖B b‖.
+    Preconditioned,
+    /// ‖r‖ = ‖b - A p‖ ≤ rtol ‖b‖: the same accuracy whatever the preconditioner (the
+    /// paper's, whose CG had none), and one to two fewer applications of B per solve.
+    Unpreconditioned,
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Solver {
@@ -188,6 +201,9 @@ pub struct Solver {
     pub atol: f64,
     #[serde(default = "defaults::max_iterations")]
     pub max_iterations: usize,
+    /// The norm `rtol` applies to.
+    #[serde(default = "defaults::residual_norm")]
+    pub residual_norm: ResidualNorm,
     #[serde(default = "defaults::pressure_reference")]
     pub pressure_reference: PressureReference,
     #[serde(default = "defaults::initial_guess")]
@@ -315,6 +331,9 @@ mod defaults {
     pub fn max_iterations() -> usize {
         10_000
     }
+    pub fn residual_norm() -> ResidualNorm {
+        ResidualNorm::Preconditioned
+    }
     pub fn pressure_reference() -> PressureReference {
         PressureReference::PinCenter
     }
@@ -368,6 +387,7 @@ mod defaults {
             rtol: rtol(),
             atol: atol(),
             max_iterations: max_iterations(),
+            residual_norm: residual_norm(),
             pressure_reference: pressure_reference(),
             initial_guess: initial_guess(),
             operator: operator(),

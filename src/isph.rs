@@ -12,7 +12,9 @@
 //! Dummy boundary particles take part in every sum and carry pressure unknowns, but keep
 //! zero velocity and never move. The homogeneous Neumann condition needs no extra term
 //! (eqs. (5)-(8)).
-use crate::case::{InitialGuess, Operator, Preconditioner, PressureReference, Solver};
+use crate::case::{
+    InitialGuess, Operator, Preconditioner, PressureReference, ResidualNorm, Solver,
+};
 use crate::comm;
 use crate::decomp::ParticleOrder;
 use crate::kernel::GaussianKernel;
@@ -336,6 +338,7 @@ impl PressureSolver {
             atol: solver.atol,
             max_iterations: solver.max_iterations,
             initial_guess_nonzero: solver.initial_guess == InitialGuess::Previous,
+            unpreconditioned_norm: solver.residual_norm == ResidualNorm::Unpreconditioned,
         };
         // Fail early, on every rank alike, if the options are unusable.
         let ksp = Ksp::new(petsc::Comm::new(comm), &params)?;

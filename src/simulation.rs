@@ -334,6 +334,10 @@ pub struct RunTotals {
     pub time: f64,
     pub seconds: PhaseSeconds,
     pub ksp_iterations: Vec<usize>,
+    /// Largest ‖b - A p‖ / ‖b‖ of the pressure solves (ISPH).
+    pub max_true_residual: f64,
+    /// The norm the solver's tolerance was measured in (ISPH; "-" before a solve).
+    pub residual_norm: String,
     pub particles: usize,
     /// Nonzeros of the last pressure matrix (ISPH).
     pub matrix_nonzeros: usize,
@@ -376,6 +380,7 @@ fn row(
         kinetic_energy: flow.kinetic_energy,
         ksp_iterations: solve.map_or(0, |s| s.iterations),
         ksp_residual: solve.map_or(0.0, |s| s.residual),
+        true_residual: solve.map_or(0.0, |s| s.true_residual),
         ksp_reason: solve.map_or("-".to_string(), |s| s.reason_name.to_string()),
         setup_seconds: report.setup_seconds,
         solve_seconds: report.solve_seconds,
@@ -487,6 +492,8 @@ pub fn run<const D: usize>(
         max_acceleration = report.max_acceleration;
         if let Some(solve) = &report.solve {
             totals.ksp_iterations.push(solve.iterations);
+            totals.max_true_residual = totals.max_true_residual.max(solve.true_residual);
+            totals.residual_norm = solve.norm.to_string();
             totals.matrix_nonzeros = report.matrix_nonzeros;
             totals.preconditioner_nonzeros = report.preconditioner_nonzeros;
         }

@@ -219,6 +219,14 @@ fn bad_input_is_one_line_error_on_every_rank_count() {
             "solver.reuse_preconditioner_steps",
         ),
         (
+            vec![
+                good.clone(),
+                "--set".into(),
+                "solver.residual_norm=true".into(),
+            ],
+            "solver.residual_norm",
+        ),
+        (
             vec![dir.path().join("missing.toml").to_str().unwrap().into()],
             "cannot read case file",
         ),
@@ -394,6 +402,35 @@ fn petsc_options_from_the_command_line_and_environment_win() {
     assert_success(&output);
     assert_eq!(summary(env_dir.path())["preconditioner"], "none");
     assert!(String::from_utf8_lossy(&output.stdout).contains("KSP Residual norm"));
+}
+
+#[test]
+fn the_residual_norm_reaches_petsc_and_every_solve_reports_its_true_residual() {
+    for (extra, norm) in [
+        (&[][..], "preconditioned"),
+        (
+            &["--set", "solver.residual_norm=unpreconditioned"][..],
+            "unpreconditioned",
+        ),
+        (&["--", "-ksp_norm_type", "natural"][..], "natural"),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        assert_success(&small_dipole(2, dir.path(), extra));
+        let summary = summary(dir.path());
+        assert_eq!(summary["residual_norm"], norm, "{extra:?}");
+        let most = summary["max_true_residual"].as_f64().unwrap();
+        let true_residuals = diagnostics(dir.path(), "true_residual");
+        // The CSV keeps 7 digits.
+        let csv_most = true_residuals[1..].iter().copied().fold(0.0, f64::max);
+        assert!((csv_most - most).abs() <= 1e-6 * most, "{csv_most} {most}");
+        // ‖b - A p‖ / ‖b‖ after each solve: near the 1e-13 tolerance, never zero.
+        for (step, residual) in true_residuals.iter().enumerate().skip(1) {
+            assert!(
+                *residual > 0.0 && *residual < 1e-11,
+                "{norm}: step {step}: {residual}"
+            );
+        }
+    }
 }
 
 #[test]

@@ -88,6 +88,8 @@ pub struct DiagnosticsRow {
     pub kinetic_energy: f64,
     pub ksp_iterations: usize,
     pub ksp_residual: f64,
+    /// ‖b - A p‖ / ‖b‖ of the solution ([`crate::petsc::SolveInfo::true_residual`]).
+    pub true_residual: f64,
     pub ksp_reason: String,
     pub setup_seconds: f64,
     pub solve_seconds: f64,
@@ -103,7 +105,10 @@ pub struct DiagnosticsCsv {
 }
 
 impl DiagnosticsCsv {
-    pub const HEADER: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,ksp_iterations,ksp_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit,elapsed_seconds";
+    pub const HEADER: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,ksp_iterations,ksp_residual,true_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit,elapsed_seconds";
+    /// The layout before `true_residual` (2026-12-15): a run written with it is resumed
+    /// with "nan" in that column for its earlier steps.
+    const HEADER_WITHOUT_TRUE_RESIDUAL: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,ksp_iterations,ksp_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit,elapsed_seconds";
 
     pub fn create(path: &Path) -> std::io::Result<Self> {
         let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
@@ -118,7 +123,10 @@ impl DiagnosticsCsv {
     /// Lines are kept up to the first one that is torn (fewer fields than the header)
     /// or beyond `last_step`.
     pub fn resume(path: &Path, last_step: usize) -> std::io::Result<Self> {
-        let text = std::fs::read_to_string(path)?;
+        let mut text = std::fs::read_to_string(path)?;
+        if text.lines().next() == Some(Self::HEADER_WITHOUT_TRUE_RESIDUAL) {
+            text = Self::add_true_residual_column(&text);
+        }
         let fields = Self::HEADER.split(',').count();
         let kept: Vec<&str> = text
             .lines()
@@ -143,12 +151,26 @@ impl DiagnosticsCsv {
         })
     }
 
+    /// `text` in the older layout with a `true_residual` column of "nan" after
+    /// `ksp_residual`.
+    fn add_true_residual_column(text: &str) -> String {
+        let mut lines = vec![Self::HEADER.to_string()];
+        for line in text.lines().skip(1) {
+            let mut fields: Vec<&str> = line.split(',').collect();
+            if fields.len() > 8 {
+                fields.insert(8, "nan");
+            }
+            lines.push(fields.join(","));
+        }
+        lines.join("\n") + "\n"
+    }
+
     /// Time, Δt and vmax are written exactly (shortest round-trip form): a resumed run
     /// continues from them.
     pub fn write(&mut self, row: &DiagnosticsRow) -> std::io::Result<()> {
         writeln!(
             self.file,
-            "{},{:e},{:e},{:e},{:.12e},{:.12e},{},{:.6e},{},{:.6e},{:.6e},{:.6e},{},{:.3}",
+            "{},{:e},{:e},{:e},{:.12e},{:.12e},{},{:.6e},{:.6e},{},{:.6e},{:.6e},{:.6e},{},{:.3}",
             row.step,
             row.time,
             row.dt,
@@ -157,6 +179,7 @@ impl DiagnosticsCsv {
             row.kinetic_energy,
             row.ksp_iterations,
             row.ksp_residual,
+            row.true_residual,
             row.ksp_reason,
             row.setup_seconds,
             row.solve_seconds,
@@ -210,6 +233,11 @@ pub struct Summary {
     pub seconds: PhaseSeconds,
     pub mean_ksp_iterations: f64,
     pub max_ksp_iterations: usize,
+    /// The norm `solver.rtol` was measured in (`solver.residual_norm`, or
+    /// `-ksp_norm_type`; ISPH, "-" for WCSPH).
+    pub residual_norm: String,
+    /// Largest ‖b - A p‖ / ‖b‖ over the pressure solves of this invocation (ISPH).
+    pub max_true_residual: f64,
     pub preconditioner: String,
     /// How CG multiplies by the pressure matrix (`solver.operator`; ISPH, "-" for WCSPH).
     pub krylov_operator: String,
@@ -261,5 +289,49 @@ impl OutputPaths {
     /// The resolved case the run started with (every key, overrides applied).
     pub fn case(&self) -> PathBuf {
         self.dir.join("case.toml")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resume_keeps_the_steps_of_a_file_written_before_true_residual() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("diagnostics.csv");
+        let old = [
+            DiagnosticsCsv::HEADER_WITHOUT_TRUE_RESIDUAL,
+            "0,0e0,0e0,1e0,0,0,0,0.000000e0,-,0,0,0,-,0.000",
+            "1,1e-2,1e-2,1e0,0,0,12,1.0e-13,CONVERGED_RTOL,0.1,0.2,0.3,viscous,0.300",
+            "2,2e-2,1e-2,1e0,0,0,11,1.0e-13,CONVERGED_RTOL,0.1,0.2,0.3,viscous,0.600",
+        ];
+        std::fs::write(&path, old.join("\n") + "\n").unwrap();
+        let mut csv = DiagnosticsCsv::resume(&path, 1).unwrap();
+        csv.write(&DiagnosticsRow {
+            step: 2,
+            true_residual: 5e-14,
+            ..Default::default()
+        })
+        .unwrap();
+        drop(csv);
+        let text = std::fs::read_to_string(&path).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 4, "{text}");
+        assert_eq!(lines[0], DiagnosticsCsv::HEADER);
+        let fields = DiagnosticsCsv::HEADER.split(',').count();
+        let column = DiagnosticsCsv::HEADER
+            .split(',')
+            .position(|name| name == "true_residual")
+            .unwrap();
+        for line in &lines[1..] {
+            assert_eq!(line.split(',').count(), fields, "{line}");
+        }
+        let true_residuals: Vec<&str> = lines[1..]
+            .iter()
+            .map(|line| line.split(',').nth(column).unwrap())
+            .collect();
+        assert_eq!(true_residuals, ["nan", "nan", "5.000000e-14"]);
+        assert!(lines[2].starts_with("1,1e-2,1e-2,1e0,0,0,12,1.0e-13,nan,CONVERGED_RTOL,"));
     }
 }

@@ -16,6 +16,9 @@ pub struct SolveParams {
     pub max_iterations: usize,
     /// Start from the vector passed in instead of zero.
     pub initial_guess_nonzero: bool,
+    /// Measure `rtol` on the unpreconditioned residual ‖b - A x‖ instead of the KSP's
+    /// default norm (the preconditioned one for CG).
+    pub unpreconditioned_norm: bool,
 }
 
 /// Outcome of a converged solve.
@@ -24,6 +27,12 @@ pub struct SolveInfo {
     pub iterations: usize,
     /// Final residual norm as KSP measures it (preconditioned for left PC in CG's default).
     pub residual: f64,
+    /// ‖b - A x‖ / ‖b‖ of the returned x, computed after the solve with the KSP's
+    /// operator: the accuracy reached, comparable whatever the preconditioner and norm.
+    pub true_residual: f64,
+    /// The norm `residual` and the tolerance are measured in (KSPGetNormType), e.g.
+    /// "preconditioned" or "unpreconditioned".
+    pub norm: &'static str,
     /// The `KSPConvergedReason` value (> 0).
     pub reason: i32,
     pub reason_name: &'static str,
@@ -84,6 +93,17 @@ pub fn reason_name(reason: i32) -> &'static str {
     }
 }
 
+/// Name of a `KSPNormType` value, as `-ksp_norm_type` spells it.
+fn norm_name(norm: ffi::KSPNormType) -> &'static str {
+    match norm {
+        ffi::KSPNormType_KSP_NORM_NONE => "none",
+        ffi::KSPNormType_KSP_NORM_PRECONDITIONED => "preconditioned",
+        ffi::KSPNormType_KSP_NORM_UNPRECONDITIONED => "unpreconditioned",
+        ffi::KSPNormType_KSP_NORM_NATURAL => "natural",
+        _ => "default",
+    }
+}
+
 impl Ksp {
     /// Creates the solver on `comm`, applies `params`, then `KSPSetFromOptions`.
     pub fn new(comm: super::Comm, params: &SolveParams) -> Result<Ksp> {
@@ -116,6 +136,12 @@ impl Ksp {
                 "KSPSetInitialGuessNonzero",
                 ffi::KSPSetInitialGuessNonzero(ksp.raw, guess),
             )?;
+            if params.unpreconditioned_norm {
+                check(
+                    "KSPSetNormType",
+                    ffi::KSPSetNormType(ksp.raw, ffi::KSPNormType_KSP_NORM_UNPRECONDITIONED),
+                )?;
+            }
             let mut pc: ffi::PC = std::ptr::null_mut();
             check("KSPGetPC", ffi::KSPGetPC(ksp.raw, &mut pc))?;
             check("PCSetType", ffi::PCSetType(pc, pc_type.as_ptr()))?;
@@ -180,6 +206,7 @@ impl Ksp {
         let mut reason = ffi::KSPConvergedReason(0);
         let mut iterations: Index = 0;
         let mut residual = 0.0;
+        let mut norm = ffi::KSPNormType_KSP_NORM_DEFAULT;
         // SAFETY: vectors and KSP are valid with matching layouts; outputs are writable.
         unsafe {
             check("KSPSolve", ffi::KSPSolve(self.raw, b.raw, x.raw))?;
@@ -195,11 +222,14 @@ impl Ksp {
                 "KSPGetResidualNorm",
                 ffi::KSPGetResidualNorm(self.raw, &mut residual),
             )?;
+            check("KSPGetNormType", ffi::KSPGetNormType(self.raw, &mut norm))?;
         }
         let reason = reason.0;
         let info = SolveInfo {
             iterations: iterations as usize,
             residual,
+            true_residual: self.relative_residual(b, x)?,
+            norm: norm_name(norm),
             reason,
             reason_name: reason_name(reason),
         };
@@ -213,6 +243,38 @@ impl Ksp {
             .into());
         }
         Ok(info)
+    }
+
+    /// ‖b - A x‖₂ / ‖b‖₂ with the KSP's operator A (collective); 0 for b = 0.
+    fn relative_residual(&self, b: &Vector, x: &Vector) -> Result<f64> {
+        let mut operator: ffi::Mat = std::ptr::null_mut();
+        let mut r: ffi::Vec = std::ptr::null_mut();
+        let (mut residual, mut rhs) = (0.0, 0.0);
+        // SAFETY: the KSP has operators (a solve just ran); KSPGetOperators lends its
+        // reference without taking one. `r` is created here with b's layout and destroyed
+        // below whatever happened in between.
+        unsafe {
+            check(
+                "KSPGetOperators",
+                ffi::KSPGetOperators(self.raw, &mut operator, std::ptr::null_mut()),
+            )?;
+            check("VecDuplicate", ffi::VecDuplicate(b.raw, &mut r))?;
+            let computed = (|| {
+                check("MatMult", ffi::MatMult(operator, x.raw, r))?;
+                check("VecAYPX", ffi::VecAYPX(r, -1.0, b.raw))?;
+                check(
+                    "VecNorm",
+                    ffi::VecNorm(r, ffi::NormType::NORM_2, &mut residual),
+                )?;
+                check(
+                    "VecNorm",
+                    ffi::VecNorm(b.raw, ffi::NormType::NORM_2, &mut rhs),
+                )
+            })();
+            ffi::VecDestroy(&mut r);
+            computed?;
+        }
+        Ok(if rhs > 0.0 { residual / rhs } else { 0.0 })
     }
 
     /// The PC type, e.g. "icc", "bjacobi" or "hypre" (set from the options already).

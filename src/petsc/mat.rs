@@ -418,6 +418,7 @@ mod tests {
             atol: 0.0,
             max_iterations: 100,
             initial_guess_nonzero: false,
+            unpreconditioned_norm: false,
         };
         let mut ksp = Ksp::new(comm, &params).unwrap();
         ksp.set_operator(&matrix).unwrap();
@@ -429,16 +430,22 @@ mod tests {
         rhs[n - 1] = (n + 1) as f64;
         b.set_local(&rhs).unwrap();
         let mut x = Vector::new(comm, n, n).unwrap();
-        ksp.solve(&b, &mut x).unwrap();
+        let info = ksp.solve(&b, &mut x).unwrap();
+        assert!(info.true_residual < 1e-10, "{info:?}");
+        assert_eq!(info.norm, "preconditioned");
         let solution = x.to_local_vec().unwrap();
         for (i, value) in solution.iter().enumerate() {
             assert!((value - (i + 1) as f64).abs() < 1e-9, "x[{i}] = {value}");
         }
 
         // The same solve with CG multiplying by the symmetric shell operator, also past
-        // its guard, and the preconditioner from the AIJ matrix.
+        // its guard, and the preconditioner from the AIJ matrix; rtol now on ‖b - A x‖.
         let operator = SymmetricOperator::from_rows(comm, rows).unwrap();
         let matrix = Matrix::from_rows(comm, rows).unwrap();
+        let params = SolveParams {
+            unpreconditioned_norm: true,
+            ..params
+        };
         let mut shell_ksp = Ksp::new(comm, &params).unwrap();
         shell_ksp
             .set_operators(KrylovOperator::Symmetric(&operator), &matrix)
@@ -448,6 +455,14 @@ mod tests {
         let mut y = Vector::new(comm, n, n).unwrap();
         let info = shell_ksp.solve(&b, &mut y).unwrap();
         assert!(info.iterations >= 1);
+        // KSP's own norm is now the true residual, which meets rtol.
+        let b_norm = ((n + 1) as f64).abs();
+        assert_eq!(info.norm, "unpreconditioned");
+        assert!(info.true_residual <= 1e-12, "{info:?}");
+        assert!(
+            (info.residual / b_norm - info.true_residual).abs() <= 1e-3 * info.true_residual,
+            "{info:?}"
+        );
         let shell_solution = y.to_local_vec().unwrap();
         for (i, value) in shell_solution.iter().enumerate() {
             assert!((value - (i + 1) as f64).abs() < 1e-9, "x[{i}] = {value}");
