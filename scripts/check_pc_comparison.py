@@ -18,8 +18,8 @@ import sys
 from pathlib import Path
 
 COLUMNS = ["pc", "ranks", "particles", "mean_iterations", "max_iterations", "setup_seconds",
-           "solve_seconds", "step_seconds", "final_residual", "residual_norm", "max_true_residual",
-           "status"]
+           "solve_seconds", "step_seconds", "final_residual", "rtol", "residual_norm",
+           "max_true_residual", "status"]
 
 
 def fail(message):
