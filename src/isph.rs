@@ -585,10 +585,11 @@ pub struct Isph<const D: usize> {
 impl<const D: usize> Isph<D> {
     /// A preconditioner is only reusable while particles keep their rows, i.e. while the
     /// neighbour lists are. To reuse one over `reuse_steps` steps the lists need a skin
-    /// of twice the distance a particle may travel meanwhile: CFL on h bounds it by
-    /// `cfl` h per step (10% margin, since vmax is that of the step's start). The lists
-    /// then live `reuse_steps` steps, so each rebuild of theirs is one of the
-    /// preconditioner's.
+    /// of twice the distance a particle may travel meanwhile: the lists built at the
+    /// start of the first step must hold at the start of the last, `reuse_steps - 1`
+    /// steps later, and CFL on h bounds each step's move by `cfl` h (10% margin, since
+    /// vmax is that of the step's start). The lists then live `reuse_steps` steps, so
+    /// each rebuild of theirs is one of the preconditioner's.
     pub fn new(
         viscosity: ViscosityModel,
         params: ViscosityParams<D>,
@@ -597,7 +598,7 @@ impl<const D: usize> Isph<D> {
         cfl: f64,
     ) -> Self {
         let skin = if reuse_steps > 1 {
-            2.0 * 1.1 * reuse_steps as f64 * cfl * params.kernel.h()
+            2.0 * 1.1 * (reuse_steps - 1) as f64 * cfl * params.kernel.h()
         } else {
             0.0
         };

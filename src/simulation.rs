@@ -457,6 +457,7 @@ pub fn run<const D: usize>(
     );
     while !clock.finished() {
         let step_started = Instant::now();
+        let seconds_before = totals.seconds.clone();
         let lists = neighborhood.prepare(context, decomposition, particles, &mut totals.seconds);
         let (stable_dt, limit) = context.limits.dt(flow.vmax, max_acceleration);
         let dt = clock.clip(stable_dt);
@@ -528,6 +529,11 @@ pub fn run<const D: usize>(
             output.snapshot(comm, particles, clock.time)?;
         }
         totals.seconds.output += started.elapsed().as_secs_f64();
+        log::debug!(
+            "step {} seconds: {}",
+            clock.step,
+            totals.seconds.since(&seconds_before)
+        );
         totals.steps = clock.step;
         totals.time = clock.time;
         progress.update(

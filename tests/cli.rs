@@ -673,11 +673,14 @@ fn a_reused_preconditioner_gives_the_same_flow_with_fewer_set_ups() {
     assert_eq!(reused_summary["steps"].as_u64().unwrap(), steps);
     let setups = reused_summary["preconditioner_setups"].as_u64().unwrap();
     let builds = reused_summary["neighbor_list_builds"].as_u64().unwrap();
-    assert!(
-        setups <= steps.div_ceil(4) + builds,
-        "{setups} set-ups in {steps} steps"
+    // This run's steps are CFL-limited, so particles move up to the skin's bound: the
+    // lists (and the preconditioner with them) still last their 4 steps.
+    assert_eq!(
+        builds,
+        steps.div_ceil(4),
+        "{builds} list builds in {steps} steps"
     );
-    assert!(setups < steps / 2, "{setups} set-ups in {steps} steps");
+    assert_eq!(setups, builds, "{setups} set-ups in {steps} steps");
     // Set-up seconds are zero exactly on the steps that reused the preconditioner.
     let setup_seconds = diagnostics(reused.path(), "setup_seconds");
     let zero_setups = setup_seconds[1..].iter().filter(|&&s| s == 0.0).count() as u64;

@@ -209,6 +209,30 @@ pub struct PhaseSeconds {
     pub rest: f64,
 }
 
+impl PhaseSeconds {
+    /// The seconds of each phase spent since `earlier` (the same clock read before), as
+    /// `phase value` pairs for a log line.
+    pub fn since(&self, earlier: &PhaseSeconds) -> String {
+        let phases = [
+            ("decomposition", self.decomposition - earlier.decomposition),
+            ("neighbors", self.neighbors - earlier.neighbors),
+            ("assembly", self.assembly - earlier.assembly),
+            (
+                "preconditioner_setup",
+                self.preconditioner_setup - earlier.preconditioner_setup,
+            ),
+            ("ksp_solve", self.ksp_solve - earlier.ksp_solve),
+            ("output", self.output - earlier.output),
+            ("rest", self.rest - earlier.rest),
+        ];
+        phases
+            .iter()
+            .map(|(name, seconds)| format!("{name} {seconds:.3}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
 /// Contents of `summary.json`.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Summary {
