@@ -332,11 +332,7 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
             iterations.iter().sum::<usize>() as f64 / iterations.len() as f64
         },
         max_ksp_iterations: iterations.iter().copied().max().unwrap_or(0),
-        residual_norm: if totals.residual_norm.is_empty() {
-            "-".into()
-        } else {
-            totals.residual_norm.clone()
-        },
+        residual_norm: totals.residual_norm.unwrap_or("-").into(),
         max_true_residual: totals.max_true_residual,
         preconditioner: scheme.preconditioner(),
         krylov_operator: match case.scheme {

@@ -336,8 +336,8 @@ pub struct RunTotals {
     pub ksp_iterations: Vec<usize>,
     /// Largest ‖b - A p‖ / ‖b‖ of the pressure solves (ISPH).
     pub max_true_residual: f64,
-    /// The norm the solver's tolerance was measured in (ISPH; "-" before a solve).
-    pub residual_norm: String,
+    /// The norm the solver's tolerance was measured in (ISPH; None before a solve).
+    pub residual_norm: Option<&'static str>,
     pub particles: usize,
     /// Nonzeros of the last pressure matrix (ISPH).
     pub matrix_nonzeros: usize,
@@ -494,7 +494,7 @@ pub fn run<const D: usize>(
         if let Some(solve) = &report.solve {
             totals.ksp_iterations.push(solve.iterations);
             totals.max_true_residual = totals.max_true_residual.max(solve.true_residual);
-            totals.residual_norm = solve.norm.to_string();
+            totals.residual_norm = Some(solve.norm);
             totals.matrix_nonzeros = report.matrix_nonzeros;
             totals.preconditioner_nonzeros = report.preconditioner_nonzeros;
         }

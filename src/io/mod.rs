@@ -154,11 +154,15 @@ impl DiagnosticsCsv {
     /// `text` in the older layout with a `true_residual` column of "nan" after
     /// `ksp_residual`.
     fn add_true_residual_column(text: &str) -> String {
+        let column = Self::HEADER
+            .split(',')
+            .position(|name| name == "true_residual")
+            .expect("in the header");
         let mut lines = vec![Self::HEADER.to_string()];
         for line in text.lines().skip(1) {
             let mut fields: Vec<&str> = line.split(',').collect();
-            if fields.len() > 8 {
-                fields.insert(8, "nan");
+            if fields.len() > column {
+                fields.insert(column, "nan");
             }
             lines.push(fields.join(","));
         }
