@@ -238,7 +238,9 @@ pub struct Output {
 pub struct Parallel {
     /// rayon threads per rank; default: cores / ranks on the node.
     pub threads: Option<usize>,
-    /// Steps between load re-balancing of the Hilbert-curve partition.
+    /// Neighbour-list builds between load re-balancing of the Hilbert-curve partition
+    /// (particles change ranks only when the lists are rebuilt: every step for ISPH
+    /// without preconditioner reuse, every few steps with a list skin).
     #[serde(default = "defaults::rebalance_interval")]
     pub rebalance_interval: usize,
 }
@@ -415,6 +417,14 @@ mod defaults {
     }
 }
 
+/// Largest `solver.max_iterations`: PETSc's integer.
+const MAX_ITERATIONS_LIMIT: usize = crate::petsc::Index::MAX as usize;
+
+/// Largest `solver.reuse_preconditioner_steps`. The neighbour lists must hold for that
+/// many steps, so their radius grows with it (3h + 2.2 (k - 1) CFL h): at k = 16 and
+/// CFL 1/8 it is 7.1h, five times the pairs of 3h.
+const MAX_REUSE_STEPS: usize = 16;
+
 fn invalid(key: &str, value: impl std::fmt::Display, allowed: &str) -> CaseError {
     CaseError::Invalid {
         key: key.into(),
@@ -536,6 +546,14 @@ impl Case {
         if self.name.trim().is_empty() {
             return Err(invalid("name", "\"\"", "must not be empty"));
         }
+        if self.name.contains(['/', '\\']) || self.name == ".." || self.name == "." {
+            return Err(invalid(
+                "name",
+                format!("\"{}\"", self.name),
+                "must be a plain name, without path separators (it names out/<name>; \
+                 output.dir or -o choose another directory)",
+            ));
+        }
         if self.dimension != 2 {
             return Err(invalid(
                 "dimension",
@@ -550,15 +568,36 @@ impl Case {
                 "one of \"lamb_oseen_dipole\", \"lamb_oseen\", \"still\"",
             ));
         }
-        if !self.flow.swirl.is_finite() {
-            return Err(invalid("flow.swirl", self.flow.swirl, "must be finite"));
+        if !(self.flow.swirl.is_finite() && self.flow.swirl != 0.0) {
+            return Err(invalid(
+                "flow.swirl",
+                self.flow.swirl,
+                "must be finite and nonzero (it sets the viscosity, ν = 2π|swirl|/Re)",
+            ));
         }
         positive("flow.half_separation", self.flow.half_separation)?;
+        if self.flow.half_separation >= self.domain.radius {
+            return Err(invalid(
+                "flow.half_separation",
+                self.flow.half_separation,
+                &format!(
+                    "must be less than domain.radius = {} (the vortices lie at ±half_separation)",
+                    self.domain.radius
+                ),
+            ));
+        }
         positive("flow.reynolds", self.flow.reynolds)?;
         positive("flow.density", self.flow.density)?;
         positive("domain.radius", self.domain.radius)?;
         if self.domain.rings < 4 {
             return Err(invalid("domain.rings", self.domain.rings, "at least 4"));
+        }
+        if self.domain.boundary_rows == 0 {
+            return Err(invalid(
+                "domain.boundary_rows",
+                0,
+                "at least 1 (the rows of fixed particles are the wall)",
+            ));
         }
         if self.domain.boundary_rows >= self.domain.rings {
             return Err(invalid(
@@ -604,14 +643,21 @@ impl Case {
         if !(self.solver.atol >= 0.0 && self.solver.atol.is_finite()) {
             return Err(invalid("solver.atol", self.solver.atol, "must be >= 0"));
         }
-        if self.solver.max_iterations == 0 {
-            return Err(invalid("solver.max_iterations", 0, "at least 1"));
+        if !(1..=MAX_ITERATIONS_LIMIT).contains(&self.solver.max_iterations) {
+            return Err(invalid(
+                "solver.max_iterations",
+                self.solver.max_iterations,
+                &format!("allowed 1 <= max_iterations <= {MAX_ITERATIONS_LIMIT}"),
+            ));
         }
-        if self.solver.reuse_preconditioner_steps == 0 {
+        if !(1..=MAX_REUSE_STEPS).contains(&self.solver.reuse_preconditioner_steps) {
             return Err(invalid(
                 "solver.reuse_preconditioner_steps",
-                0,
-                "at least 1 (1: a new preconditioner every step)",
+                self.solver.reuse_preconditioner_steps,
+                &format!(
+                    "allowed 1 <= reuse_preconditioner_steps <= {MAX_REUSE_STEPS} (1: a new \
+                     preconditioner every step; the neighbour lists' skin grows with it)"
+                ),
             ));
         }
         let support = self.solver.preconditioner_support;
@@ -720,5 +766,31 @@ mod tests {
             );
         }
         assert!(load(MINIMAL, &["solver.preconditioner_support=2"]).is_ok());
+    }
+
+    #[test]
+    fn values_without_a_meaning_are_refused_by_key() {
+        for (set, key) in [
+            ("flow.swirl=0", "flow.swirl"),
+            ("domain.boundary_rows=0", "domain.boundary_rows"),
+            ("flow.half_separation=25", "flow.half_separation"),
+            (
+                "solver.reuse_preconditioner_steps=17",
+                "solver.reuse_preconditioner_steps",
+            ),
+            ("solver.max_iterations=0", "solver.max_iterations"),
+            ("solver.max_iterations=3000000000", "solver.max_iterations"),
+            ("name=\"../elsewhere\"", "name"),
+        ] {
+            let error = error_of(MINIMAL, &[set]);
+            assert!(error.contains(&format!("`{key}`")), "{set}: {error}");
+        }
+        for fine in [
+            "flow.swirl=-0.5",
+            "solver.reuse_preconditioner_steps=16",
+            "flow.half_separation=19",
+        ] {
+            assert!(load(MINIMAL, &[fine]).is_ok(), "{fine}");
+        }
     }
 }

@@ -266,9 +266,12 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         // Every rank has read the files; only now may rank 0 rewrite them.
         Some(point) => {
             world.barrier();
-            Output::resume(world, paths, point.step)?
+            Output::resume(world, paths, point.step, point.time)?
         }
-        None => Output::create(world, paths, &toml::to_string(&case).unwrap_or_default())?,
+        None => {
+            let case_toml = toml::to_string(&case).context("cannot write the case as TOML")?;
+            Output::create(world, paths, &case_toml)?
+        }
     };
     log::info!(
         "{}: {} particles on {ranks} rank(s) x {threads} thread(s), h = {:.5}, nu = {:.5e}, output {}",

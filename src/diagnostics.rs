@@ -6,7 +6,8 @@ use mpi::topology::SimpleCommunicator;
 /// Flow quantities of one instant.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct FlowDiagnostics {
-    /// Largest particle speed.
+    /// Largest particle speed; +∞ if any speed is not finite (NaN included), so that
+    /// a blow-up cannot hide behind `f64::max`, which ignores NaN.
     pub vmax: f64,
     /// Eq. (17): y_V = Σ yᵢ|vᵢ| / Σ |vᵢ| over all particles (0 for fluid at rest).
     pub y_v: f64,
@@ -16,25 +17,50 @@ pub struct FlowDiagnostics {
     pub particles: usize,
 }
 
+/// One rank's share of [`FlowDiagnostics`], before the reduction.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct LocalSums {
+    vmax: f64,
+    weighted_y: f64,
+    speed_sum: f64,
+    energy: f64,
+}
+
+/// Sums over the owned particles of this rank.
+fn local_sums<const D: usize>(particles: &Particles<D>) -> LocalSums {
+    let mut sums = LocalSums::default();
+    for i in 0..particles.owned() {
+        let speed = particles.velocity[i].norm();
+        sums.vmax = if speed.is_finite() {
+            sums.vmax.max(speed)
+        } else {
+            f64::INFINITY
+        };
+        let y = if D > 1 { particles.position[i][1] } else { 0.0 };
+        sums.weighted_y += y * speed;
+        sums.speed_sum += speed;
+        sums.energy += 0.5 * particles.mass[i] * speed * speed;
+    }
+    sums
+}
+
 /// Evaluates [`FlowDiagnostics`] over the owned particles of every rank (collective).
 pub fn flow_diagnostics<const D: usize>(
     comm: &SimpleCommunicator,
     particles: &Particles<D>,
 ) -> FlowDiagnostics {
-    let owned = particles.owned();
-    let (mut vmax, mut weighted_y, mut speed_sum, mut energy) = (0.0f64, 0.0, 0.0, 0.0);
-    for i in 0..owned {
-        let speed = particles.velocity[i].norm();
-        vmax = vmax.max(speed);
-        let y = if D > 1 { particles.position[i][1] } else { 0.0 };
-        weighted_y += y * speed;
-        speed_sum += speed;
-        energy += 0.5 * particles.mass[i] * speed * speed;
-    }
-    let [weighted_y, speed_sum, energy, count] =
-        comm::sums(comm, [weighted_y, speed_sum, energy, owned as f64]);
+    let local = local_sums(particles);
+    let [weighted_y, speed_sum, energy, count] = comm::sums(
+        comm,
+        [
+            local.weighted_y,
+            local.speed_sum,
+            local.energy,
+            particles.owned() as f64,
+        ],
+    );
     FlowDiagnostics {
-        vmax: comm::max(comm, vmax),
+        vmax: comm::max(comm, local.vmax),
         y_v: if speed_sum > 0.0 {
             weighted_y / speed_sum
         } else {
@@ -42,5 +68,91 @@ pub fn flow_diagnostics<const D: usize>(
         },
         kinetic_energy: energy,
         particles: count as usize,
+    }
+}
+
+/// Kinetic energy, as a multiple of the initial one, beyond which a run has blown up.
+/// The flows here are unforced, so viscosity only takes energy away (WCSPH trades a
+/// little with compression, ISPH none); growing tenfold, it has come from an instability
+/// (a fixed `time.dt` above the stability limits, say), not from the flow.
+pub const ENERGY_GROWTH_LIMIT: f64 = 10.0;
+
+/// Why the flow has blown up, if it has: a non-finite velocity anywhere, or a kinetic
+/// energy above [`ENERGY_GROWTH_LIMIT`] times `initial_energy` (not tested for a fluid
+/// that starts at rest).
+pub fn blow_up(flow: &FlowDiagnostics, initial_energy: f64) -> Option<String> {
+    if !(flow.vmax.is_finite() && flow.kinetic_energy.is_finite()) {
+        return Some("non-finite velocity".to_string());
+    }
+    if initial_energy > 0.0 && flow.kinetic_energy > ENERGY_GROWTH_LIMIT * initial_energy {
+        return Some(format!(
+            "kinetic energy {:.3e}, more than {ENERGY_GROWTH_LIMIT} times the initial \
+             {initial_energy:.3e} (vmax {:.3e}), though viscosity only dissipates",
+            flow.kinetic_energy, flow.vmax
+        ));
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::particles::Particle;
+    use nalgebra::SVector;
+
+    fn moving(vx: f64, y: f64) -> Particle<2> {
+        Particle {
+            position: SVector::<f64, 2>::new(0.0, y),
+            velocity: SVector::<f64, 2>::new(vx, 0.0),
+            density: 1.0,
+            mass: 2.0,
+            pressure: 0.0,
+            id: 0,
+            boundary: false,
+            row: 0,
+            acceleration: SVector::zeros(),
+            density_rate: 0.0,
+        }
+    }
+
+    #[test]
+    fn sums_weigh_heights_by_speed() {
+        let particles = Particles::from_particles([moving(1.0, 2.0), moving(-3.0, -1.0)]);
+        let sums = local_sums(&particles);
+        assert_eq!(sums.vmax, 3.0);
+        assert_eq!(sums.weighted_y, 2.0 - 3.0);
+        assert_eq!(sums.speed_sum, 4.0);
+        assert_eq!(sums.energy, 1.0 + 9.0);
+    }
+
+    #[test]
+    fn a_nan_velocity_makes_vmax_infinite_wherever_it_is() {
+        for at in 0..3 {
+            let mut list = vec![moving(1.0, 0.0), moving(2.0, 0.0), moving(0.5, 0.0)];
+            list[at].velocity.x = f64::NAN;
+            let sums = local_sums(&Particles::from_particles(list));
+            assert_eq!(sums.vmax, f64::INFINITY, "NaN at {at}");
+        }
+    }
+
+    #[test]
+    fn blow_up_is_non_finite_speed_or_tenfold_energy() {
+        let flow = |vmax: f64, kinetic_energy: f64| FlowDiagnostics {
+            vmax,
+            kinetic_energy,
+            ..Default::default()
+        };
+        assert_eq!(blow_up(&flow(0.5, 2.0), 2.1), None);
+        // Energy may grow a little (WCSPH compression), not tenfold.
+        assert_eq!(blow_up(&flow(0.6, 20.0), 2.1), None);
+        assert!(blow_up(&flow(7e4, 4.6e10), 2.1)
+            .unwrap()
+            .contains("kinetic energy"));
+        assert!(blow_up(&flow(f64::INFINITY, 1.0), 2.1)
+            .unwrap()
+            .contains("non-finite"));
+        assert!(blow_up(&flow(1.0, f64::NAN), 2.1).is_some());
+        // Fluid at rest: only the finiteness test.
+        assert_eq!(blow_up(&flow(1e-14, 1e-28), 0.0), None);
     }
 }

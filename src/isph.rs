@@ -245,6 +245,9 @@ pub struct PressureSolver {
     sparsity_logged: bool,
     /// The preconditioner in `ksp`, once one has been built.
     built: Option<BuiltPreconditioner>,
+    /// A solve that stopped at its iteration count without a convergence test has been
+    /// reported.
+    untested_logged: bool,
 }
 
 /// A preconditioner in use: the matrix it was built from (kept, since reusing steps hand
@@ -365,6 +368,16 @@ impl PressureSolver {
                 log::warn!("{warning}");
             }
         }
+        if pc_type == "hypre"
+            && solver.pressure_reference == PressureReference::Nullspace
+            && comm.rank() == 0
+        {
+            log::warn!(
+                "BoomerAMG with solver.pressure_reference = \"nullspace\": CG has stopped \
+                 with DIVERGED_INDEFINITE_PC on this singular matrix within the first steps \
+                 (README); \"pin_center\" is the reference that works with hypre"
+            );
+        }
         Ok(PressureSolver {
             params,
             ksp: Some(ksp),
@@ -375,6 +388,7 @@ impl PressureSolver {
             preconditioner_cutoff,
             sparsity_logged: false,
             built: None,
+            untested_logged: false,
         })
     }
 
@@ -525,6 +539,19 @@ impl PressureSolver {
         let started = Instant::now();
         let info = ksp.solve(&b, &mut x)?;
         let solve_seconds = started.elapsed().as_secs_f64();
+        if info.reason_name == "CONVERGED_ITS" && !self.untested_logged {
+            self.untested_logged = true;
+            if comm.rank() == 0 {
+                log::warn!(
+                    "the pressure solve stopped after {} iterations without testing a \
+                     tolerance (CONVERGED_ITS, as with -ksp_norm_type none or -ksp_type \
+                     preonly): its true residual is {:.2e}; diagnostics.csv has every \
+                     step's in true_residual",
+                    info.iterations,
+                    info.true_residual
+                );
+            }
+        }
         let mut pressure = x.to_local_vec()?;
         if self.reference == PressureReference::Nullspace {
             // The singular system fixes p only up to a constant; choose the paper's,

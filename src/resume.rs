@@ -25,6 +25,8 @@ pub struct ResumePoint {
     pub last_dt: f64,
     /// vmax of the initial state (step 0).
     pub initial_vmax: f64,
+    /// Kinetic energy of the initial state (0 if `diagnostics.csv` lacks it).
+    pub initial_kinetic_energy: f64,
     /// Wall seconds of the run up to `step`, over all its earlier parts.
     pub elapsed_seconds: f64,
 }
@@ -166,6 +168,7 @@ fn resume_point(csv: &str, time: f64) -> Option<ResumePoint> {
         column("vmax")?,
     );
     let elapsed = column("elapsed_seconds");
+    let energy = column("kinetic_energy");
     // Lines cut short by a kill have fewer fields than the header: not steps.
     let rows: Vec<Vec<&str>> = lines
         .map(|line| line.split(',').collect::<Vec<_>>())
@@ -173,6 +176,7 @@ fn resume_point(csv: &str, time: f64) -> Option<ResumePoint> {
         .collect();
     let number = |row: &Vec<&str>, k: usize| row.get(k).and_then(|v| v.parse::<f64>().ok());
     let initial_vmax = number(rows.first()?, vmax)?;
+    let initial_kinetic_energy = energy.and_then(|k| number(rows.first()?, k)).unwrap_or(0.0);
     let row = rows.iter().rev().find(|row| {
         number(row, at).is_some_and(|t| (t - time).abs() <= 1e-12 * time.abs().max(1.0))
     })?;
@@ -181,6 +185,7 @@ fn resume_point(csv: &str, time: f64) -> Option<ResumePoint> {
         step: row.get(step)?.parse().ok()?,
         last_dt: number(row, dt)?,
         initial_vmax,
+        initial_kinetic_energy,
         elapsed_seconds: elapsed.and_then(|k| number(row, k)).unwrap_or(0.0),
     })
 }
@@ -227,6 +232,14 @@ mod tests {
         assert_eq!(point.last_dt, 0.1 + 0.2);
         assert_eq!(point.initial_vmax, 0.5);
         assert_eq!(point.elapsed_seconds, 4.5);
+        // No kinetic_energy column: 0, which turns the energy test for blow-ups off.
+        assert_eq!(point.initial_kinetic_energy, 0.0);
+        let with_energy = csv
+            .replace("vmax,", "vmax,kinetic_energy,")
+            .replace("0,0e0,0e0,5e-1,", "0,0e0,0e0,5e-1,2.5e0,")
+            .replace(",4.7e-1,", ",4.7e-1,2.4e0,");
+        let point = resume_point(&with_energy, 0.1).expect("found");
+        assert_eq!((point.step, point.initial_kinetic_energy), (3, 2.5));
         assert_eq!(resume_point(csv, 0.0).expect("start").step, 0);
         assert!(resume_point(csv, 0.2).is_none());
     }

@@ -3,7 +3,7 @@
 use crate::case::Case;
 use crate::comm;
 use crate::decomp::{Decomposition, Halo, ParticleOrder};
-use crate::diagnostics::{flow_diagnostics, FlowDiagnostics};
+use crate::diagnostics::{blow_up, flow_diagnostics, FlowDiagnostics};
 use crate::io::{
     gather_snapshot, DiagnosticsCsv, DiagnosticsRow, OutputPaths, PhaseSeconds, VtkHdfWriter,
 };
@@ -19,6 +19,7 @@ use anyhow::Context as _;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use nalgebra::SVector;
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// What every part of a run reads and nobody changes.
@@ -115,11 +116,13 @@ pub struct Output {
     pub paths: OutputPaths,
     writer: Option<VtkHdfWriter>,
     csv: Option<DiagnosticsCsv>,
+    /// Time of the last snapshot in `particles.vtkhdf` (known on every rank).
+    last_snapshot_time: Option<f64>,
 }
 
 impl Output {
-    /// Creates the directory and files on rank 0 (collective: every rank learns if it failed).
-    /// Creates the directory and files, with `case.toml`, the resolved case as TOML.
+    /// Creates the directory and files on rank 0, with `case.toml`, the resolved case as
+    /// TOML (collective: every rank learns if it failed).
     pub fn create(
         comm: &SimpleCommunicator,
         paths: OutputPaths,
@@ -128,13 +131,17 @@ impl Output {
         Self::open(comm, paths, Opening::New { case_toml })
     }
 
-    /// Reopens the files of a run to continue after `step` (collective).
+    /// Reopens the files of a run to continue after `step`, whose state is the last
+    /// snapshot, at `time` (collective).
     pub fn resume(
         comm: &SimpleCommunicator,
         paths: OutputPaths,
         step: usize,
+        time: f64,
     ) -> anyhow::Result<Output> {
-        Self::open(comm, paths, Opening::ResumeAfter(step))
+        let mut output = Self::open(comm, paths, Opening::ResumeAfter(step))?;
+        output.last_snapshot_time = Some(time);
+        Ok(output)
     }
 
     fn open(
@@ -151,6 +158,12 @@ impl Output {
                     Opening::New { case_toml } => {
                         std::fs::write(paths.case(), case_toml)
                             .with_context(|| format!("cannot write {}", paths.case().display()))?;
+                        // A new run in an old directory: its blow-up is not this run's.
+                        if paths.blowup().exists() {
+                            std::fs::remove_file(paths.blowup()).with_context(|| {
+                                format!("cannot remove {}", paths.blowup().display())
+                            })?;
+                        }
                         (
                             DiagnosticsCsv::create(&paths.diagnostics()),
                             VtkHdfWriter::create(&paths.particles()),
@@ -171,7 +184,12 @@ impl Output {
             Ok((None, None))
         };
         let (writer, csv) = comm::agree(comm, local)?;
-        Ok(Output { paths, writer, csv })
+        Ok(Output {
+            paths,
+            writer,
+            csv,
+            last_snapshot_time: None,
+        })
     }
 
     /// Gathers and appends a snapshot (collective).
@@ -188,7 +206,44 @@ impl Output {
             }
             _ => Ok(()),
         };
-        comm::agree(comm, local)
+        comm::agree(comm, local)?;
+        self.last_snapshot_time = Some(time);
+        Ok(())
+    }
+
+    /// [`Output::snapshot`] unless the last snapshot already holds the state at `time`
+    /// (collective): a step that fails right after a snapshot adds no duplicate time.
+    pub fn snapshot_if_new<const D: usize>(
+        &mut self,
+        comm: &SimpleCommunicator,
+        particles: &Particles<D>,
+        time: f64,
+    ) -> anyhow::Result<()> {
+        if self.last_snapshot_time == Some(time) {
+            return Ok(());
+        }
+        self.snapshot(comm, particles, time)
+    }
+
+    /// Writes a blown-up state to its own file, `blowup.vtkhdf` (collective), so that the
+    /// last snapshot of `particles.vtkhdf` stays the last finite state and `--resume`
+    /// (with a smaller `time.dt`, say) can start from it.
+    pub fn blowup_snapshot<const D: usize>(
+        &mut self,
+        comm: &SimpleCommunicator,
+        particles: &Particles<D>,
+        time: f64,
+    ) -> anyhow::Result<PathBuf> {
+        let path = self.paths.blowup();
+        let snapshot = gather_snapshot(comm, particles, time);
+        let local = match snapshot {
+            Some(snapshot) => VtkHdfWriter::create(&path)
+                .and_then(|mut writer| writer.append(&snapshot))
+                .with_context(|| format!("cannot write {}", path.display())),
+            None => Ok(()),
+        };
+        comm::agree(comm, local)?;
+        Ok(path)
     }
 
     /// Appends a diagnostics line (rank 0).
@@ -421,6 +476,9 @@ pub fn run<const D: usize>(
     };
     let mut flow = flow_diagnostics(comm, particles);
     totals.particles = flow.particles;
+    let initial_energy = context
+        .resumed_from
+        .map_or(flow.kinetic_energy, |r| r.initial_kinetic_energy);
     let mut max_acceleration = 0.0;
     match &context.resumed_from {
         None => {
@@ -476,7 +534,7 @@ pub fn run<const D: usize>(
                     clock.step + 1,
                     clock.time
                 );
-                output.snapshot(comm, particles, clock.time)?;
+                output.snapshot_if_new(comm, particles, clock.time)?;
                 return Err(error.context(format!(
                     "step {} (t = {:.6}, dt = {dt:.3e})",
                     clock.step + 1,
@@ -504,12 +562,15 @@ pub fn run<const D: usize>(
         let started = Instant::now();
         let snapshot_due = clock.advance(dt);
         flow = flow_diagnostics(comm, particles);
-        if !(flow.vmax.is_finite()) {
-            output.snapshot(comm, particles, clock.time)?;
+        if let Some(reason) = blow_up(&flow, initial_energy) {
+            let file = output.blowup_snapshot(comm, particles, clock.time)?;
             anyhow::bail!(
-                "the flow blew up at step {} (t = {:.6}): non-finite velocity",
+                "the flow blew up at step {} (t = {:.6}, dt = {dt:.3e}): {reason}; the state \
+                 is in {}, and --resume continues from the last snapshot (t = {})",
                 clock.step,
-                clock.time
+                clock.time,
+                file.display(),
+                output.last_snapshot_time.unwrap_or(0.0),
             );
         }
         let seconds = step_started.elapsed().as_secs_f64();

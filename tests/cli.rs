@@ -543,9 +543,118 @@ fn a_failed_pressure_solve_stops_with_a_message_after_writing_the_state() {
     );
     let summary = summary(dir.path());
     assert_eq!(summary["completed"], false);
-    // The initial snapshot and the state at the start of the failed step.
+    // The state at the start of the failed step is the initial snapshot: not repeated.
     let steps: Vec<f64> = read_dataset(dir.path(), "Steps/Values");
-    assert_eq!(steps, vec![0.0, 0.0]);
+    assert_eq!(steps, vec![0.0]);
+}
+
+#[test]
+fn a_solve_that_tests_no_tolerance_warns_and_a_non_finite_one_stops() {
+    // An exact solve (Cholesky, no Krylov iterations): accepted, with its true residual.
+    let dir = tempfile::tempdir().unwrap();
+    let output = small_dipole(
+        1,
+        dir.path(),
+        &["--", "-ksp_type", "preonly", "-pc_type", "cholesky"],
+    );
+    assert_success(&output);
+    assert!(
+        stderr(&output).contains("without testing a tolerance (CONVERGED_ITS"),
+        "{}",
+        stderr(&output)
+    );
+    let true_residual = diagnostics(dir.path(), "true_residual");
+    assert!(
+        true_residual[1..].iter().all(|r| *r < 1e-12),
+        "{true_residual:?}"
+    );
+    // A Richardson iteration scaled to overflow, with no norm to notice: CONVERGED_ITS
+    // from PETSc, a non-finite pressure caught by its true residual.
+    let dir = tempfile::tempdir().unwrap();
+    let output = small_dipole(
+        2,
+        dir.path(),
+        &[
+            "--",
+            "-ksp_type",
+            "richardson",
+            "-ksp_richardson_scale",
+            "1e300",
+            "-ksp_norm_type",
+            "none",
+            "-ksp_max_it",
+            "3",
+        ],
+    );
+    assert!(!output.status.success());
+    let text = stderr(&output);
+    let error = text.lines().find(|l| l.starts_with("error:")).unwrap();
+    assert!(error.contains("DIVERGED_NANORINF"), "{error}");
+    assert_eq!(summary(dir.path())["completed"], false);
+}
+
+#[test]
+fn a_blown_up_run_keeps_its_last_finite_snapshot_and_resumes_from_it() {
+    // Re = 0.001 (ν ≈ 3100) with a fixed Δt 1400 times its viscous limit: the first step
+    // turns the dipole's energy of 2.1 into ~4.5e4.
+    let dir = tempfile::tempdir().unwrap();
+    let common = [
+        "--set",
+        "domain.rings=20",
+        "--set",
+        "flow.reynolds=1e-3",
+        "--set",
+        "output.interval=0.5",
+    ];
+    let args = |extra: &[&str]| -> Vec<String> {
+        let mut args = vec![
+            case("lamb_oseen_dipole_wcsph.toml")
+                .to_str()
+                .unwrap()
+                .to_string(),
+            "-o".into(),
+            dir.path().to_str().unwrap().into(),
+        ];
+        args.extend(common.iter().chain(extra).map(|s| s.to_string()));
+        args
+    };
+    let output = isph_args(2, &args(&["--set", "time.dt=0.1", "--set", "time.end=1"]));
+    assert!(!output.status.success());
+    let text = stderr(&output);
+    let error = text.lines().find(|l| l.starts_with("error:")).unwrap();
+    assert!(
+        error.contains("blew up at step 1") && error.contains("blowup.vtkhdf"),
+        "{error}"
+    );
+    let blown: Vec<f64> = {
+        let file = hdf5::File::open(dir.path().join("blowup.vtkhdf")).unwrap();
+        let values = file.dataset("VTKHDF/Steps/Values").unwrap();
+        values.read_raw().unwrap()
+    };
+    assert_eq!(blown, vec![0.1]);
+    let steps: Vec<f64> = read_dataset(dir.path(), "Steps/Values");
+    assert_eq!(
+        steps,
+        vec![0.0],
+        "particles.vtkhdf ends with the last finite state"
+    );
+    assert_eq!(summary(dir.path())["completed"], false);
+    // Resumed from t = 0 with a stable Δt (limit h²/(8ν) ≈ 7e-5), the run goes on.
+    let resumed = args(&[
+        "--set",
+        "time.dt=5e-5",
+        "--set",
+        "time.end=1e-3",
+        "--resume",
+    ]);
+    assert_success(&isph_args(2, &resumed));
+    assert_eq!(summary(dir.path())["completed"], true);
+    let energy = diagnostics(dir.path(), "kinetic_energy");
+    assert_eq!(energy.len(), 21);
+    assert!(
+        energy.iter().all(|e| *e <= energy[0] * (1.0 + 1e-4)),
+        "{energy:?}"
+    );
 }
 
 #[test]
@@ -640,6 +749,29 @@ fn wcsph_refuses_a_sound_speed_with_mach_above_0_3() {
         stderr(&output).contains("wcsph.sound_speed"),
         "{}",
         stderr(&output)
+    );
+}
+
+#[test]
+fn boomeramg_with_the_null_space_is_warned_about() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = small_dipole(
+        1,
+        dir.path(),
+        &[
+            "--set",
+            "solver.pc=hypre",
+            "--set",
+            "solver.pressure_reference=nullspace",
+            "--set",
+            "time.max_steps=1",
+        ],
+    );
+    // Whether this first step converges or not, the user was told beforehand.
+    let text = stderr(&output);
+    assert!(
+        text.contains("BoomerAMG with solver.pressure_reference = \"nullspace\""),
+        "{text}"
     );
 }
 

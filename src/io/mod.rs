@@ -311,6 +311,10 @@ impl OutputPaths {
     pub fn diagnostics(&self) -> PathBuf {
         self.dir.join("diagnostics.csv")
     }
+    /// The state of a run that blew up (one snapshot, non-finite values).
+    pub fn blowup(&self) -> PathBuf {
+        self.dir.join("blowup.vtkhdf")
+    }
     pub fn summary(&self) -> PathBuf {
         self.dir.join("summary.json")
     }

@@ -32,11 +32,26 @@ pub(crate) fn check(call: &'static str, code: ffi::PetscErrorCode) -> Result<()>
         return Ok(());
     }
     let mut text: *const c_char = std::ptr::null();
-    // SAFETY: PetscErrorMessage stores a pointer to a static string in `text`; the
-    // second output (the specific message) is optional and not requested.
+    let mut specific: *mut c_char = std::ptr::null_mut();
+    // SAFETY: PetscErrorMessage stores in `text` a pointer to a static string for the
+    // code and in `specific` one to PETSc's buffer holding the message of the error that
+    // started the chain (set by SETERRQ); both are copied before any other PETSc call.
     let message = unsafe {
-        if ffi::PetscErrorMessage(code, &mut text, std::ptr::null_mut()) == 0 && !text.is_null() {
-            CStr::from_ptr(text).to_string_lossy().into_owned()
+        if ffi::PetscErrorMessage(code, &mut text, &mut specific) == 0 && !text.is_null() {
+            let general = CStr::from_ptr(text).to_string_lossy().into_owned();
+            let detail = if specific.is_null() {
+                String::new()
+            } else {
+                CStr::from_ptr(specific)
+                    .to_string_lossy()
+                    .trim()
+                    .to_string()
+            };
+            if detail.is_empty() {
+                general
+            } else {
+                format!("{general}: {detail}")
+            }
         } else {
             "unknown PETSc error".to_string()
         }

@@ -129,7 +129,9 @@ impl Ksp {
                     params.rtol,
                     params.atol,
                     1e50,
-                    params.max_iterations as Index,
+                    Index::try_from(params.max_iterations).map_err(|_| {
+                        PetscError::invalid("max_iterations exceeds PETSc's integer range")
+                    })?,
                 ),
             )?;
             check(
@@ -201,7 +203,10 @@ impl Ksp {
     }
 
     /// Solves A x = b; `x` holds the initial guess if nonzero guesses are enabled.
-    /// A negative converged reason is returned as [`NotConverged`], never as a solution.
+    /// A negative converged reason is returned as [`NotConverged`], never as a solution,
+    /// and so is a solution whose true residual is not finite (reported as
+    /// DIVERGED_NANORINF: a method that stops without a test, like `preonly`, would
+    /// otherwise hand it on).
     pub fn solve(&mut self, b: &Vector, x: &mut Vector) -> Result<SolveInfo> {
         let mut reason = ffi::KSPConvergedReason(0);
         let mut iterations: Index = 0;
@@ -233,6 +238,16 @@ impl Ksp {
             reason,
             reason_name: reason_name(reason),
         };
+        if !info.true_residual.is_finite() {
+            const DIVERGED_NANORINF: i32 = -9;
+            return Err(NotConverged {
+                reason: DIVERGED_NANORINF,
+                reason_name: reason_name(DIVERGED_NANORINF),
+                iterations: info.iterations,
+                residual: info.true_residual,
+            }
+            .into());
+        }
         if reason < 0 {
             return Err(NotConverged {
                 reason,

@@ -420,6 +420,17 @@ mod tests {
             initial_guess_nonzero: false,
             unpreconditioned_norm: false,
         };
+        // A failed call names PETSc's own message, not only its error class.
+        let misspelt = SolveParams {
+            pc_type: "no_such_pc".to_string(),
+            ..params.clone()
+        };
+        match Ksp::new(comm, &misspelt) {
+            Err(PetscError::Call { message, .. }) => {
+                assert!(message.contains("no_such_pc"), "{message}")
+            }
+            other => panic!("expected a failed call, got {:?}", other.err()),
+        }
         let mut ksp = Ksp::new(comm, &params).unwrap();
         ksp.set_operator(&matrix).unwrap();
         // The KSP holds the matrix, and with it the arrays, past the guard.

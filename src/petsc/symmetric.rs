@@ -157,26 +157,36 @@ impl Product {
             let mut x_data: *const f64 = std::ptr::null();
             let mut y_data: *mut f64 = std::ptr::null_mut();
             code(ffi::VecGetArrayRead(x, &mut x_data))?;
-            code(ffi::VecGetArrayWrite(y, &mut y_data))?;
-            let x_local = slice(x_data, rows);
-            let y_local = slice_mut(y_data, rows);
-            multiply_upper_symmetric(&self.upper, x_local, y_local);
-            if let Some(exchange) = &self.exchange {
-                code(ffi::VecScatterEnd(
-                    exchange.scatter,
-                    x,
-                    exchange.ghosts,
-                    ffi::InsertMode::INSERT_VALUES,
-                    ffi::ScatterMode_SCATTER_FORWARD,
-                ))?;
-                let mut ghost_data: *const f64 = std::ptr::null();
-                code(ffi::VecGetArrayRead(exchange.ghosts, &mut ghost_data))?;
-                let ghosts = slice(ghost_data, exchange.count);
-                add_product(&self.coupling, ghosts, y_local);
-                code(ffi::VecRestoreArrayRead(exchange.ghosts, &mut ghost_data))?;
+            if let Err(error) = code(ffi::VecGetArrayWrite(y, &mut y_data)) {
+                ffi::VecRestoreArrayRead(x, &mut x_data);
+                return Err(error);
             }
-            code(ffi::VecRestoreArrayWrite(y, &mut y_data))?;
-            code(ffi::VecRestoreArrayRead(x, &mut x_data))
+            // Everything between getting and restoring the arrays; they are restored
+            // whatever it returns.
+            let product = || -> std::result::Result<(), i32> {
+                let x_local = slice(x_data, rows);
+                let y_local = slice_mut(y_data, rows);
+                multiply_upper_symmetric(&self.upper, x_local, y_local);
+                if let Some(exchange) = &self.exchange {
+                    code(ffi::VecScatterEnd(
+                        exchange.scatter,
+                        x,
+                        exchange.ghosts,
+                        ffi::InsertMode::INSERT_VALUES,
+                        ffi::ScatterMode_SCATTER_FORWARD,
+                    ))?;
+                    let mut ghost_data: *const f64 = std::ptr::null();
+                    code(ffi::VecGetArrayRead(exchange.ghosts, &mut ghost_data))?;
+                    let ghosts = slice(ghost_data, exchange.count);
+                    add_product(&self.coupling, ghosts, y_local);
+                    code(ffi::VecRestoreArrayRead(exchange.ghosts, &mut ghost_data))?;
+                }
+                Ok(())
+            };
+            let result = product();
+            let restored_y = code(ffi::VecRestoreArrayWrite(y, &mut y_data));
+            let restored_x = code(ffi::VecRestoreArrayRead(x, &mut x_data));
+            result.and(restored_y).and(restored_x)
         }
     }
 }
