@@ -233,7 +233,7 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         kernel,
         nu: resolved.nu,
     };
-    let mut scheme: Box<dyn Scheme<2>> = match case.scheme {
+    let mut scheme: Box<dyn Scheme<2> + '_> = match case.scheme {
         SchemeKind::Isph => Box::new(Isph::new(
             case.sph.viscosity,
             viscosity,

@@ -229,11 +229,14 @@ pub struct PressureSolution {
     pub preconditioner_built: bool,
 }
 
-/// The KSP (CG) and PC for the pressure Poisson equation.
-pub struct PressureSolver {
+/// The KSP (CG) and PC for the pressure Poisson equation; its PETSc objects live no
+/// longer than the [`Petsc`] and communicator it was made with (`'a`).
+pub struct PressureSolver<'a> {
     params: SolveParams,
+    /// The communicator as PETSc takes it.
+    comm: petsc::Comm<'a>,
     /// The KSP of the last solve, with its preconditioner.
-    ksp: Option<Ksp>,
+    ksp: Option<Ksp<'a>>,
     reference: PressureReference,
     initial_guess: InitialGuess,
     operator: Operator,
@@ -244,7 +247,7 @@ pub struct PressureSolver {
     /// The share of A's nonzeros that matrix keeps has been logged.
     sparsity_logged: bool,
     /// The preconditioner in `ksp`, once one has been built.
-    built: Option<BuiltPreconditioner>,
+    built: Option<BuiltPreconditioner<'a>>,
     /// A solve that stopped at its iteration count without a convergence test has been
     /// reported.
     untested_logged: bool,
@@ -253,8 +256,8 @@ pub struct PressureSolver {
 /// A preconditioner in use: the matrix it was built from (kept, since reusing steps hand
 /// it to PETSc again instead of a new one), that matrix's nonzeros over all ranks, the
 /// neighbour-list generation it was built in and the solves it has served.
-struct BuiltPreconditioner {
-    matrix: Matrix,
+struct BuiltPreconditioner<'a> {
+    matrix: Matrix<'a>,
     nonzeros: usize,
     generation: usize,
     served: usize,
@@ -314,16 +317,17 @@ pub fn petsc_preconditioner(
     }
 }
 
-impl PressureSolver {
+impl<'a> PressureSolver<'a> {
     /// Configures KSP and PC from the case; PETSc options (`-ksp_type`, `-pc_type`, ...)
     /// override it, since `KSPSetFromOptions` runs last.
     pub fn new(
-        petsc: &Petsc,
-        comm: &SimpleCommunicator,
+        petsc: &'a Petsc,
+        comm: &'a SimpleCommunicator,
         solver: &Solver,
         ranks: usize,
         preconditioner_cutoff: Option<f64>,
     ) -> petsc::Result<Self> {
+        let petsc_comm = petsc::Comm::new(petsc, comm);
         let (pc_type, defaults) = petsc_preconditioner(solver.pc, ranks);
         // A user's `-pc_hypre_boomeramg_relax_type_all` must not be overridden by our
         // per-leg defaults (PETSc reads the legs after it).
@@ -344,7 +348,7 @@ impl PressureSolver {
             unpreconditioned_norm: solver.residual_norm == ResidualNorm::Unpreconditioned,
         };
         // Fail early, on every rank alike, if the options are unusable.
-        let ksp = Ksp::new(petsc::Comm::new(comm), &params)?;
+        let ksp = Ksp::new(petsc_comm, &params)?;
         // PETSc's own ICC and ILU factor one process's matrix only; on several ranks
         // KSPSetUp would fail in the first step with a pointer to its solver table.
         let pc_type = ksp.pc_type()?;
@@ -380,6 +384,7 @@ impl PressureSolver {
         }
         Ok(PressureSolver {
             params,
+            comm: petsc_comm,
             ksp: Some(ksp),
             reference: solver.pressure_reference,
             initial_guess: solver.initial_guess,
@@ -411,7 +416,7 @@ impl PressureSolver {
         generation: usize,
         rhs: &[f64],
     ) -> petsc::Result<PressureSolution> {
-        let raw = petsc::Comm::new(comm);
+        let raw = self.comm;
         let owned = particles.owned();
         let global = comm::sum(comm, owned as f64) as usize;
         // The preconditioner of an earlier step still fits while the rows mean the same
@@ -578,9 +583,9 @@ impl PressureSolver {
 }
 
 /// CG's operator when it is not the preconditioning matrix itself.
-enum OwnedOperator {
-    Symmetric(SymmetricOperator),
-    Assembled(Matrix),
+enum OwnedOperator<'a> {
+    Symmetric(SymmetricOperator<'a>),
+    Assembled(Matrix<'a>),
 }
 
 /// Hands the KSP its operator (`operator`, or else `preconditioning`, which is then A)
@@ -599,17 +604,17 @@ fn set_operators(
 }
 
 /// The ISPH scheme: viscosity model, pressure solver and neighbour-list skin.
-pub struct Isph<const D: usize> {
+pub struct Isph<'a, const D: usize> {
     pub viscosity: ViscosityModel,
     pub params: ViscosityParams<D>,
-    pub solver: PressureSolver,
+    pub solver: PressureSolver<'a>,
     /// Skin of the neighbour lists (0: rebuilt every step).
     pub skin: f64,
     /// Steps one build of the lists (and so one preconditioner) serves at most.
     pub lifetime: usize,
 }
 
-impl<const D: usize> Isph<D> {
+impl<'a, const D: usize> Isph<'a, D> {
     /// A preconditioner is only reusable while particles keep their rows, i.e. while the
     /// neighbour lists are. To reuse one over `reuse_steps` steps the lists need a skin
     /// of twice the distance a particle may travel meanwhile: the lists built at the
@@ -620,7 +625,7 @@ impl<const D: usize> Isph<D> {
     pub fn new(
         viscosity: ViscosityModel,
         params: ViscosityParams<D>,
-        solver: PressureSolver,
+        solver: PressureSolver<'a>,
         reuse_steps: usize,
         cfl: f64,
     ) -> Self {
@@ -639,7 +644,7 @@ impl<const D: usize> Isph<D> {
     }
 }
 
-impl<const D: usize> Scheme<D> for Isph<D> {
+impl<const D: usize> Scheme<D> for Isph<'_, D> {
     fn advance(
         &mut self,
         context: &Context<D>,

@@ -2,6 +2,7 @@
 use super::error::{check, PetscError, Result};
 use super::{ffi, Index, Matrix, SymmetricOperator, Vector};
 use std::ffi::{CStr, CString};
+use std::marker::PhantomData;
 
 /// What the solve is asked to do; applied before `KSPSetFromOptions`, so the PETSc
 /// command line overrides any of it.
@@ -52,14 +53,15 @@ pub struct NotConverged {
 #[derive(Clone, Copy)]
 pub enum KrylovOperator<'a> {
     /// An assembled AIJ matrix (PETSc's MatMult).
-    Assembled(&'a Matrix),
+    Assembled(&'a Matrix<'a>),
     /// The shell product of [`SymmetricOperator`].
-    Symmetric(&'a SymmetricOperator),
+    Symmetric(&'a SymmetricOperator<'a>),
 }
 
 /// A KSP with its PC, configured once and reused for every step's matrix.
-pub struct Ksp {
+pub struct Ksp<'a> {
     raw: ffi::KSP,
+    alive: PhantomData<super::Comm<'a>>,
 }
 
 fn c_string(text: &str) -> Result<CString> {
@@ -104,13 +106,16 @@ fn norm_name(norm: ffi::KSPNormType) -> &'static str {
     }
 }
 
-impl Ksp {
+impl<'a> Ksp<'a> {
     /// Creates the solver on `comm`, applies `params`, then `KSPSetFromOptions`.
-    pub fn new(comm: super::Comm, params: &SolveParams) -> Result<Ksp> {
+    pub fn new(comm: super::Comm<'a>, params: &SolveParams) -> Result<Ksp<'a>> {
         let mut raw: ffi::KSP = std::ptr::null_mut();
         // SAFETY: `raw` receives a new KSP owned by the returned guard.
         check("KSPCreate", unsafe { ffi::KSPCreate(comm.raw(), &mut raw) })?;
-        let ksp = Ksp { raw };
+        let ksp = Ksp {
+            raw,
+            alive: PhantomData,
+        };
         let ksp_type = c_string(&params.ksp_type)?;
         let pc_type = c_string(&params.pc_type)?;
         let guess = if params.initial_guess_nonzero {
@@ -380,7 +385,7 @@ unsafe fn pc_type_name(pc: ffi::PC) -> Result<String> {
         .into_owned())
 }
 
-impl Drop for Ksp {
+impl Drop for Ksp<'_> {
     fn drop(&mut self) {
         // SAFETY: the guard owns the KSP; destroyed once.
         unsafe {

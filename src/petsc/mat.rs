@@ -1,6 +1,7 @@
 //! Sparse PETSc matrices (`MATAIJ`: SeqAIJ on one rank, MPIAIJ on several).
 use super::error::{check, PetscError, Result};
 use super::{ffi, Index};
+use std::marker::PhantomData;
 use std::os::raw::c_void;
 
 /// This rank's rows of a square matrix distributed by rows, in compressed-row form and
@@ -53,11 +54,12 @@ impl<'a> Rows<'a> {
 }
 
 /// A square AIJ matrix whose rows are distributed like the particles.
-pub struct Matrix {
+pub struct Matrix<'a> {
     pub(crate) raw: ffi::Mat,
+    alive: PhantomData<super::Comm<'a>>,
 }
 
-impl Matrix {
+impl<'a> Matrix<'a> {
     /// Creates an AIJ matrix from this rank's `rows` (collective).
     ///
     /// The rows are split into PETSc's two blocks, columns owned by this rank and columns
@@ -66,7 +68,7 @@ impl Matrix {
     /// construction, no MatSetValues and no assembly stash. Each block owns its arrays,
     /// which are freed when PETSc destroys the block (a composed PetscContainer), so they
     /// outlive this guard for as long as a KSP or PC keeps a reference.
-    pub fn from_rows(comm: super::Comm, rows: Rows) -> Result<Matrix> {
+    pub fn from_rows(comm: super::Comm<'a>, rows: Rows) -> Result<Matrix<'a>> {
         let (local_rows, owned) = (rows.local_rows(), rows.owned_range(comm)?);
         let (global_rows, offsets, columns, values) =
             (rows.global_rows, rows.offsets, rows.columns, rows.values);
@@ -103,7 +105,10 @@ impl Matrix {
                 )
             };
             check("MatCreateSeqAIJWithArrays", code)?;
-            let matrix = Matrix { raw };
+            let matrix = Matrix {
+                raw,
+                alive: PhantomData,
+            };
             give_arrays(matrix.raw, diagonal)?;
             return Ok(matrix);
         }
@@ -128,7 +133,10 @@ impl Matrix {
             )
         };
         check("MatCreateMPIAIJWithSplitArrays", code)?;
-        let matrix = Matrix { raw };
+        let matrix = Matrix {
+            raw,
+            alive: PhantomData,
+        };
         let mut diagonal_block: ffi::Mat = std::ptr::null_mut();
         let mut off_diagonal_block: ffi::Mat = std::ptr::null_mut();
         let mut column_map: *const Index = std::ptr::null();
@@ -153,7 +161,7 @@ impl Matrix {
     }
 }
 
-impl Drop for Matrix {
+impl Drop for Matrix<'_> {
     fn drop(&mut self) {
         // SAFETY: the guard owns the matrix; destroyed once.
         unsafe {
@@ -376,7 +384,7 @@ mod tests {
         let universe = mpi::initialize().expect("MPI starts once per test process");
         let world = universe.world();
         let petsc = Petsc::initialize(&["isph-unit-test".to_string()]).expect("PETSc starts");
-        let comm = Comm::new(&world);
+        let comm = Comm::new(&petsc, &world);
         let n = 6;
         let (offsets, columns, values) = second_difference(n);
 

@@ -38,26 +38,56 @@ pub use vec::Vector;
 use std::cell::RefCell;
 use std::collections::HashSet;
 use std::ffi::{CStr, CString};
+use std::marker::PhantomData;
 use std::os::raw::c_char;
 
 /// PETSc's global index type (32-bit in the Debian build).
 pub type Index = ffi::PetscInt;
 
-/// An MPI communicator handle as PETSc takes it, made only from a live rsmpi communicator.
+/// An MPI communicator handle as PETSc takes it, made only from a live rsmpi
+/// communicator while PETSc is initialised.
 ///
-/// Both crates declare OpenMPI's `ompi_communicator_t*` separately; the pointer is the same.
+/// Every PETSc object is created on a `Comm<'a>` and carries its lifetime, so the borrow
+/// checker keeps it from outliving [`Petsc`] (whose drop calls `PetscFinalize`) or the
+/// communicator. Both crates declare OpenMPI's `ompi_communicator_t*` separately; the
+/// pointer is the same.
+///
+/// Objects go before PETSc:
+/// ```no_run
+/// use isph::petsc::{Comm, Petsc, Vector};
+/// use mpi::traits::*;
+/// let universe = mpi::initialize().unwrap();
+/// let world = universe.world();
+/// let petsc = Petsc::initialize(&["example".to_string()]).unwrap();
+/// let vector = Vector::new(Comm::new(&petsc, &world), 4, 4 * world.size() as usize).unwrap();
+/// drop(vector);
+/// drop(petsc);
+/// ```
+/// and finalising PETSc while one lives does not compile:
+/// ```compile_fail,E0505
+/// use isph::petsc::{Comm, Petsc, Vector};
+/// use mpi::traits::*;
+/// let universe = mpi::initialize().unwrap();
+/// let world = universe.world();
+/// let petsc = Petsc::initialize(&["example".to_string()]).unwrap();
+/// let vector = Vector::new(Comm::new(&petsc, &world), 4, 4 * world.size() as usize).unwrap();
+/// drop(petsc);
+/// drop(vector);
+/// ```
 #[derive(Debug, Clone, Copy)]
-pub struct Comm {
+pub struct Comm<'a> {
     raw: ffi::MPI_Comm,
     size: usize,
+    alive: PhantomData<&'a Petsc>,
 }
 
-impl Comm {
-    /// The handle of `comm`, which must outlive the PETSc objects created on it.
-    pub fn new<C: mpi::topology::Communicator>(comm: &C) -> Comm {
+impl<'a> Comm<'a> {
+    /// The handle of `comm` for objects that live no longer than `petsc` and `comm`.
+    pub fn new<C: mpi::topology::Communicator>(_petsc: &'a Petsc, comm: &'a C) -> Comm<'a> {
         Comm {
             raw: comm.as_raw().0 as ffi::MPI_Comm,
             size: comm.size() as usize,
+            alive: PhantomData,
         }
     }
 
@@ -65,14 +95,15 @@ impl Comm {
         self.raw
     }
 
-    /// This process alone (MPI_COMM_SELF), for sequential objects.
-    pub(crate) fn self_comm() -> Comm {
+    /// This process alone (MPI_COMM_SELF), for sequential objects of the same lifetime.
+    pub(crate) fn self_comm(self) -> Comm<'a> {
         // SAFETY: reads rsmpi's handle of the predefined MPI_COMM_SELF, which is valid
-        // while MPI is initialised (PETSc objects exist only then).
+        // while MPI is initialised (as it is while `self` lives).
         let raw = unsafe { mpi::ffi::RSMPI_COMM_SELF };
         Comm {
             raw: raw.0 as ffi::MPI_Comm,
             size: 1,
+            alive: PhantomData,
         }
     }
 
@@ -231,8 +262,8 @@ pub const READ_AT_FINALIZE: &[&str] = &["options_left", "options_view", "checkst
 
 impl Drop for Petsc {
     fn drop(&mut self) {
-        // SAFETY: every PETSc object is owned by a guard that borrows nothing from us but
-        // must be dropped before; `PetscFinalize` is called once.
+        // SAFETY: every PETSc object is owned by a guard that borrows this one through
+        // its `Comm<'a>`, so all are dropped by now; `PetscFinalize` is called once.
         unsafe {
             ffi::PetscFinalize();
         }

@@ -11,18 +11,20 @@
 use super::error::{check, Result};
 use super::mat::{attach_constant_null_space, Rows};
 use super::{ffi, Comm, Index, Vector};
+use std::marker::PhantomData;
 use std::os::raw::c_void;
 
 /// y = A x for a symmetric A whose rows are distributed like the particles (a MATSHELL).
-pub struct SymmetricOperator {
+pub struct SymmetricOperator<'a> {
     pub(crate) raw: ffi::Mat,
+    alive: PhantomData<Comm<'a>>,
 }
 
-impl SymmetricOperator {
+impl<'a> SymmetricOperator<'a> {
     /// Creates the operator from this rank's `rows` (collective). A is taken to be
     /// symmetric: of this rank's own columns only the upper triangle (`column >= row`) is
     /// read, the rest is implied.
-    pub fn from_rows(comm: Comm, rows: Rows) -> Result<SymmetricOperator> {
+    pub fn from_rows(comm: Comm<'a>, rows: Rows) -> Result<SymmetricOperator<'a>> {
         let (local_rows, owned) = (rows.local_rows(), rows.owned_range(comm)?);
         let (global_rows, offsets, columns, values) =
             (rows.global_rows, rows.offsets, rows.columns, rows.values);
@@ -80,7 +82,10 @@ impl SymmetricOperator {
             drop(unsafe { Box::from_raw(context as *mut Product) });
             return Err(error);
         }
-        let operator = SymmetricOperator { raw };
+        let operator = SymmetricOperator {
+            raw,
+            alive: PhantomData,
+        };
         // SAFETY: `raw` is the shell created above; `drop_product` frees its context once.
         check("MatShellSetContextDestroy", unsafe {
             ffi::MatShellSetContextDestroy(raw, Some(drop_product))
@@ -113,7 +118,7 @@ impl SymmetricOperator {
     }
 }
 
-impl Drop for SymmetricOperator {
+impl Drop for SymmetricOperator<'_> {
     fn drop(&mut self) {
         // SAFETY: the guard owns one reference to the matrix; released once.
         unsafe {
@@ -267,7 +272,7 @@ impl GhostExchange {
             check(
                 "VecCreateSeq",
                 ffi::VecCreateSeq(
-                    Comm::self_comm().raw(),
+                    comm.self_comm().raw(),
                     exchange.count as Index,
                     &mut exchange.ghosts,
                 ),
@@ -275,7 +280,7 @@ impl GhostExchange {
             check(
                 "ISCreateGeneral",
                 ffi::ISCreateGeneral(
-                    Comm::self_comm().raw(),
+                    comm.self_comm().raw(),
                     exchange.count as Index,
                     ghost_columns.as_ptr(),
                     ffi::PetscCopyMode_PETSC_COPY_VALUES,

@@ -1,21 +1,27 @@
 //! Distributed PETSc vectors (`VecMPI`).
 use super::error::{check, Result};
 use super::{ffi, Index};
+use std::marker::PhantomData;
 
-/// An MPI vector whose local part is one entry per particle owned by this rank.
-pub struct Vector {
+/// An MPI vector whose local part is one entry per particle owned by this rank; it
+/// lives no longer than the [`super::Comm`] it was created on.
+pub struct Vector<'a> {
     pub(crate) raw: ffi::Vec,
+    alive: PhantomData<super::Comm<'a>>,
 }
 
-impl Vector {
+impl<'a> Vector<'a> {
     /// Creates a vector with `local` entries here and `global` in all (collective).
-    pub fn new(comm: super::Comm, local: usize, global: usize) -> Result<Vector> {
+    pub fn new(comm: super::Comm<'a>, local: usize, global: usize) -> Result<Vector<'a>> {
         let mut raw: ffi::Vec = std::ptr::null_mut();
         // SAFETY: `raw` receives a new vector owned by the returned guard.
         let code =
             unsafe { ffi::VecCreateMPI(comm.raw(), local as Index, global as Index, &mut raw) };
         check("VecCreateMPI", code)?;
-        Ok(Vector { raw })
+        Ok(Vector {
+            raw,
+            alive: PhantomData,
+        })
     }
 
     /// Number of entries stored on this rank.
@@ -69,7 +75,7 @@ impl Vector {
     }
 }
 
-impl Drop for Vector {
+impl Drop for Vector<'_> {
     fn drop(&mut self) {
         // SAFETY: the guard owns the vector; destroyed once.
         unsafe {
