@@ -179,6 +179,22 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
         sound_speed,
         fixed: case.time.dt,
     };
+    if let Some(fixed) = case.time.dt {
+        let (stable, limit) = StabilityLimits {
+            fixed: None,
+            ..limits
+        }
+        .dt(initial_vmax, 0.0);
+        if fixed > stable && rank == 0 {
+            log::warn!(
+                "time.dt = {fixed:.3e} is {:.3} times the initial state's stable step \
+                 {stable:.3e} ({} limit at time.cfl = {}): the run may blow up",
+                fixed / stable,
+                format!("{limit:?}").to_lowercase(),
+                case.time.cfl
+            );
+        }
+    }
 
     if args.check {
         let (dt, limit) = limits.dt(initial_vmax, 0.0);

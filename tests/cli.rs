@@ -621,6 +621,10 @@ fn a_blown_up_run_keeps_its_last_finite_snapshot_and_resumes_from_it() {
     let output = isph_args(2, &args(&["--set", "time.dt=0.1", "--set", "time.end=1"]));
     assert!(!output.status.success());
     let text = stderr(&output);
+    assert!(
+        text.contains("time.dt = 1.000e-1 is 1420.8") && text.contains("viscous limit"),
+        "{text}"
+    );
     let error = text.lines().find(|l| l.starts_with("error:")).unwrap();
     assert!(
         error.contains("blew up at step 1") && error.contains("blowup.vtkhdf"),
