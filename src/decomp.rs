@@ -73,6 +73,13 @@ fn centred_hilbert_index<const D: usize>(cell: [usize; D], dims: [usize; D], bit
     )
 }
 
+/// The rank that holds particle `id` before the first partition (at the start, and when
+/// a run resumes from a snapshot): ids dealt out in turn, so every rank reads its share
+/// of the lattice or snapshot without talking to the others.
+pub fn initial_rank(id: u64, ranks: usize) -> usize {
+    (id % ranks as u64) as usize
+}
+
 /// Index of a cell along the D-dimensional Hilbert curve of side 2^`bits`
 /// (Skilling, "Programming the Hilbert curve", AIP Conf. Proc. 707, 2004).
 pub fn hilbert_index<const D: usize>(cell: [usize; D], bits: u32) -> u64 {

@@ -141,7 +141,7 @@ pub fn initial_particles(
     Particles::from_particles(
         lattice
             .sites()
-            .filter(|s| s.id as usize % ranks == rank)
+            .filter(|s| crate::decomp::initial_rank(s.id, ranks) == rank)
             .map(|site| {
                 let velocity = if site.boundary {
                     SVector::<f64, 2>::zeros()

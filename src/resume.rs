@@ -198,7 +198,7 @@ fn particles_of_rank<const D: usize>(
     let vector = |row: &[f64; 3]| SVector::<f64, D>::from_fn(|axis, _| row[axis]);
     Particles::from_particles(
         (0..snapshot.id.len())
-            .filter(|&k| snapshot.id[k] as usize % ranks == rank)
+            .filter(|&k| crate::decomp::initial_rank(snapshot.id[k] as u64, ranks) == rank)
             .map(|k| Particle {
                 position: vector(&snapshot.points[k]),
                 velocity: vector(&snapshot.velocity[k]),

@@ -313,7 +313,7 @@ impl CompressedRows {
 ///
 /// On failure the caller's error path destroys the matrix, which reads none of the arrays
 /// (PETSc neither frees nor reads arrays it was given when destroying). If the destroy
-/// hook was already set, the container frees the arrays; otherwise they are leaked.
+/// hook was already set, the container frees the arrays; otherwise they are freed here.
 fn give_arrays(block: ffi::Mat, arrays: Box<CompressedRows>) -> Result<()> {
     /// PETSc's destroy hook of the container: takes the box back and drops it.
     unsafe extern "C" fn drop_arrays(context: *mut c_void) -> ffi::PetscErrorCode {
@@ -327,25 +327,35 @@ fn give_arrays(block: ffi::Mat, arrays: Box<CompressedRows>) -> Result<()> {
     let mut container: ffi::PetscContainer = std::ptr::null_mut();
     let mut comm: ffi::MPI_Comm = std::ptr::null_mut();
     // SAFETY: `object` is a valid matrix. The container is created on its communicator
-    // and holds the arrays; once the destroy hook is set, the container owns them. The
-    // block takes its own reference in PetscObjectCompose, so ours is dropped at the end.
+    // and holds the arrays; once the destroy hook is set, the container owns them, and
+    // until then they are ours to free. The block takes its own reference in
+    // PetscObjectCompose, so ours is dropped at the end.
     unsafe {
-        check(
-            "PetscObjectGetComm",
-            ffi::PetscObjectGetComm(object, &mut comm),
-        )?;
-        check(
-            "PetscContainerCreate",
-            ffi::PetscContainerCreate(comm, &mut container),
-        )?;
-        check(
-            "PetscContainerSetPointer",
-            ffi::PetscContainerSetPointer(container, arrays),
-        )?;
-        check(
-            "PetscContainerSetUserDestroy",
-            ffi::PetscContainerSetUserDestroy(container, Some(drop_arrays)),
-        )?;
+        let handed_over = (|| {
+            check(
+                "PetscObjectGetComm",
+                ffi::PetscObjectGetComm(object, &mut comm),
+            )?;
+            check(
+                "PetscContainerCreate",
+                ffi::PetscContainerCreate(comm, &mut container),
+            )?;
+            check(
+                "PetscContainerSetPointer",
+                ffi::PetscContainerSetPointer(container, arrays),
+            )?;
+            check(
+                "PetscContainerSetUserDestroy",
+                ffi::PetscContainerSetUserDestroy(container, Some(drop_arrays)),
+            )
+        })();
+        if let Err(error) = handed_over {
+            if !container.is_null() {
+                ffi::PetscContainerDestroy(&mut container);
+            }
+            drop(Box::from_raw(arrays as *mut CompressedRows));
+            return Err(error);
+        }
         let composed = check(
             "PetscObjectCompose",
             ffi::PetscObjectCompose(object, c"isph_csr_arrays".as_ptr(), container as _),

@@ -87,9 +87,16 @@ impl<'a> SymmetricOperator<'a> {
             alive: PhantomData,
         };
         // SAFETY: `raw` is the shell created above; `drop_product` frees its context once.
-        check("MatShellSetContextDestroy", unsafe {
+        let hooked = check("MatShellSetContextDestroy", unsafe {
             ffi::MatShellSetContextDestroy(raw, Some(drop_product))
-        })?;
+        });
+        if let Err(error) = hooked {
+            drop(operator);
+            // SAFETY: without the hook PETSc does not free the context, and the shell that
+            // held it is destroyed: it is ours again.
+            drop(unsafe { Box::from_raw(context as *mut Product) });
+            return Err(error);
+        }
         // SAFETY: PETSc calls a shell's MATOP_MULT (and, A being symmetric,
         // MATOP_MULT_TRANSPOSE) through its `(Mat, Vec, Vec)` signature; the cast only
         // erases that signature for MatShellSetOperation, as PETSc's own API does.
