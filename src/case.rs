@@ -576,7 +576,10 @@ impl Case {
             ));
         }
         positive("flow.half_separation", self.flow.half_separation)?;
-        if self.flow.half_separation >= self.domain.radius {
+        positive("domain.radius", self.domain.radius)?;
+        if self.flow_kind() == FlowKind::LambOseenDipole
+            && self.flow.half_separation >= self.domain.radius
+        {
             return Err(invalid(
                 "flow.half_separation",
                 self.flow.half_separation,
@@ -588,7 +591,6 @@ impl Case {
         }
         positive("flow.reynolds", self.flow.reynolds)?;
         positive("flow.density", self.flow.density)?;
-        positive("domain.radius", self.domain.radius)?;
         if self.domain.rings < 4 {
             return Err(invalid("domain.rings", self.domain.rings, "at least 4"));
         }
@@ -792,5 +794,7 @@ mod tests {
         ] {
             assert!(load(MINIMAL, &[fine]).is_ok(), "{fine}");
         }
+        // One vortex at the origin has no use for half_separation.
+        assert!(load(MINIMAL, &["flow.kind=lamb_oseen", "domain.radius=1.5"]).is_ok());
     }
 }

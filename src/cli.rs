@@ -61,7 +61,7 @@ pub fn run() -> ExitCode {
     };
     let world = universe.world();
     progress::init_logging(world.rank());
-    let result = execute(&args, &world);
+    let result = execute(&args, &universe, &world);
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
@@ -129,7 +129,11 @@ fn threads_per_rank(case: &Case, world: &SimpleCommunicator) -> usize {
     })
 }
 
-fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
+fn execute(
+    args: &Args,
+    universe: &mpi::environment::Universe,
+    world: &SimpleCommunicator,
+) -> anyhow::Result<()> {
     let wall = Instant::now();
     // First of all: a SIGUSR1 during the set-up (reading a large snapshot to resume
     // from takes seconds) then stops the run after its first step instead of killing it.
@@ -243,7 +247,7 @@ fn execute(args: &Args, world: &SimpleCommunicator) -> anyhow::Result<()> {
 
     let mut petsc_args = vec!["isph".to_string()];
     petsc_args.extend(args.petsc.iter().cloned());
-    let petsc = Petsc::initialize(&petsc_args).context("PETSc initialisation failed")?;
+    let petsc = Petsc::initialize(universe, &petsc_args).context("PETSc initialisation failed")?;
     let petsc_version = petsc.version().unwrap_or_default();
     let viscosity = ViscosityParams {
         kernel,

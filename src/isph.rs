@@ -321,7 +321,7 @@ impl<'a> PressureSolver<'a> {
     /// Configures KSP and PC from the case; PETSc options (`-ksp_type`, `-pc_type`, ...)
     /// override it, since `KSPSetFromOptions` runs last.
     pub fn new(
-        petsc: &'a Petsc,
+        petsc: &'a Petsc<'_>,
         comm: &'a SimpleCommunicator,
         solver: &Solver,
         ranks: usize,

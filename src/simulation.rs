@@ -534,7 +534,9 @@ pub fn run<const D: usize>(
                     clock.step + 1,
                     clock.time
                 );
-                output.snapshot_if_new(comm, particles, clock.time)?;
+                if let Err(write) = output.snapshot_if_new(comm, particles, clock.time) {
+                    log::error!("the state at the start of the failed step is lost: {write:#}");
+                }
                 return Err(error.context(format!(
                     "step {} (t = {:.6}, dt = {dt:.3e})",
                     clock.step + 1,
@@ -563,13 +565,15 @@ pub fn run<const D: usize>(
         let snapshot_due = clock.advance(dt);
         flow = flow_diagnostics(comm, particles);
         if let Some(reason) = blow_up(&flow, initial_energy) {
-            let file = output.blowup_snapshot(comm, particles, clock.time)?;
+            let written = match output.blowup_snapshot(comm, particles, clock.time) {
+                Ok(file) => format!("the state is in {}", file.display()),
+                Err(write) => format!("its state could not be written ({write:#})"),
+            };
             anyhow::bail!(
-                "the flow blew up at step {} (t = {:.6}, dt = {dt:.3e}): {reason}; the state \
-                 is in {}, and --resume continues from the last snapshot (t = {})",
+                "the flow blew up at step {} (t = {:.6}, dt = {dt:.3e}): {reason}; {written}, \
+                 and --resume continues from the last snapshot (t = {})",
                 clock.step,
                 clock.time,
-                file.display(),
                 output.last_snapshot_time.unwrap_or(0.0),
             );
         }

@@ -38,7 +38,7 @@ pub(crate) fn check(call: &'static str, code: ffi::PetscErrorCode) -> Result<()>
     // started the chain (set by SETERRQ); both are copied before any other PETSc call.
     let message = unsafe {
         if ffi::PetscErrorMessage(code, &mut text, &mut specific) == 0 && !text.is_null() {
-            let general = CStr::from_ptr(text).to_string_lossy().into_owned();
+            let general = CStr::from_ptr(text).to_string_lossy().trim().to_string();
             let detail = if specific.is_null() {
                 String::new()
             } else {
@@ -47,10 +47,10 @@ pub(crate) fn check(call: &'static str, code: ffi::PetscErrorCode) -> Result<()>
                     .trim()
                     .to_string()
             };
-            if detail.is_empty() {
-                general
-            } else {
-                format!("{general}: {detail}")
+            match (general.is_empty(), detail.is_empty()) {
+                (_, true) => general,
+                (true, false) => detail,
+                (false, false) => format!("{general}: {detail}"),
             }
         } else {
             "unknown PETSc error".to_string()

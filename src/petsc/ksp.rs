@@ -209,7 +209,7 @@ impl<'a> Ksp<'a> {
 
     /// Solves A x = b; `x` holds the initial guess if nonzero guesses are enabled.
     /// A negative converged reason is returned as [`NotConverged`], never as a solution,
-    /// and so is a solution whose true residual is not finite (reported as
+    /// and so is a converged one whose true residual is not finite (reported as
     /// DIVERGED_NANORINF: a method that stops without a test, like `preonly`, would
     /// otherwise hand it on).
     pub fn solve(&mut self, b: &Vector, x: &mut Vector) -> Result<SolveInfo> {
@@ -243,6 +243,15 @@ impl<'a> Ksp<'a> {
             reason,
             reason_name: reason_name(reason),
         };
+        if reason < 0 {
+            return Err(NotConverged {
+                reason,
+                reason_name: info.reason_name,
+                iterations: info.iterations,
+                residual,
+            }
+            .into());
+        }
         if !info.true_residual.is_finite() {
             const DIVERGED_NANORINF: i32 = -9;
             return Err(NotConverged {
@@ -250,15 +259,6 @@ impl<'a> Ksp<'a> {
                 reason_name: reason_name(DIVERGED_NANORINF),
                 iterations: info.iterations,
                 residual: info.true_residual,
-            }
-            .into());
-        }
-        if reason < 0 {
-            return Err(NotConverged {
-                reason,
-                reason_name: info.reason_name,
-                iterations: info.iterations,
-                residual,
             }
             .into());
         }
@@ -294,7 +294,12 @@ impl<'a> Ksp<'a> {
             ffi::VecDestroy(&mut r);
             computed?;
         }
-        Ok(if rhs > 0.0 { residual / rhs } else { 0.0 })
+        // A NaN in b makes the ratio NaN too (a comparison would turn it into 0).
+        Ok(if rhs > 0.0 || rhs.is_nan() {
+            residual / rhs
+        } else {
+            0.0
+        })
     }
 
     /// The PC type, e.g. "icc", "bjacobi" or "hypre" (set from the options already).

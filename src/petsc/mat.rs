@@ -393,7 +393,15 @@ mod tests {
     ) {
         let universe = mpi::initialize().expect("MPI starts once per test process");
         let world = universe.world();
-        let petsc = Petsc::initialize(&["isph-unit-test".to_string()]).expect("PETSc starts");
+        let petsc =
+            Petsc::initialize(&universe, &["isph-unit-test".to_string()]).expect("PETSc starts");
+        assert!(
+            matches!(
+                Petsc::initialize(&universe, &["again".to_string()]),
+                Err(PetscError::Invalid(_))
+            ),
+            "a second PETSc in the process"
+        );
         let comm = Comm::new(&petsc, &world);
         let n = 6;
         let (offsets, columns, values) = second_difference(n);

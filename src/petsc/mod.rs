@@ -35,11 +35,13 @@ pub use mat::{Matrix, Rows};
 pub use symmetric::SymmetricOperator;
 pub use vec::Vector;
 
+use mpi::environment::Universe;
 use std::cell::RefCell;
 use std::collections::HashSet;
 use std::ffi::{CStr, CString};
 use std::marker::PhantomData;
 use std::os::raw::c_char;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// PETSc's global index type (32-bit in the Debian build).
 pub type Index = ffi::PetscInt;
@@ -58,10 +60,11 @@ pub type Index = ffi::PetscInt;
 /// use mpi::traits::*;
 /// let universe = mpi::initialize().unwrap();
 /// let world = universe.world();
-/// let petsc = Petsc::initialize(&["example".to_string()]).unwrap();
+/// let petsc = Petsc::initialize(&universe, &["example".to_string()]).unwrap();
 /// let vector = Vector::new(Comm::new(&petsc, &world), 4, 4 * world.size() as usize).unwrap();
 /// drop(vector);
 /// drop(petsc);
+/// drop(universe);
 /// ```
 /// and finalising PETSc while one lives does not compile:
 /// ```compile_fail,E0505
@@ -69,7 +72,7 @@ pub type Index = ffi::PetscInt;
 /// use mpi::traits::*;
 /// let universe = mpi::initialize().unwrap();
 /// let world = universe.world();
-/// let petsc = Petsc::initialize(&["example".to_string()]).unwrap();
+/// let petsc = Petsc::initialize(&universe, &["example".to_string()]).unwrap();
 /// let vector = Vector::new(Comm::new(&petsc, &world), 4, 4 * world.size() as usize).unwrap();
 /// drop(petsc);
 /// drop(vector);
@@ -78,12 +81,12 @@ pub type Index = ffi::PetscInt;
 pub struct Comm<'a> {
     raw: ffi::MPI_Comm,
     size: usize,
-    alive: PhantomData<&'a Petsc>,
+    alive: PhantomData<&'a ()>,
 }
 
 impl<'a> Comm<'a> {
     /// The handle of `comm` for objects that live no longer than `petsc` and `comm`.
-    pub fn new<C: mpi::topology::Communicator>(_petsc: &'a Petsc, comm: &'a C) -> Comm<'a> {
+    pub fn new<C: mpi::topology::Communicator>(_petsc: &'a Petsc<'_>, comm: &'a C) -> Comm<'a> {
         Comm {
             raw: comm.as_raw().0 as ffi::MPI_Comm,
             size: comm.size() as usize,
@@ -98,7 +101,8 @@ impl<'a> Comm<'a> {
     /// This process alone (MPI_COMM_SELF), for sequential objects of the same lifetime.
     pub(crate) fn self_comm(self) -> Comm<'a> {
         // SAFETY: reads rsmpi's handle of the predefined MPI_COMM_SELF, which is valid
-        // while MPI is initialised (as it is while `self` lives).
+        // while MPI is initialised: `self` borrows the Petsc guard, which borrows the
+        // rsmpi universe.
         let raw = unsafe { mpi::ffi::RSMPI_COMM_SELF };
         Comm {
             raw: raw.0 as ffi::MPI_Comm,
@@ -113,24 +117,35 @@ impl<'a> Comm<'a> {
     }
 }
 
-/// Guard for an initialised PETSc: `PetscFinalize` runs on drop.
-///
-/// MPI must already be initialised (by rsmpi): PETSc then leaves MPI finalisation to it,
-/// so drop this guard before the rsmpi `Universe`.
-pub struct Petsc {
+/// Guard for an initialised PETSc: `PetscFinalize` runs on drop. At most one is made per
+/// process, and it borrows the rsmpi [`Universe`] that initialised MPI (PETSc leaves MPI
+/// finalisation to it), so it cannot outlive MPI.
+pub struct Petsc<'u> {
     // Keeps the argument strings alive for as long as PETSc may look at them.
     _args: Vec<CString>,
     _argv: Vec<*mut c_char>,
     /// Options set by [`Petsc::set_default_option`] (without the leading '-'): ours, so
     /// [`Petsc::unused_options`] does not report them.
     defaults: RefCell<HashSet<String>>,
+    universe: PhantomData<&'u Universe>,
 }
 
-impl Petsc {
-    /// Initialises PETSc with `args` as its command line (program name first).
+/// Set by the first [`Petsc::initialize`]: PETSc is initialised once per process (a second
+/// PetscInitialize would return at once, and the first guard's drop would finalise PETSc
+/// under the second's objects).
+static INITIALIZED: AtomicBool = AtomicBool::new(false);
+
+impl<'u> Petsc<'u> {
+    /// Initialises PETSc with `args` as its command line (program name first), on the MPI
+    /// that `universe` started. Only once per process: a second call is an error.
     ///
     /// `PETSC_OPTIONS` from the environment is read by PETSc itself.
-    pub fn initialize(args: &[String]) -> Result<Petsc> {
+    pub fn initialize(_universe: &'u Universe, args: &[String]) -> Result<Petsc<'u>> {
+        if INITIALIZED.swap(true, Ordering::SeqCst) {
+            return Err(PetscError::invalid(
+                "PETSc is initialised once per process, and it was already",
+            ));
+        }
         let args: Vec<CString> = args
             .iter()
             .map(|a| {
@@ -161,6 +176,7 @@ impl Petsc {
             _args: args,
             _argv: argv,
             defaults: RefCell::default(),
+            universe: PhantomData,
         })
     }
 
@@ -260,10 +276,11 @@ impl Petsc {
 /// debug builds), so they are still unread before it: seen by running with each.
 pub const READ_AT_FINALIZE: &[&str] = &["options_left", "options_view", "checkstack"];
 
-impl Drop for Petsc {
+impl Drop for Petsc<'_> {
     fn drop(&mut self) {
         // SAFETY: every PETSc object is owned by a guard that borrows this one through
-        // its `Comm<'a>`, so all are dropped by now; `PetscFinalize` is called once.
+        // its `Comm<'a>`, so all are dropped by now; this is the process's only guard, so
+        // `PetscFinalize` is called once; MPI is still initialised (we borrow the universe).
         unsafe {
             ffi::PetscFinalize();
         }
