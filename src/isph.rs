@@ -44,26 +44,50 @@ pub struct PoissonRows {
     pub offsets: Vec<usize>,
     pub columns: Vec<Index>,
     pub values: Vec<f64>,
+    /// Nonzeros of the whole rows, whether stored or not ([`RowEntries`]).
+    pub nonzeros: usize,
+}
+
+/// Which entries of each row [`assemble_poisson_rows`] stores.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RowEntries {
+    /// All of them, as an AIJ matrix needs.
+    All,
+    /// The diagonal, the columns of this rank's later rows and every column of another
+    /// rank's: what [`SymmetricOperator::from_rows`] reads of a symmetric matrix, about
+    /// half the entries, so half the rows to sort and copy.
+    UpperAndCoupling,
 }
 
 /// Assembles [`PoissonRows`] for the owned particles. With `pinned = Some(id)` the row
 /// and column of that particle are eliminated symmetrically (as MatZeroRowsColumns with
 /// p = 0 would): its row keeps only its diagonal, other rows drop its column. Listed
-/// pairs beyond the kernel support (lists with a skin) are left out.
+/// pairs beyond the kernel support (lists with a skin) are left out. `entries` says which
+/// entries are stored; the diagonal always sums the whole row.
 ///
 /// With `preconditioner_cutoff = Some(g)` it also returns, from the same pass, the rows
 /// of the same Laplacian over the nearer pairs only, those with |G(rₐᵦ)| > g (see
 /// [`preconditioner_cutoff`]): symmetric with zero row sums too, so the dropped
 /// couplings are in effect lumped into the diagonal and the constant stays in its null
-/// space.
+/// space. Those are whole rows: a cutoff needs `entries = RowEntries::All`.
 pub fn assemble_poisson_rows<const D: usize>(
     particles: &Particles<D>,
     neighbors: &NeighborList,
     pinned: Option<u64>,
     preconditioner_cutoff: Option<f64>,
+    entries: RowEntries,
 ) -> (PoissonRows, Option<PoissonRows>) {
+    assert!(
+        preconditioner_cutoff.is_none() || entries == RowEntries::All,
+        "the near-pair rows are taken from whole rows"
+    );
     let owned = particles.owned();
-    let mut rows = PoissonRows::with_capacity(owned, neighbors.pairs() + owned);
+    let stored_pairs = match entries {
+        RowEntries::All => neighbors.pairs(),
+        // Half the pairs, and a little more for those with ghosts.
+        RowEntries::UpperAndCoupling => neighbors.pairs() / 2 + neighbors.pairs() / 16,
+    };
+    let mut rows = PoissonRows::with_capacity(owned, stored_pairs + owned);
     // At c = 2 about half the pairs are near ones.
     let mut near_rows = preconditioner_cutoff
         .map(|_| PoissonRows::with_capacity(owned, neighbors.pairs() / 2 + owned));
@@ -94,6 +118,12 @@ pub fn assemble_poisson_rows<const D: usize>(
                 near_diagonal -= weight;
             }
             if is_pinned_row || pinned == Some(particles.id[b]) {
+                continue;
+            }
+            rows.nonzeros += 1;
+            let stored =
+                entries == RowEntries::All || b >= owned || particles.row[b] > particles.row[a];
+            if !stored {
                 continue;
             }
             rows.push(particles.row[b] as Index, weight);
@@ -127,6 +157,7 @@ impl PoissonRows {
             offsets,
             columns: Vec::with_capacity(entries),
             values: Vec::with_capacity(entries),
+            nonzeros: 0,
         }
     }
 
@@ -135,6 +166,7 @@ impl PoissonRows {
     fn start_row(&mut self, row: Index) {
         self.columns.push(row);
         self.values.push(0.0);
+        self.nonzeros += 1;
     }
 
     /// An off-diagonal entry of the open row.
@@ -164,6 +196,7 @@ impl PoissonRows {
                     rows.values[start + k]
                 };
                 self.push(rows.columns[start + k], value);
+                self.nonzeros += 1;
             }
         }
         self.offsets.push(self.columns.len());
@@ -436,8 +469,15 @@ impl<'a> PressureSolver<'a> {
         } else {
             self.preconditioner_cutoff
         };
-        let (poisson, near) = assemble_poisson_rows(particles, neighbors, pinned, cutoff);
-        let nonzeros = comm::sum(comm, poisson.columns.len() as f64) as usize;
+        // A reused preconditioner needs no matrix, so a symmetric operator is all that is
+        // built, and it reads only the upper triangle and the coupling.
+        let entries = if reuse && self.operator == Operator::Symmetric {
+            RowEntries::UpperAndCoupling
+        } else {
+            RowEntries::All
+        };
+        let (poisson, near) = assemble_poisson_rows(particles, neighbors, pinned, cutoff, entries);
+        let nonzeros = comm::sum(comm, poisson.nonzeros as f64) as usize;
         // Rows are numbered rank after rank (`Decomposition::assign_rows`), as PETSc lays
         // them out.
         let rows = Rows::new(
@@ -844,15 +884,53 @@ mod tests {
     #[test]
     fn matrix_is_symmetric_with_zero_row_sums_before_the_pin() {
         let (particles, neighbors, _) = lattice(20, 1.33);
-        let (rows, near) = assemble_poisson_rows(&particles, &neighbors, None, None);
+        let (rows, near) =
+            assemble_poisson_rows(&particles, &neighbors, None, None, RowEntries::All);
         assert!(near.is_none());
         assert_symmetric_laplacian(&rows);
         // Pinning removes row and column 0 except the diagonal, keeping symmetry.
-        let (pinned, _) =
-            assemble_poisson_rows(&particles, &neighbors, Some(PINNED_PARTICLE), None);
+        let (pinned, _) = assemble_poisson_rows(
+            &particles,
+            &neighbors,
+            Some(PINNED_PARTICLE),
+            None,
+            RowEntries::All,
+        );
         assert_eq!(pinned.offsets[1] - pinned.offsets[0], 1);
         assert_eq!(pinned.values[0], diagonal(&rows, 0));
         assert!(!pinned.columns[pinned.offsets[1]..].contains(&0));
+    }
+
+    #[test]
+    fn upper_rows_are_the_whole_rows_cut_to_the_upper_triangle() {
+        let (particles, neighbors, _) = lattice(20, 1.33);
+        for pinned in [None, Some(PINNED_PARTICLE)] {
+            let (full, _) =
+                assemble_poisson_rows(&particles, &neighbors, pinned, None, RowEntries::All);
+            let (upper, _) = assemble_poisson_rows(
+                &particles,
+                &neighbors,
+                pinned,
+                None,
+                RowEntries::UpperAndCoupling,
+            );
+            assert_eq!(upper.nonzeros, full.nonzeros);
+            assert_eq!(full.nonzeros, full.columns.len());
+            for a in 0..full.offsets.len() - 1 {
+                let row = particles.row[a] as Index;
+                let cut: Vec<(Index, f64)> = (full.offsets[a]..full.offsets[a + 1])
+                    .map(|k| (full.columns[k], full.values[k]))
+                    .filter(|&(column, _)| column >= row)
+                    .collect();
+                let stored: Vec<(Index, f64)> = (upper.offsets[a]..upper.offsets[a + 1])
+                    .map(|k| (upper.columns[k], upper.values[k]))
+                    .collect();
+                assert_eq!(stored, cut, "row {row}, pinned {pinned:?}");
+            }
+            // One rank, so no coupling: the diagonal and half of the rest.
+            let rows = full.offsets.len() - 1;
+            assert_eq!(2 * upper.columns.len(), full.columns.len() + rows);
+        }
     }
 
     #[test]
@@ -866,8 +944,9 @@ mod tests {
             cutoff,
             Some(kernel.gradient_factor_from_squared(4.0 * h * h).abs())
         );
-        let (full, _) = assemble_poisson_rows(&particles, &neighbors, None, None);
-        let (rows, near) = assemble_poisson_rows(&particles, &neighbors, None, cutoff);
+        let (full, _) = assemble_poisson_rows(&particles, &neighbors, None, None, RowEntries::All);
+        let (rows, near) =
+            assemble_poisson_rows(&particles, &neighbors, None, cutoff, RowEntries::All);
         // A itself is unchanged, to the bit.
         assert_eq!((&rows.columns, &rows.values), (&full.columns, &full.values));
         let near = near.expect("asked for");
@@ -893,8 +972,13 @@ mod tests {
             "{kept} of {off_diagonal}"
         );
         // The pin eliminates the centre's row and column from both.
-        let (_, pinned) =
-            assemble_poisson_rows(&particles, &neighbors, Some(PINNED_PARTICLE), cutoff);
+        let (_, pinned) = assemble_poisson_rows(
+            &particles,
+            &neighbors,
+            Some(PINNED_PARTICLE),
+            cutoff,
+            RowEntries::All,
+        );
         let pinned = pinned.expect("asked for");
         assert_eq!(pinned.offsets[1] - pinned.offsets[0], 1);
         assert_eq!(pinned.values[0], diagonal(&near, 0));
