@@ -28,7 +28,9 @@ impl<'a> SymmetricOperator<'a> {
         let (local_rows, owned) = (rows.local_rows(), rows.owned_range(comm)?);
         let (global_rows, offsets, columns, values) =
             (rows.global_rows, rows.offsets, rows.columns, rows.values);
-        let mut upper = UpperTriangleBuilder::with_capacity(local_rows, columns.len() / 2);
+        // Whole rows put about half their entries in the upper triangle, rows cut to it
+        // nearly all (only the capacity used is touched).
+        let mut upper = UpperTriangleBuilder::with_capacity(local_rows, columns.len());
         let mut coupling = CouplingRows::default();
         for (local_row, row) in offsets.windows(2).enumerate() {
             let row_column = owned.start + local_row as Index;
