@@ -494,7 +494,7 @@ impl<'a> PressureSolver<'a> {
             None
         } else {
             let preconditioner_nonzeros = near.as_ref().map_or(nonzeros, |near| {
-                comm::sum(comm, near.columns.len() as f64) as usize
+                comm::sum(comm, near.nonzeros as f64) as usize
             });
             if near.is_some() && !self.sparsity_logged && comm.rank() == 0 {
                 log::info!(
@@ -584,7 +584,7 @@ impl<'a> PressureSolver<'a> {
         let started = Instant::now();
         let info = ksp.solve(&b, &mut x)?;
         let solve_seconds = started.elapsed().as_secs_f64();
-        if info.reason_name == "CONVERGED_ITS" && !self.untested_logged {
+        if info.tested_no_tolerance() && !self.untested_logged {
             self.untested_logged = true;
             if comm.rank() == 0 {
                 log::warn!(

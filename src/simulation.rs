@@ -229,7 +229,7 @@ impl Output {
     /// last snapshot of `particles.vtkhdf` stays the last finite state and `--resume`
     /// (with a smaller `time.dt`, say) can start from it.
     pub fn blowup_snapshot<const D: usize>(
-        &mut self,
+        &self,
         comm: &SimpleCommunicator,
         particles: &Particles<D>,
         time: f64,

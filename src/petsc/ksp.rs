@@ -39,6 +39,19 @@ pub struct SolveInfo {
     pub reason_name: &'static str,
 }
 
+/// `KSP_CONVERGED_ITS`: the iteration count was reached without a convergence test.
+const CONVERGED_ITS: i32 = 4;
+/// `KSP_DIVERGED_NANORINF`.
+const DIVERGED_NANORINF: i32 = -9;
+
+impl SolveInfo {
+    /// The solve stopped at its iteration count without testing a tolerance
+    /// (CONVERGED_ITS: `-ksp_norm_type none`, `-ksp_type preonly`).
+    pub fn tested_no_tolerance(&self) -> bool {
+        self.reason == CONVERGED_ITS
+    }
+}
+
 /// KSPSolve returned without converging (it does not fail by itself).
 #[derive(Debug, Clone, thiserror::Error)]
 #[error("linear solve did not converge: {reason_name} ({reason}) after {iterations} iterations, residual {residual:e}")]
@@ -75,7 +88,7 @@ pub fn reason_name(reason: i32) -> &'static str {
         9 => "CONVERGED_ATOL_NORMAL",
         2 => "CONVERGED_RTOL",
         3 => "CONVERGED_ATOL",
-        4 => "CONVERGED_ITS",
+        CONVERGED_ITS => "CONVERGED_ITS",
         5 => "CONVERGED_CG_NEG_CURVE",
         6 => "CONVERGED_CG_CONSTRAINED",
         7 => "CONVERGED_STEP_LENGTH",
@@ -88,7 +101,7 @@ pub fn reason_name(reason: i32) -> &'static str {
         -6 => "DIVERGED_BREAKDOWN_BICG",
         -7 => "DIVERGED_NONSYMMETRIC",
         -8 => "DIVERGED_INDEFINITE_PC",
-        -9 => "DIVERGED_NANORINF",
+        DIVERGED_NANORINF => "DIVERGED_NANORINF",
         -10 => "DIVERGED_INDEFINITE_MAT",
         -11 => "DIVERGED_PC_FAILED",
         _ => "UNKNOWN_REASON",
@@ -253,7 +266,6 @@ impl<'a> Ksp<'a> {
             .into());
         }
         if !info.true_residual.is_finite() {
-            const DIVERGED_NANORINF: i32 = -9;
             return Err(NotConverged {
                 reason: DIVERGED_NANORINF,
                 reason_name: reason_name(DIVERGED_NANORINF),
