@@ -16,11 +16,14 @@ def environment():
 
 
 def command(ranks, case, out_dir=None, overrides=(), petsc=(), flags=()):
-    """mpirun -n RANKS isph CASE [-o OUT_DIR] [FLAGS] [--set KEY=VALUE ...] [-- PETSC ...]."""
+    """mpirun -n RANKS isph CASE [-o OUT_DIR] [FLAGS] [--overwrite unless resuming]
+    [--set KEY=VALUE ...] [-- PETSC ...]."""
     line = ["mpirun", "--oversubscribe", "-n", str(ranks), str(ISPH), str(case)]
     if out_dir is not None:
         line += ["-o", str(out_dir)]
     line += list(flags)
+    if "--resume" not in flags:
+        line.append("--overwrite")  # the scripts' own directories, made again each time
     for override in overrides:
         line += ["--set", override]
     if petsc:

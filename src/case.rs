@@ -422,8 +422,12 @@ const MAX_ITERATIONS_LIMIT: usize = crate::petsc::Index::MAX as usize;
 
 /// Largest `solver.reuse_preconditioner_steps`. The neighbour lists must hold for that
 /// many steps, so their radius grows with it (3h + 2.2 (k - 1) CFL h): at k = 16 and
-/// CFL 1/8 it is 7.1h, five times the pairs of 3h.
+/// CFL 1/8 it is 7.1h, (7.1/3)² ≈ 5.6 times the pairs of 3h.
 const MAX_REUSE_STEPS: usize = 16;
+
+/// Largest skin of the ISPH neighbour lists, in units of h: just above that of 16 steps
+/// at CFL 1/8 (4.125h, see [`MAX_REUSE_STEPS`]).
+const MAX_LIST_SKIN_IN_H: f64 = 4.2;
 
 fn invalid(key: &str, value: impl std::fmt::Display, allowed: &str) -> CaseError {
     CaseError::Invalid {
@@ -577,22 +581,27 @@ impl Case {
         }
         positive("flow.half_separation", self.flow.half_separation)?;
         positive("domain.radius", self.domain.radius)?;
-        if self.flow_kind() == FlowKind::LambOseenDipole
-            && self.flow.half_separation >= self.domain.radius
-        {
-            return Err(invalid(
-                "flow.half_separation",
-                self.flow.half_separation,
-                &format!(
-                    "must be less than domain.radius = {} (the vortices lie at ±half_separation)",
-                    self.domain.radius
-                ),
-            ));
-        }
         positive("flow.reynolds", self.flow.reynolds)?;
         positive("flow.density", self.flow.density)?;
         if self.domain.rings < 4 {
             return Err(invalid("domain.rings", self.domain.rings, "at least 4"));
+        }
+        // Counted ring by ring only for lattices that might fit (nearly π rings² particles).
+        let particles = if self.domain.rings <= 100_000 {
+            crate::init::ring_lattice(self).particle_count()
+        } else {
+            usize::MAX
+        };
+        if particles > crate::io::MAX_SNAPSHOT_PARTICLES {
+            return Err(invalid(
+                "domain.rings",
+                self.domain.rings,
+                &format!(
+                    "at most {} particles (about π rings²): a snapshot is gathered with \
+                     MPI's 32-bit counts",
+                    crate::io::MAX_SNAPSHOT_PARTICLES
+                ),
+            ));
         }
         if self.domain.boundary_rows == 0 {
             return Err(invalid(
@@ -606,6 +615,21 @@ impl Case {
                 "domain.boundary_rows",
                 self.domain.boundary_rows,
                 &format!("fewer than domain.rings = {}", self.domain.rings),
+            ));
+        }
+        // The vortices lie at ±half_separation with core radius 1 (section IV); the
+        // fixed rings, whose velocity is zero, start at the wall radius.
+        let wall = crate::init::ring_lattice(self).wall_radius();
+        if self.flow_kind() == FlowKind::LambOseenDipole && self.flow.half_separation + 1.0 >= wall
+        {
+            return Err(invalid(
+                "flow.half_separation",
+                self.flow.half_separation,
+                &format!(
+                    "must be less than {:.4}: the fixed rings start at r = {wall:.4}, and each \
+                     vortex's core (radius 1) must lie in the fluid",
+                    wall - 1.0
+                ),
             ));
         }
         if !(self.sph.h_over_dx.is_finite()
@@ -659,6 +683,19 @@ impl Case {
                 &format!(
                     "allowed 1 <= reuse_preconditioner_steps <= {MAX_REUSE_STEPS} (1: a new \
                      preconditioner every step; the neighbour lists' skin grows with it)"
+                ),
+            ));
+        }
+        let skin =
+            crate::isph::list_skin_in_h(self.solver.reuse_preconditioner_steps, self.time.cfl);
+        if self.scheme == Scheme::Isph && skin > MAX_LIST_SKIN_IN_H {
+            return Err(invalid(
+                "solver.reuse_preconditioner_steps",
+                self.solver.reuse_preconditioner_steps,
+                &format!(
+                    "too many for time.cfl = {}: the neighbour lists would need a skin of \
+                     {skin:.2}h for them, more than {MAX_LIST_SKIN_IN_H}h (lower either)",
+                    self.time.cfl
                 ),
             ));
         }
@@ -776,6 +813,9 @@ mod tests {
             ("flow.swirl=0", "flow.swirl"),
             ("domain.boundary_rows=0", "domain.boundary_rows"),
             ("flow.half_separation=25", "flow.half_separation"),
+            // The fixed rings start at 19.68, so a core of radius 1 at 19 reaches them.
+            ("flow.half_separation=19", "flow.half_separation"),
+            ("domain.rings=7000", "domain.rings"),
             (
                 "solver.reuse_preconditioner_steps=17",
                 "solver.reuse_preconditioner_steps",
@@ -790,10 +830,18 @@ mod tests {
         for fine in [
             "flow.swirl=-0.5",
             "solver.reuse_preconditioner_steps=16",
-            "flow.half_separation=19",
+            "flow.half_separation=18.5",
         ] {
             assert!(load(MINIMAL, &[fine]).is_ok(), "{fine}");
         }
+        let skin = error_of(
+            MINIMAL,
+            &["solver.reuse_preconditioner_steps=16", "time.cfl=0.5"],
+        );
+        assert!(
+            skin.contains("`solver.reuse_preconditioner_steps`") && skin.contains("16.50h"),
+            "{skin}"
+        );
         // One vortex at the origin has no use for half_separation.
         assert!(load(MINIMAL, &["flow.kind=lamb_oseen", "domain.radius=1.5"]).is_ok());
     }

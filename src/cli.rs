@@ -46,6 +46,10 @@ pub struct Args {
     /// end time may be later). Steps after that snapshot are done again.
     #[arg(long)]
     pub resume: bool,
+    /// Start a new run even if the output directory holds one (its snapshots and
+    /// diagnostics are replaced). Without it, such a run is refused.
+    #[arg(long, conflicts_with = "resume")]
+    pub overwrite: bool,
     /// Options for PetscInitialize (after `--`).
     #[arg(last = true, value_name = "PETSC_OPTIONS")]
     pub petsc: Vec<String>,
@@ -121,6 +125,26 @@ fn wcsph_sound_speed(case: &Case, initial_vmax: f64) -> Result<f64, CaseError> {
     Ok(speed)
 }
 
+/// A new run would truncate the snapshots and diagnostics of one already in `paths`,
+/// perhaps hours of work: that takes `--overwrite`.
+fn refuse_to_replace(paths: &OutputPaths) -> anyhow::Result<()> {
+    let held: Vec<String> = [paths.particles(), paths.diagnostics()]
+        .iter()
+        .filter(|path| path.exists())
+        .filter_map(|path| path.file_name())
+        .map(|name| name.to_string_lossy().into_owned())
+        .collect();
+    if held.is_empty() {
+        return Ok(());
+    }
+    anyhow::bail!(
+        "{} already holds a run ({}): continue it with --resume, or replace it with \
+         --overwrite",
+        paths.dir.display(),
+        held.join(", ")
+    )
+}
+
 fn threads_per_rank(case: &Case, world: &SimpleCommunicator) -> usize {
     case.parallel.threads.unwrap_or_else(|| {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -154,6 +178,14 @@ fn execute(
     let paths = OutputPaths {
         dir: case.output_dir(),
     };
+    if !(args.resume || args.check || args.overwrite) {
+        let local = if rank == 0 {
+            refuse_to_replace(&paths)
+        } else {
+            Ok(())
+        };
+        crate::comm::agree(world, local)?;
+    }
     let (mut particles, resumed_from) = if args.resume && !args.check {
         let loaded = crate::resume::load::<2>(&paths, &case, resolved.particles, rank, ranks)
             .map_err(anyhow::Error::from);

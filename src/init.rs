@@ -36,6 +36,11 @@ impl RingLattice {
         1 + (1..=self.rings).map(Self::ring_count).sum::<usize>()
     }
 
+    /// Radius of the innermost ring of dummy particles: where the wall starts.
+    pub fn wall_radius(&self) -> f64 {
+        (self.rings + 1 - self.boundary_rows.min(self.rings)) as f64 * self.spacing()
+    }
+
     /// Number of dummy boundary particles.
     pub fn boundary_count(&self) -> usize {
         (self.rings + 1 - self.boundary_rows.min(self.rings)..=self.rings)

@@ -350,6 +350,36 @@ pub fn petsc_preconditioner(
     }
 }
 
+/// Sets a throwaway solver with `params` (and the PETSc options) up on a small SPD
+/// matrix, the 1D Laplacian with four rows per rank, every rank alike. Options PETSc
+/// cannot use with this layout (a factorisation without a parallel solver package, an
+/// unknown one) thus fail before the run, as an error the ranks agree on; in a step's
+/// KSPSetUp a failed call aborts all ranks, since another rank may be waiting in a
+/// collective call.
+fn try_set_up(comm: petsc::Comm, rank: usize, params: &SolveParams) -> petsc::Result<()> {
+    const ROWS_PER_RANK: usize = 4;
+    let global = ROWS_PER_RANK * comm.size();
+    let first = rank * ROWS_PER_RANK;
+    let (mut offsets, mut columns, mut values) = (vec![0], Vec::new(), Vec::new());
+    for row in first..first + ROWS_PER_RANK {
+        for (column, value) in [
+            (row.checked_sub(1), -1.0),
+            (Some(row), 2.0),
+            (Some(row + 1), -1.0),
+        ] {
+            if let Some(column) = column.filter(|&c| c < global) {
+                columns.push(column as Index);
+                values.push(value);
+            }
+        }
+        offsets.push(columns.len());
+    }
+    let matrix = Matrix::from_rows(comm, Rows::new(comm, global, &offsets, &columns, &values)?)?;
+    let mut ksp = Ksp::new(comm, params)?;
+    ksp.set_operator(&matrix)?;
+    ksp.set_up()
+}
+
 impl<'a> PressureSolver<'a> {
     /// Configures KSP and PC from the case; PETSc options (`-ksp_type`, `-pc_type`, ...)
     /// override it, since `KSPSetFromOptions` runs last.
@@ -393,6 +423,15 @@ impl<'a> PressureSolver<'a> {
                 "-pc_type {pc_type} has no parallel implementation in PETSc ({ranks} ranks): \
                  use solver.pc = \"icc\" (block Jacobi with ICC(0) on each rank's block), \
                  or -pc_type bjacobi -sub_pc_type {pc_type}"
+            )));
+        }
+        let tried = try_set_up(petsc_comm, comm.rank() as usize, &params);
+        if !petsc::all_ranks_agree(petsc_comm, tried.is_ok())? {
+            let error = tried
+                .err()
+                .map_or("on another rank".to_string(), |e| e.to_string());
+            return Err(petsc::PetscError::Invalid(format!(
+                "the solver options fail on a small test matrix, before the first step: {error}"
             )));
         }
         if solver.pc == Preconditioner::Icc && ranks > 1 && pc_type == "bjacobi" {
@@ -643,6 +682,12 @@ fn set_operators(
     ksp.set_operators(operator, preconditioning)
 }
 
+/// Skin of the neighbour lists, in units of h, for a preconditioner reused over
+/// `reuse_steps` steps at CFL number `cfl`: 2 · 1.1 (k - 1) CFL (see [`Isph::new`]).
+pub fn list_skin_in_h(reuse_steps: usize, cfl: f64) -> f64 {
+    2.0 * 1.1 * reuse_steps.saturating_sub(1) as f64 * cfl
+}
+
 /// The ISPH scheme: viscosity model, pressure solver and neighbour-list skin.
 pub struct Isph<'a, const D: usize> {
     pub viscosity: ViscosityModel,
@@ -669,11 +714,7 @@ impl<'a, const D: usize> Isph<'a, D> {
         reuse_steps: usize,
         cfl: f64,
     ) -> Self {
-        let skin = if reuse_steps > 1 {
-            2.0 * 1.1 * (reuse_steps - 1) as f64 * cfl * params.kernel.h()
-        } else {
-            0.0
-        };
+        let skin = list_skin_in_h(reuse_steps, cfl) * params.kernel.h();
         Isph {
             viscosity,
             params,

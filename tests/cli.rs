@@ -488,6 +488,29 @@ fn petsc_icc_on_several_ranks_is_a_one_line_error_before_the_first_step() {
         "{text}"
     );
     assert!(!text.contains("step 1"), "{text}");
+    // Naming PETSc's own solver package gets past that check, but not past the trial
+    // set-up on a small matrix: still one line, before the first step, no MPI_Abort.
+    let dir = tempfile::tempdir().unwrap();
+    let output = small_dipole(
+        2,
+        dir.path(),
+        &[
+            "--",
+            "-pc_type",
+            "icc",
+            "-pc_factor_mat_solver_type",
+            "petsc",
+        ],
+    );
+    assert!(!output.status.success());
+    let text = stderr(&output);
+    let errors: Vec<&str> = text.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(errors.len(), 1, "{text}");
+    assert!(errors[0].contains("small test matrix"), "{text}");
+    assert!(
+        !text.contains("step 1") && !text.contains("MPI_ABORT"),
+        "{text}"
+    );
     // On one rank it is PETSc's ICC.
     let dir = tempfile::tempdir().unwrap();
     assert_success(&small_dipole(
@@ -1112,4 +1135,41 @@ fn resume_without_an_earlier_run_is_a_one_line_error() {
     let message = stderr(&output);
     assert_eq!(message.matches("error:").count(), 1, "{message}");
     assert!(message.contains("sph.viscosity"), "{message}");
+}
+
+#[test]
+fn a_new_run_does_not_replace_one_in_its_directory_without_overwrite() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |flags: &[&str]| {
+        let args = case_args(
+            "lamb_oseen_dipole.toml",
+            dir.path(),
+            flags,
+            &["domain.rings=20", "time.end=0.2", "output.interval=0.1"],
+        );
+        isph_args(2, &args)
+    };
+    assert_success(&run(&[]));
+    let before = std::fs::read(dir.path().join("diagnostics.csv")).unwrap();
+    let output = run(&[]);
+    assert!(!output.status.success());
+    let message = stderr(&output);
+    assert_eq!(message.matches("error:").count(), 1, "{message}");
+    assert!(
+        message.contains("already holds a run")
+            && message.contains("particles.vtkhdf, diagnostics.csv")
+            && message.contains("--overwrite"),
+        "{message}"
+    );
+    assert_eq!(
+        std::fs::read(dir.path().join("diagnostics.csv")).unwrap(),
+        before,
+        "the refused run left the old one as it was"
+    );
+    assert_success(&run(&["--overwrite"]));
+    let steps: Vec<f64> = read_dataset(dir.path(), "Steps/Values");
+    assert_eq!(steps.len(), 3, "{steps:?}");
+    assert!((steps[2] - 0.2).abs() < 1e-12, "{steps:?}");
+    // --overwrite and --resume contradict each other.
+    assert!(!run(&["--overwrite", "--resume"]).status.success());
 }

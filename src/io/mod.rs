@@ -14,6 +14,14 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 pub use vtkhdf::{Snapshot, VtkHdfWriter};
 
+/// Words per particle in a gathered snapshot: id, rank, boundary, 3 position,
+/// 3 velocity, pressure, density, mass, 3 acceleration, density rate.
+const WORDS: usize = 16;
+
+/// Most particles a snapshot can gather: MPI counts (and rank 0's displacements) are
+/// 32-bit integers. The case refuses larger lattices (`domain.rings`).
+pub const MAX_SNAPSHOT_PARTICLES: usize = Count::MAX as usize / WORDS;
+
 /// Gathers the owned particles of all ranks onto rank 0, sorted by global id
 /// (collective; `None` on the other ranks).
 pub fn gather_snapshot<const D: usize>(
@@ -21,9 +29,6 @@ pub fn gather_snapshot<const D: usize>(
     particles: &Particles<D>,
     time: f64,
 ) -> Option<Snapshot> {
-    // Per particle: id, rank, boundary, 3 position, 3 velocity, pressure, density, mass,
-    // 3 acceleration, density rate.
-    const WORDS: usize = 16;
     let mut local = Vec::with_capacity(particles.owned() * WORDS);
     // Vectors are written with 3 components (zeros beyond D).
     let push_vector = |local: &mut Vec<f64>, v: &nalgebra::SVector<f64, D>| {
@@ -88,7 +93,8 @@ pub struct DiagnosticsRow {
     pub kinetic_energy: f64,
     pub ksp_iterations: usize,
     pub ksp_residual: f64,
-    /// ‖b - A p‖ / ‖b‖ of the solution ([`crate::petsc::SolveInfo::true_residual`]).
+    /// ‖b - A p‖ / ‖b‖ of the solution, ‖A p‖ for b = 0
+    /// ([`crate::petsc::SolveInfo::true_residual`]).
     pub true_residual: f64,
     pub ksp_reason: String,
     pub setup_seconds: f64,

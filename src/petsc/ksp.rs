@@ -28,8 +28,9 @@ pub struct SolveInfo {
     pub iterations: usize,
     /// Final residual norm as KSP measures it (preconditioned for left PC in CG's default).
     pub residual: f64,
-    /// ‖b - A x‖ / ‖b‖ of the returned x, computed after the solve with the KSP's
-    /// operator: the accuracy reached, comparable whatever the preconditioner and norm.
+    /// ‖b - A x‖ / ‖b‖ of the returned x (‖A x‖ for b = 0), computed after the solve
+    /// with the KSP's operator: the accuracy reached, comparable whatever the
+    /// preconditioner and norm.
     pub true_residual: f64,
     /// The norm `residual` and the tolerance are measured in (KSPGetNormType), e.g.
     /// "preconditioned" or "unpreconditioned".
@@ -116,6 +117,16 @@ fn norm_name(norm: ffi::KSPNormType) -> &'static str {
         ffi::KSPNormType_KSP_NORM_UNPRECONDITIONED => "unpreconditioned",
         ffi::KSPNormType_KSP_NORM_NATURAL => "natural",
         _ => "default",
+    }
+}
+
+/// `residual / rhs`, or `residual` itself for `rhs = 0` (a zero b). A NaN in either
+/// gives NaN: a comparison such as `rhs > 0` alone would turn it into a finite number.
+fn relative_to(residual: f64, rhs: f64) -> f64 {
+    if rhs > 0.0 || rhs.is_nan() {
+        residual / rhs
+    } else {
+        residual
     }
 }
 
@@ -277,7 +288,8 @@ impl<'a> Ksp<'a> {
         Ok(info)
     }
 
-    /// ‖b - A x‖₂ / ‖b‖₂ with the KSP's operator A (collective); 0 for b = 0.
+    /// ‖b - A x‖₂ / ‖b‖₂ with the KSP's operator A (collective); for b = 0 the absolute
+    /// ‖A x‖₂, so that a non-finite x still shows.
     fn relative_residual(&self, b: &Vector, x: &Vector) -> Result<f64> {
         let mut operator: ffi::Mat = std::ptr::null_mut();
         let mut r: ffi::Vec = std::ptr::null_mut();
@@ -303,15 +315,11 @@ impl<'a> Ksp<'a> {
                     ffi::VecNorm(b.raw, ffi::NormType::NORM_2, &mut rhs),
                 )
             })();
-            ffi::VecDestroy(&mut r);
+            let destroyed = check("VecDestroy", ffi::VecDestroy(&mut r));
             computed?;
+            destroyed?;
         }
-        // A NaN in b makes the ratio NaN too (a comparison would turn it into 0).
-        Ok(if rhs > 0.0 || rhs.is_nan() {
-            residual / rhs
-        } else {
-            0.0
-        })
+        Ok(relative_to(residual, rhs))
     }
 
     /// The PC type, e.g. "icc", "bjacobi" or "hypre" (set from the options already).
@@ -408,5 +416,20 @@ impl Drop for Ksp<'_> {
         unsafe {
             ffi::KSPDestroy(&mut self.raw);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::relative_to;
+
+    #[test]
+    fn a_relative_residual_keeps_non_finite_values_even_for_a_zero_rhs() {
+        assert_eq!(relative_to(1.0, 4.0), 0.25);
+        assert_eq!(relative_to(0.0, 0.0), 0.0);
+        assert_eq!(relative_to(3.0, 0.0), 3.0);
+        assert!(relative_to(f64::NAN, 0.0).is_nan());
+        assert!(relative_to(1.0, f64::NAN).is_nan());
+        assert!(relative_to(f64::INFINITY, 2.0).is_infinite());
     }
 }

@@ -187,8 +187,8 @@ pub(super) fn attach_constant_null_space(matrix: ffi::Mat, comm: super::Comm) ->
             ),
         )?;
         let attached = check("MatSetNullSpace", ffi::MatSetNullSpace(matrix, space));
-        ffi::MatNullSpaceDestroy(&mut space);
-        attached
+        let destroyed = check("MatNullSpaceDestroy", ffi::MatNullSpaceDestroy(&mut space));
+        attached.and(destroyed)
     }
 }
 
@@ -239,7 +239,7 @@ fn check_rows(
 }
 
 /// True on every rank if `ok` holds on every rank (collective; PetscGlobalMinMaxInt).
-fn all_ranks_agree(comm: super::Comm, ok: bool) -> Result<bool> {
+pub(crate) fn all_ranks_agree(comm: super::Comm, ok: bool) -> Result<bool> {
     let flag = Index::from(ok);
     let mut global = [0 as Index; 2];
     // SAFETY: both arrays hold the two entries PETSc reads and writes.
@@ -274,8 +274,9 @@ fn ownership_range(
             "PetscLayoutGetRange",
             ffi::PetscLayoutGetRange(layout, &mut start, &mut end),
         );
-        ffi::PetscLayoutDestroy(&mut layout);
+        let destroyed = check("PetscLayoutDestroy", ffi::PetscLayoutDestroy(&mut layout));
         range?;
+        destroyed?;
     }
     Ok(start..end)
 }
@@ -351,7 +352,8 @@ fn give_arrays(block: ffi::Mat, arrays: Box<CompressedRows>) -> Result<()> {
         })();
         if let Err(error) = handed_over {
             if !container.is_null() {
-                ffi::PetscContainerDestroy(&mut container);
+                // The first error is the one reported.
+                let _ = ffi::PetscContainerDestroy(&mut container);
             }
             drop(Box::from_raw(arrays as *mut CompressedRows));
             return Err(error);
@@ -360,8 +362,11 @@ fn give_arrays(block: ffi::Mat, arrays: Box<CompressedRows>) -> Result<()> {
             "PetscObjectCompose",
             ffi::PetscObjectCompose(object, c"isph_csr_arrays".as_ptr(), container as _),
         );
-        ffi::PetscContainerDestroy(&mut container);
-        composed
+        let destroyed = check(
+            "PetscContainerDestroy",
+            ffi::PetscContainerDestroy(&mut container),
+        );
+        composed.and(destroyed)
     }
 }
 

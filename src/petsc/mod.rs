@@ -31,6 +31,7 @@ mod vec;
 
 pub use error::{PetscError, Result};
 pub use ksp::{KrylovOperator, Ksp, NotConverged, SolveInfo, SolveParams};
+pub(crate) use mat::all_ranks_agree;
 pub use mat::{Matrix, Rows};
 pub use symmetric::SymmetricOperator;
 pub use vec::Vector;

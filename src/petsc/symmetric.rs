@@ -159,15 +159,6 @@ impl Product {
         // created for this layout and writes only the ghost vector, which nothing else
         // reads until VecScatterEnd. The arrays are released before returning.
         unsafe {
-            if let Some(exchange) = &self.exchange {
-                code(ffi::VecScatterBegin(
-                    exchange.scatter,
-                    x,
-                    exchange.ghosts,
-                    ffi::InsertMode::INSERT_VALUES,
-                    ffi::ScatterMode_SCATTER_FORWARD,
-                ))?;
-            }
             let mut x_data: *const f64 = std::ptr::null();
             let mut y_data: *mut f64 = std::ptr::null_mut();
             code(ffi::VecGetArrayRead(x, &mut x_data))?;
@@ -176,8 +167,18 @@ impl Product {
                 return Err(error);
             }
             // Everything between getting and restoring the arrays; they are restored
-            // whatever it returns.
+            // whatever it returns. The scatter starts here, once nothing before its end
+            // can fail, so no error leaves it in progress for the next product.
             let product = || -> std::result::Result<(), i32> {
+                if let Some(exchange) = &self.exchange {
+                    code(ffi::VecScatterBegin(
+                        exchange.scatter,
+                        x,
+                        exchange.ghosts,
+                        ffi::InsertMode::INSERT_VALUES,
+                        ffi::ScatterMode_SCATTER_FORWARD,
+                    ))?;
+                }
                 let x_local = slice(x_data, rows);
                 let y_local = slice_mut(y_data, rows);
                 multiply_upper_symmetric(&self.upper, x_local, y_local);
@@ -306,8 +307,9 @@ impl GhostExchange {
                     &mut exchange.scatter,
                 ),
             );
-            ffi::ISDestroy(&mut index_set);
+            let destroyed = check("ISDestroy", ffi::ISDestroy(&mut index_set));
             created?;
+            destroyed?;
         }
         Ok(exchange)
     }
