@@ -302,6 +302,14 @@ impl<const D: usize> Neighborhood<D> {
         }
     }
 
+    /// Makes the next step build new lists, as a run resumed from the snapshot just
+    /// written does: both then rebuild lists and preconditioner on the same steps, so on
+    /// one rank a resumed run repeats the uninterrupted one bit for bit, with a skin and
+    /// preconditioner reuse too. Costs at most one extra build per output interval.
+    fn expire(&mut self) {
+        self.age = self.lifetime;
+    }
+
     /// Largest distance an owned particle of any rank moved since the last build (collective).
     fn moved(&self, comm: &SimpleCommunicator, particles: &Particles<D>) -> f64 {
         let local = self
@@ -592,6 +600,7 @@ pub fn run<const D: usize>(
         )?;
         if snapshot_due {
             output.snapshot(comm, particles, clock.time)?;
+            neighborhood.expire();
         }
         totals.seconds.output += started.elapsed().as_secs_f64();
         log::debug!(

@@ -942,9 +942,15 @@ fn a_preconditioner_from_the_near_pairs_changes_iterations_not_the_flow() {
 
 /// Runs `case_file` (at `rings`) to t = 2 `half` in one go, and to t = `half` and then
 /// `--resume`d to 2 `half` after a simulated kill (a diagnostics line beyond the
-/// snapshot, a later snapshot cut short); returns the relative velocity and pressure
-/// differences of the final states.
-fn whole_and_resumed_runs(case_file: &str, ranks: usize, rings: usize, half: f64) -> (f64, f64) {
+/// snapshot, a later snapshot cut short), both with the `extra` overrides; returns the
+/// relative velocity and pressure differences of the final states.
+fn whole_and_resumed_runs(
+    case_file: &str,
+    ranks: usize,
+    rings: usize,
+    half: f64,
+    extra: &[&str],
+) -> (f64, f64) {
     let (whole, part) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let (rings, interval) = (
         format!("domain.rings={rings}"),
@@ -954,7 +960,7 @@ fn whole_and_resumed_runs(case_file: &str, ranks: usize, rings: usize, half: f64
         format!("time.end={}", 2.0 * half),
         format!("time.end={half}"),
     );
-    let base = [rings.as_str(), interval.as_str()];
+    let base = [&[rings.as_str(), interval.as_str()][..], extra].concat();
     run_case(
         ranks,
         case_file,
@@ -1022,14 +1028,31 @@ fn whole_and_resumed_runs(case_file: &str, ranks: usize, rings: usize, half: f64
 #[test]
 fn a_resumed_run_continues_as_if_never_stopped() {
     // One rank, ISPH: the same operations in the same order, so the same bits.
-    let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole.toml", 1, 48, 1.0);
+    let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole.toml", 1, 48, 1.0, &[]);
     assert!(dv == 0.0 && dp == 0.0, "ISPH, 1 rank: {dv:e}, {dp:e}");
+    // Also with a skin and a reused preconditioner (the nr = 590 case's solver): every
+    // snapshot ends the lists' life, so both runs rebuild on the same steps.
+    // Reuse 3: the snapshot at t = 1 falls inside a reuse period (with 4 it ends one,
+    // and the test would pass without the rebuild).
+    let reuse = [
+        "solver.pc=hypre",
+        "solver.initial_guess=previous",
+        "solver.reuse_preconditioner_steps=3",
+        "solver.preconditioner_support=2.5",
+    ];
+    let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole.toml", 1, 48, 1.0, &reuse);
+    assert!(
+        dv == 0.0 && dp == 0.0,
+        "ISPH with reuse, 1 rank: {dv:e}, {dp:e}"
+    );
+    let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole_wcsph.toml", 1, 32, 0.4, &[]);
+    assert!(dv == 0.0 && dp == 0.0, "WCSPH, 1 rank: {dv:e}, {dp:e}");
     // Two ranks: the resumed run partitions afresh, so its block-Jacobi blocks differ:
     // agreement to the solver's tolerance, as between rank counts.
-    let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole.toml", 2, 48, 1.0);
+    let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole.toml", 2, 48, 1.0, &[]);
     assert!(dv < 1e-8 && dp < 1e-7, "ISPH, 2 ranks: {dv:e}, {dp:e}");
     // WCSPH keeps its last Δt and rates: only the order of sums may differ.
-    let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole_wcsph.toml", 2, 32, 0.4);
+    let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole_wcsph.toml", 2, 32, 0.4, &[]);
     assert!(dv < 1e-10 && dp < 1e-10, "WCSPH, 2 ranks: {dv:e}, {dp:e}");
 }
 
