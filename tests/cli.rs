@@ -805,7 +805,8 @@ fn boomeramg_with_the_null_space_is_warned_about() {
 #[test]
 fn a_reused_preconditioner_gives_the_same_flow_with_fewer_set_ups() {
     // hypre BoomerAMG rebuilt every step, and reused over up to 4 steps (lists with a
-    // skin keep the rows of the particles meanwhile); warm start in both.
+    // skin keep the rows of the particles meanwhile); warm start in both. One snapshot
+    // interval, since every snapshot ends the lists' life.
     let common = [
         "--set",
         "solver.pc=hypre",
@@ -813,6 +814,8 @@ fn a_reused_preconditioner_gives_the_same_flow_with_fewer_set_ups() {
         "solver.initial_guess=previous",
         "--set",
         "time.end=2.4",
+        "--set",
+        "output.interval=2.4",
     ];
     let fresh = tempfile::tempdir().unwrap();
     assert_success(&small_dipole(2, fresh.path(), &common));
