@@ -586,9 +586,10 @@ impl Case {
         if self.domain.rings < 4 {
             return Err(invalid("domain.rings", self.domain.rings, "at least 4"));
         }
+        let lattice = crate::init::ring_lattice(self);
         // Counted ring by ring only for lattices that might fit (nearly π rings² particles).
         let particles = if self.domain.rings <= 100_000 {
-            crate::init::ring_lattice(self).particle_count()
+            lattice.particle_count()
         } else {
             usize::MAX
         };
@@ -619,7 +620,7 @@ impl Case {
         }
         // The vortices lie at ±half_separation with core radius 1 (section IV); the
         // fixed rings, whose velocity is zero, start at the wall radius.
-        let wall = crate::init::ring_lattice(self).wall_radius();
+        let wall = lattice.wall_radius();
         if self.flow_kind() == FlowKind::LambOseenDipole && self.flow.half_separation + 1.0 >= wall
         {
             return Err(invalid(
