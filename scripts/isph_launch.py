@@ -5,7 +5,8 @@ import os
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-ISPH = ROOT / "target/release/isph"
+# ISPH_BINARY runs another build (a baseline in a benchmark comparison).
+ISPH = Path(os.environ.get("ISPH_BINARY", ROOT / "target/release/isph"))
 
 
 def environment():

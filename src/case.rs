@@ -2,6 +2,7 @@
 //!
 //! Unknown keys and out-of-range values are errors that name the key, the value and what
 //! is allowed. Defaults are the paper's settings for the Lamb-Oseen dipole.
+use crate::lattice::RingLattice;
 use crate::viscosity::ViscosityModel;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -29,7 +30,7 @@ pub enum CaseError {
 /// Which SPH formulation runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum Scheme {
+pub enum SchemeKind {
     /// Incompressible SPH, projection method (sections II, VI).
     Isph,
     /// Weakly compressible SPH (section V).
@@ -190,7 +191,7 @@ pub enum ResidualNorm {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Solver {
+pub struct SolverConfig {
     #[serde(default = "defaults::ksp")]
     pub ksp: String,
     #[serde(default = "defaults::pc")]
@@ -225,7 +226,7 @@ pub struct Solver {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Output {
+pub struct OutputConfig {
     /// Output directory; default `out/<name>`.
     pub dir: Option<PathBuf>,
     /// Simulated time between snapshots.
@@ -247,7 +248,7 @@ pub struct Parallel {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Wcsph {
+pub struct WcsphConfig {
     /// Numerical sound speed c_s; default 10 × the initial maximum speed.
     pub sound_speed: Option<f64>,
     /// Accept a Mach number above 0.3.
@@ -260,7 +261,7 @@ pub struct Wcsph {
 #[serde(deny_unknown_fields)]
 pub struct Case {
     pub name: String,
-    pub scheme: Scheme,
+    pub scheme: SchemeKind,
     #[serde(default = "defaults::dimension")]
     pub dimension: usize,
     pub flow: Flow,
@@ -271,13 +272,13 @@ pub struct Case {
     #[serde(default = "defaults::time")]
     pub time: Time,
     #[serde(default = "defaults::solver")]
-    pub solver: Solver,
+    pub solver: SolverConfig,
     #[serde(default = "defaults::output")]
-    pub output: Output,
+    pub output: OutputConfig,
     #[serde(default = "defaults::parallel")]
     pub parallel: Parallel,
     #[serde(default = "defaults::wcsph")]
-    pub wcsph: Wcsph,
+    pub wcsph: WcsphConfig,
 }
 
 mod defaults {
@@ -382,8 +383,8 @@ mod defaults {
             max_steps: None,
         }
     }
-    pub fn solver() -> Solver {
-        Solver {
+    pub fn solver() -> SolverConfig {
+        SolverConfig {
             ksp: ksp(),
             pc: pc(),
             rtol: rtol(),
@@ -397,8 +398,8 @@ mod defaults {
             preconditioner_support: preconditioner_support(),
         }
     }
-    pub fn output() -> Output {
-        Output {
+    pub fn output() -> OutputConfig {
+        OutputConfig {
             dir: None,
             interval: interval(),
         }
@@ -409,8 +410,8 @@ mod defaults {
             rebalance_interval: rebalance_interval(),
         }
     }
-    pub fn wcsph() -> Wcsph {
-        Wcsph {
+    pub fn wcsph() -> WcsphConfig {
+        WcsphConfig {
             sound_speed: None,
             force: false,
         }
@@ -558,12 +559,23 @@ impl Case {
                  output.dir or -o choose another directory)",
             ));
         }
-        if self.dimension != 2 {
-            return Err(invalid(
-                "dimension",
-                self.dimension,
-                "only 2 is available for the ring-lattice flows",
-            ));
+        match self.dimension {
+            2 => {}
+            3 => {
+                return Err(invalid(
+                    "dimension",
+                    3,
+                    "3 needs a 3D particle lattice, which does not exist yet: the ring \
+                     lattice and its flows are planar (use 2)",
+                ))
+            }
+            other => {
+                return Err(invalid(
+                    "dimension",
+                    other,
+                    "2 (or, once a 3D lattice exists, 3)",
+                ))
+            }
         }
         if FlowKind::parse(&self.flow.kind).is_none() {
             return Err(invalid(
@@ -586,21 +598,21 @@ impl Case {
         if self.domain.rings < 4 {
             return Err(invalid("domain.rings", self.domain.rings, "at least 4"));
         }
-        let lattice = crate::init::ring_lattice(self);
+        let lattice = self.lattice();
         // Counted ring by ring only for lattices that might fit (nearly π rings² particles).
         let particles = if self.domain.rings <= 100_000 {
             lattice.particle_count()
         } else {
             usize::MAX
         };
-        if particles > crate::io::MAX_SNAPSHOT_PARTICLES {
+        if particles > crate::particles::MAX_SNAPSHOT_PARTICLES {
             return Err(invalid(
                 "domain.rings",
                 self.domain.rings,
                 &format!(
                     "at most {} particles (about π rings²): a snapshot is gathered with \
                      MPI's 32-bit counts",
-                    crate::io::MAX_SNAPSHOT_PARTICLES
+                    crate::particles::MAX_SNAPSHOT_PARTICLES
                 ),
             ));
         }
@@ -688,8 +700,8 @@ impl Case {
             ));
         }
         let skin =
-            crate::isph::list_skin_in_h(self.solver.reuse_preconditioner_steps, self.time.cfl);
-        if self.scheme == Scheme::Isph && skin > MAX_LIST_SKIN_IN_H {
+            crate::neighbors::list_skin_in_h(self.solver.reuse_preconditioner_steps, self.time.cfl);
+        if self.scheme == SchemeKind::Isph && skin > MAX_LIST_SKIN_IN_H {
             return Err(invalid(
                 "solver.reuse_preconditioner_steps",
                 self.solver.reuse_preconditioner_steps,
@@ -719,6 +731,15 @@ impl Case {
             positive("wcsph.sound_speed", c)?;
         }
         Ok(())
+    }
+
+    /// The ring lattice of `[domain]`.
+    pub fn lattice(&self) -> RingLattice {
+        RingLattice {
+            radius: self.domain.radius,
+            rings: self.domain.rings,
+            boundary_rows: self.domain.boundary_rows,
+        }
     }
 
     /// Kinematic viscosity ν = Γ/Re with Γ = 2πq.
@@ -753,6 +774,18 @@ mod tests {
         assert_eq!(case.sph.h_over_dx, 1.33);
         assert_eq!(case.time.cfl, 0.125);
         assert!((case.kinematic_viscosity() - std::f64::consts::PI / 100.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn dimension_3_is_refused_until_a_3d_lattice_exists() {
+        let three = error_of(MINIMAL, &["dimension=3"]);
+        assert!(
+            three.contains("`dimension`") && three.contains("3D particle lattice"),
+            "{three}"
+        );
+        let four = error_of(MINIMAL, &["dimension=4"]);
+        assert!(four.contains("`dimension`"), "{four}");
+        assert_eq!(load(MINIMAL, &["dimension=2"]).unwrap().dimension, 2);
     }
 
     #[test]

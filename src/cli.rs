@@ -1,14 +1,17 @@
 //! Command line: `isph [OPTIONS] <CASE.toml> [-- <PETSc options>]`, run under `mpirun`.
-use crate::case::{Case, CaseError, Scheme as SchemeKind};
+use crate::case::{Case, CaseError, SchemeKind};
 use crate::decomp::Decomposition;
 use crate::init;
-use crate::io::{OutputPaths, Summary};
+use crate::io::{OutputFiles, OutputPaths, Summary};
 use crate::isph::{preconditioner_cutoff, Isph, PressureSolver};
 use crate::kernel::GaussianKernel;
 use crate::neighbors::CellGrid;
+use crate::particles::{Particles, SchemeField};
 use crate::petsc::Petsc;
 use crate::progress::{self, Progress};
-use crate::simulation::{self, Context, Outcome, Output, RunTotals, Scheme};
+use crate::resume::ResumePoint;
+use crate::scheme::{Context, Scheme};
+use crate::simulation::{self, Outcome, RunTotals};
 use crate::stop::StopRequest;
 use crate::timestep::StabilityLimits;
 use crate::viscosity::ViscosityParams;
@@ -78,6 +81,7 @@ pub fn run() -> ExitCode {
 }
 
 /// Resolved quantities of a case, as `--check` prints them.
+#[derive(Debug, Clone, Copy)]
 struct Resolved {
     particles: usize,
     boundary: usize,
@@ -87,7 +91,7 @@ struct Resolved {
 }
 
 fn resolve(case: &Case) -> Resolved {
-    let lattice = init::ring_lattice(case);
+    let lattice = case.lattice();
     let spacing = lattice.spacing();
     Resolved {
         particles: lattice.particle_count(),
@@ -153,6 +157,9 @@ fn threads_per_rank(case: &Case, world: &SimpleCommunicator) -> usize {
     })
 }
 
+/// The run, step by step: the case, the initial (or resumed) state, the scheme, the time
+/// loop, the summary. Everything after reading the case is generic over the dimension,
+/// chosen here once.
 fn execute(
     args: &Args,
     universe: &mpi::environment::Universe,
@@ -162,19 +169,57 @@ fn execute(
     // First of all: a SIGUSR1 during the set-up (reading a large snapshot to resume
     // from takes seconds) then stops the run after its first step instead of killing it.
     let stop = StopRequest::on_sigusr1().context("cannot install the SIGUSR1 handler")?;
+    let case = load_case(args)?;
+    let setup = Setup {
+        args,
+        universe,
+        world,
+        stop: &stop,
+        wall,
+    };
+    match case.dimension {
+        2 => run_in::<2>(&setup, &case),
+        3 => run_in::<3>(&setup, &case),
+        other => unreachable!("dimension {other} is refused by the case validation"),
+    }
+}
+
+/// What every step of [`run_in`] shares.
+struct Setup<'a> {
+    args: &'a Args,
+    universe: &'a mpi::environment::Universe,
+    world: &'a SimpleCommunicator,
+    stop: &'a StopRequest,
+    wall: Instant,
+}
+
+/// The case file with `--set` and `-o` applied, validated.
+fn load_case(args: &Args) -> anyhow::Result<Case> {
     let mut case = Case::load(&args.case, &args.set)?;
     if let Some(dir) = &args.output {
         case.output.dir = Some(dir.clone());
     }
-    let ranks = world.size() as usize;
-    let rank = world.rank() as usize;
-    let threads = threads_per_rank(&case, world);
+    Ok(case)
+}
+
+/// The particle fields the case's scheme declares.
+fn scheme_fields(case: &Case) -> &'static [SchemeField] {
+    match case.scheme {
+        SchemeKind::Isph => crate::isph::PARTICLE_FIELDS,
+        SchemeKind::Wcsph => crate::wcsph::PARTICLE_FIELDS,
+    }
+}
+
+fn run_in<const D: usize>(setup: &Setup, case: &Case) -> anyhow::Result<()> {
+    let (args, world) = (setup.args, setup.world);
+    let (rank, ranks) = (world.rank() as usize, world.size() as usize);
+    let threads = threads_per_rank(case, world);
     // Ignore "already built": tests may call this twice in one process.
     let _ = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build_global();
-    let resolved = resolve(&case);
-    let kernel = GaussianKernel::<2>::new(resolved.h);
+    let resolved = resolve(case);
+    let kernel = GaussianKernel::<D>::new(resolved.h);
     let paths = OutputPaths {
         dir: case.output_dir(),
     };
@@ -186,9 +231,126 @@ fn execute(
         };
         crate::comm::agree(world, local)?;
     }
-    let (mut particles, resumed_from) = if args.resume && !args.check {
-        let loaded = crate::resume::load::<2>(&paths, &case, resolved.particles, rank, ranks)
-            .map_err(anyhow::Error::from);
+    let (mut particles, resumed_from) = initial_state::<D>(setup, case, &paths, &resolved)?;
+    let initial_vmax = match resumed_from {
+        Some(point) => point.initial_vmax,
+        None => crate::diagnostics::flow_diagnostics(world, &particles).vmax,
+    };
+    let sound_speed = match case.scheme {
+        SchemeKind::Isph => None,
+        SchemeKind::Wcsph => Some(wcsph_sound_speed(case, initial_vmax)?),
+    };
+    let limits = stability_limits(case, &resolved, sound_speed, initial_vmax, rank);
+    if args.check {
+        if rank == 0 {
+            print_check(
+                setup,
+                case,
+                &resolved,
+                &kernel,
+                &limits,
+                initial_vmax,
+                threads,
+            );
+        }
+        return Ok(());
+    }
+
+    let mut petsc_args = vec!["isph".to_string()];
+    petsc_args.extend(args.petsc.iter().cloned());
+    let petsc =
+        Petsc::initialize(setup.universe, &petsc_args).context("PETSc initialisation failed")?;
+    let mut scheme = build_scheme(case, &petsc, world, kernel, &resolved, sound_speed)?;
+    let margin = kernel.support_radius();
+    let extent = SVector::<f64, D>::repeat(case.domain.radius + margin);
+    let grid = CellGrid::new(-extent, extent, margin + scheme.neighbor_skin());
+    let mut decomposition = Decomposition::new(grid, world);
+    let mut output = open_output(world, case, paths, resumed_from)?;
+    log::info!(
+        "{}: {} particles on {ranks} rank(s) x {threads} thread(s), h = {:.5}, nu = {:.5e}, output {}",
+        case.name, resolved.particles, resolved.h, resolved.nu, output.paths.dir.display()
+    );
+    let context = Context {
+        comm: world,
+        case,
+        kernel,
+        limits,
+        resumed_from,
+        stop: setup.stop,
+    };
+    let start_time = resumed_from.map_or(0.0, |p| p.time);
+    let mut progress = Progress::new(rank == 0, start_time, case.time.end);
+    let mut totals = RunTotals::default();
+    let result = simulation::run(
+        &context,
+        scheme.as_mut(),
+        &mut particles,
+        &mut decomposition,
+        &mut output,
+        &mut progress,
+        &mut totals,
+    );
+    progress.finish();
+    warn_unused_petsc_options(&petsc, rank);
+    let ending = Ending {
+        resolved: &resolved,
+        threads,
+        resumed_from,
+        petsc_version: petsc.version().unwrap_or_default(),
+    };
+    let summary = summarize(
+        setup,
+        case,
+        &ending,
+        scheme.as_ref(),
+        &output,
+        &totals,
+        &result,
+    );
+    let written = if rank == 0 {
+        summary
+            .write(&output.paths.summary())
+            .with_context(|| format!("cannot write {}", output.paths.summary().display()))
+    } else {
+        Ok(())
+    };
+    let written = crate::comm::agree(world, written);
+    let outcome = result?;
+    written?;
+    if outcome == Outcome::Stopped {
+        log::info!(
+            "stopped on request (SIGUSR1) at t = {} (step {}) after a snapshot; continue with --resume",
+            totals.time,
+            totals.steps
+        );
+        return Ok(());
+    }
+    log::info!(
+        "done: {} steps to t = {:.4} in {:.1} s{}; output in {}",
+        totals.steps,
+        totals.time,
+        summary.wall_seconds,
+        scheme.closing_note(),
+        output.paths.dir.display()
+    );
+    Ok(())
+}
+
+/// The particles at t = 0 with the scheme's fields, or those of the last snapshot with
+/// `--resume` and where the run resumes.
+fn initial_state<const D: usize>(
+    setup: &Setup,
+    case: &Case,
+    paths: &OutputPaths,
+    resolved: &Resolved,
+) -> anyhow::Result<(Particles<D>, Option<ResumePoint>)> {
+    let world = setup.world;
+    let (rank, ranks) = (world.rank() as usize, world.size() as usize);
+    let fields = scheme_fields(case);
+    if setup.args.resume && !setup.args.check {
+        let loaded =
+            crate::resume::load::<D>(paths, case, fields, resolved.particles, (rank, ranks))
+                .map_err(anyhow::Error::from);
         let (particles, point) = crate::comm::agree(world, loaded)?;
         log::info!(
             "resuming at t = {} (step {}) from {}",
@@ -196,18 +358,22 @@ fn execute(
             point.step,
             paths.particles().display()
         );
-        (particles, Some(point))
-    } else {
-        (init::initial_particles(&case, rank, ranks), None)
-    };
-    let initial_vmax = match resumed_from {
-        Some(point) => point.initial_vmax,
-        None => crate::diagnostics::flow_diagnostics(world, &particles).vmax,
-    };
-    let sound_speed = match case.scheme {
-        SchemeKind::Isph => None,
-        SchemeKind::Wcsph => Some(wcsph_sound_speed(&case, initial_vmax)?),
-    };
+        return Ok((particles, Some(point)));
+    }
+    let mut particles = init::initial_particles::<D>(case, rank, ranks);
+    particles.declare(fields);
+    Ok((particles, None))
+}
+
+/// The time-step criteria of the case; a fixed `time.dt` above the initial state's stable
+/// step is warned about.
+fn stability_limits(
+    case: &Case,
+    resolved: &Resolved,
+    sound_speed: Option<f64>,
+    initial_vmax: f64,
+    rank: usize,
+) -> StabilityLimits {
     let limits = StabilityLimits {
         h: resolved.h,
         nu: resolved.nu,
@@ -231,147 +397,157 @@ fn execute(
             );
         }
     }
+    limits
+}
 
-    if args.check {
-        let (dt, limit) = limits.dt(initial_vmax, 0.0);
-        let steps = (case.time.end / dt).ceil() as usize;
-        if rank == 0 {
-            println!("case {} ({}): valid", case.name, args.case.display());
-            println!(
-                "scheme = {:?}, flow = {}, viscosity = {:?}",
-                case.scheme, case.flow.kind, case.sph.viscosity
-            );
-            println!(
-                "particles = {} ({} fixed boundary), rings = {}, spacing = {:.6}, h = {:.6} (h/dx = {}), support = {:.6}",
-                resolved.particles, resolved.boundary, case.domain.rings, resolved.spacing, resolved.h,
-                case.sph.h_over_dx, kernel.support_radius()
-            );
-            println!(
-                "Re = {}, nu = {:.6e}, initial vmax = {:.6}",
-                case.flow.reynolds, resolved.nu, initial_vmax
-            );
-            println!(
-                "estimated dt = {dt:.6e} ({limit:?}), steps to t = {} about {steps}",
-                case.time.end
-            );
-            match sound_speed {
-                Some(c) => println!(
-                    "sound speed = {c:.6}, initial Mach number = {:.4}, Tait gamma = 7",
-                    initial_vmax / c
-                ),
-                None => println!(
-                    "solver: ksp = {}, pc = {:?} (PETSc type {}), rtol = {:e}, reference = {:?}",
-                    case.solver.ksp,
-                    case.solver.pc,
-                    crate::isph::petsc_preconditioner(case.solver.pc, ranks).0,
-                    case.solver.rtol,
-                    case.solver.pressure_reference
-                ),
-            }
-            println!(
-                "ranks = {ranks}, threads per rank = {threads}, output = {}",
-                case.output_dir().display()
-            );
-            println!("{}", toml::to_string(&case).unwrap_or_default());
-        }
-        return Ok(());
+/// `--check`: the resolved configuration (rank 0).
+fn print_check<const D: usize>(
+    setup: &Setup,
+    case: &Case,
+    resolved: &Resolved,
+    kernel: &GaussianKernel<D>,
+    limits: &StabilityLimits,
+    initial_vmax: f64,
+    threads: usize,
+) {
+    let ranks = setup.world.size() as usize;
+    let (dt, limit) = limits.dt(initial_vmax, 0.0);
+    let steps = (case.time.end / dt).ceil() as usize;
+    println!("case {} ({}): valid", case.name, setup.args.case.display());
+    println!(
+        "scheme = {:?}, flow = {}, viscosity = {:?}",
+        case.scheme, case.flow.kind, case.sph.viscosity
+    );
+    println!(
+        "particles = {} ({} fixed boundary), rings = {}, spacing = {:.6}, h = {:.6} (h/dx = {}), support = {:.6}",
+        resolved.particles, resolved.boundary, case.domain.rings, resolved.spacing, resolved.h,
+        case.sph.h_over_dx, kernel.support_radius()
+    );
+    println!(
+        "Re = {}, nu = {:.6e}, initial vmax = {:.6}",
+        case.flow.reynolds, resolved.nu, initial_vmax
+    );
+    println!(
+        "estimated dt = {dt:.6e} ({limit:?}), steps to t = {} about {steps}",
+        case.time.end
+    );
+    match limits.sound_speed {
+        Some(c) => println!(
+            "sound speed = {c:.6}, initial Mach number = {:.4}, Tait gamma = 7",
+            initial_vmax / c
+        ),
+        None => println!(
+            "solver: ksp = {}, pc = {:?} (PETSc type {}), rtol = {:e}, reference = {:?}",
+            case.solver.ksp,
+            case.solver.pc,
+            crate::isph::petsc_preconditioner(case.solver.pc, ranks).0,
+            case.solver.rtol,
+            case.solver.pressure_reference
+        ),
     }
+    println!(
+        "ranks = {ranks}, threads per rank = {threads}, output = {}",
+        case.output_dir().display()
+    );
+    println!("{}", toml::to_string(case).unwrap_or_default());
+}
 
-    let mut petsc_args = vec!["isph".to_string()];
-    petsc_args.extend(args.petsc.iter().cloned());
-    let petsc = Petsc::initialize(universe, &petsc_args).context("PETSc initialisation failed")?;
-    let petsc_version = petsc.version().unwrap_or_default();
+/// The case's scheme with its solver (ISPH) or equation of state (WCSPH).
+fn build_scheme<'p, const D: usize>(
+    case: &Case,
+    petsc: &'p Petsc<'_>,
+    world: &'p SimpleCommunicator,
+    kernel: GaussianKernel<D>,
+    resolved: &Resolved,
+    sound_speed: Option<f64>,
+) -> anyhow::Result<Box<dyn Scheme<D> + 'p>> {
     let viscosity = ViscosityParams {
         kernel,
         nu: resolved.nu,
     };
-    let mut scheme: Box<dyn Scheme<2> + '_> = match case.scheme {
-        SchemeKind::Isph => Box::new(Isph::new(
-            case.sph.viscosity,
-            viscosity,
-            PressureSolver::new(
-                &petsc,
+    Ok(match case.scheme {
+        SchemeKind::Isph => {
+            let solver = PressureSolver::new(
+                petsc,
                 world,
                 &case.solver,
-                ranks,
+                world.size() as usize,
                 preconditioner_cutoff(&kernel, case.solver.preconditioner_support),
-            )?,
-            case.solver.reuse_preconditioner_steps,
-            case.time.cfl,
-        )),
+            )?;
+            Box::new(Isph::new(case, viscosity, solver))
+        }
         SchemeKind::Wcsph => Box::new(Wcsph::new(
             case.sph.viscosity,
             viscosity,
             TaitEquationOfState::new(case.flow.density, sound_speed.expect("set for WCSPH")),
         )),
-    };
+    })
+}
 
-    let margin = kernel.support_radius();
-    let extent = SVector::<f64, 2>::repeat(case.domain.radius + margin);
-    let grid = CellGrid::new(
-        -extent,
-        extent,
-        kernel.support_radius() + scheme.neighbor_skin(),
-    );
-    let mut decomposition = Decomposition::new(grid, world);
-    let mut output = match resumed_from {
+/// The output files, new or (with `--resume`) reopened after the resumed step.
+fn open_output(
+    world: &SimpleCommunicator,
+    case: &Case,
+    paths: OutputPaths,
+    resumed_from: Option<ResumePoint>,
+) -> anyhow::Result<OutputFiles> {
+    match resumed_from {
         // Every rank has read the files; only now may rank 0 rewrite them.
         Some(point) => {
             world.barrier();
-            Output::resume(world, paths, point.step, point.time)?
+            OutputFiles::resume(world, paths, point.step, point.time)
         }
         None => {
-            let case_toml = toml::to_string(&case).context("cannot write the case as TOML")?;
-            Output::create(world, paths, &case_toml)?
-        }
-    };
-    log::info!(
-        "{}: {} particles on {ranks} rank(s) x {threads} thread(s), h = {:.5}, nu = {:.5e}, output {}",
-        case.name, resolved.particles, resolved.h, resolved.nu, output.paths.dir.display()
-    );
-    let context = Context {
-        comm: world,
-        case: &case,
-        kernel,
-        limits,
-        resumed_from,
-        stop: &stop,
-    };
-    let start_time = resumed_from.map_or(0.0, |p| p.time);
-    let mut progress = Progress::new(rank == 0, start_time, case.time.end);
-    let mut totals = RunTotals::default();
-    let result = simulation::run(
-        &context,
-        scheme.as_mut(),
-        &mut particles,
-        &mut decomposition,
-        &mut output,
-        &mut progress,
-        &mut totals,
-    );
-    progress.finish();
-    // A misspelt or inapplicable PETSc option is silently ignored by PETSc: say so.
-    if rank == 0 {
-        for option in petsc.unused_options().unwrap_or_default() {
-            log::warn!(
-                "PETSc option {option} was never used: misspelt, or not read by this run's solver"
-            );
+            let case_toml = toml::to_string(case).context("cannot write the case as TOML")?;
+            OutputFiles::create(world, paths, &case_toml)
         }
     }
+}
 
-    let wall_seconds = wall.elapsed().as_secs_f64();
+/// A misspelt or inapplicable PETSc option is silently ignored by PETSc: say so.
+fn warn_unused_petsc_options(petsc: &Petsc, rank: usize) {
+    if rank != 0 {
+        return;
+    }
+    for option in petsc.unused_options().unwrap_or_default() {
+        log::warn!(
+            "PETSc option {option} was never used: misspelt, or not read by this run's solver"
+        );
+    }
+}
+
+/// What [`summarize`] needs beyond the run itself.
+struct Ending<'a> {
+    resolved: &'a Resolved,
+    threads: usize,
+    resumed_from: Option<ResumePoint>,
+    petsc_version: String,
+}
+
+/// `summary.json` of the run, however it ended.
+fn summarize<const D: usize>(
+    setup: &Setup,
+    case: &Case,
+    ending: &Ending,
+    scheme: &dyn Scheme<D>,
+    output: &OutputFiles,
+    totals: &RunTotals,
+    result: &anyhow::Result<Outcome>,
+) -> Summary {
+    let resolved = ending.resolved;
+    let resumed_from = ending.resumed_from;
+    let wall_seconds = setup.wall.elapsed().as_secs_f64();
     let steps_here = totals
         .steps
         .saturating_sub(resumed_from.map_or(0, |p| p.step));
-    let iterations = &totals.ksp_iterations;
-    let summary = Summary {
+    Summary {
         case: case.name.clone(),
         scheme: format!("{:?}", case.scheme).to_lowercase(),
         viscosity: format!("{:?}", case.sph.viscosity),
         particles: resolved.particles,
         boundary_particles: resolved.boundary,
-        ranks,
-        threads_per_rank: threads,
+        ranks: setup.world.size() as usize,
+        threads_per_rank: ending.threads,
         steps: totals.steps,
         final_time: totals.time,
         snapshots: output.snapshots(),
@@ -381,65 +557,14 @@ fn execute(
         resumed_from_step: resumed_from.map(|p| p.step),
         run_wall_seconds: resumed_from.map_or(0.0, |p| p.elapsed_seconds) + wall_seconds,
         seconds: totals.seconds.clone(),
-        mean_ksp_iterations: if iterations.is_empty() {
-            0.0
-        } else {
-            iterations.iter().sum::<usize>() as f64 / iterations.len() as f64
-        },
-        max_ksp_iterations: iterations.iter().copied().max().unwrap_or(0),
-        residual_norm: totals.residual_norm.unwrap_or("-").into(),
-        max_true_residual: totals.max_true_residual,
-        preconditioner: scheme.preconditioner(),
-        krylov_operator: match case.scheme {
-            SchemeKind::Isph => format!("{:?}", case.solver.operator).to_lowercase(),
-            SchemeKind::Wcsph => "-".into(),
-        },
-        pressure_matrix_nonzeros: totals.matrix_nonzeros,
-        preconditioner_support: (case.scheme == SchemeKind::Isph)
-            .then_some(case.solver.preconditioner_support),
-        preconditioner_matrix_nonzeros: totals.preconditioner_nonzeros,
-        preconditioner_setups: totals.preconditioner_setups,
+        scheme_summary: scheme.summary(),
         neighbor_list_builds: totals.list_builds,
-        petsc_version,
+        petsc_version: ending.petsc_version.clone(),
         h: resolved.h,
         spacing: resolved.spacing,
         nu: resolved.nu,
         completed: matches!(result, Ok(Outcome::Finished)),
         stopped_on_request: matches!(result, Ok(Outcome::Stopped)),
         error: result.as_ref().err().map(|e| format!("{e:#}")),
-    };
-    let written = if rank == 0 {
-        summary
-            .write(&output.paths.summary())
-            .with_context(|| format!("cannot write {}", output.paths.summary().display()))
-    } else {
-        Ok(())
-    };
-    let written = crate::comm::agree(world, written);
-    let outcome = result?;
-    written?;
-    if outcome == Outcome::Stopped {
-        log::info!(
-            "stopped on request (SIGUSR1) at t = {} (step {}) after a snapshot; continue with --resume",
-            totals.time,
-            totals.steps
-        );
-        return Ok(());
     }
-    let solver = if iterations.is_empty() {
-        String::new()
-    } else {
-        format!(
-            "; mean KSP iterations {:.1} ({})",
-            summary.mean_ksp_iterations, summary.preconditioner
-        )
-    };
-    log::info!(
-        "done: {} steps to t = {:.4} in {:.1} s{solver}; output in {}",
-        totals.steps,
-        totals.time,
-        wall_seconds,
-        output.paths.dir.display()
-    );
-    Ok(())
 }

@@ -9,7 +9,7 @@
 //! and the owners of those cells are exactly the ranks that need it as a ghost.
 use crate::comm::exchange;
 use crate::neighbors::CellGrid;
-use crate::particles::{Particle, Particles};
+use crate::particles::{FieldValue, Particles};
 use mpi::collective::SystemOperation;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
@@ -249,7 +249,7 @@ impl<const D: usize> Decomposition<D> {
         let mut keep = vec![true; particles.owned()];
         for (i, &owner) in owners.iter().enumerate() {
             if owner != self.rank {
-                particles.get(i).pack(&mut outgoing[owner]);
+                particles.pack(i, &mut outgoing[owner]);
                 keep[i] = false;
             }
         }
@@ -258,9 +258,7 @@ impl<const D: usize> Decomposition<D> {
             particles.retain_owned(&keep);
         }
         let (incoming, _) = exchange(comm, &outgoing);
-        for words in incoming.chunks_exact(Particle::<D>::PACKED_LEN) {
-            particles.push_owned(Particle::unpack(words));
-        }
+        particles.push_owned_packed(&incoming);
         left
     }
 
@@ -282,21 +280,6 @@ impl<const D: usize> Decomposition<D> {
             }
         };
         particles.reorder(&permutation);
-    }
-
-    /// Numbers the owned particles' pressure-matrix rows consecutively after those of the
-    /// lower ranks (collective). Returns (first row here, global row count).
-    pub fn assign_rows(comm: &SimpleCommunicator, particles: &mut Particles<D>) -> (u64, u64) {
-        let owned = particles.owned() as u64;
-        let mut counts = vec![0u64; comm.size() as usize];
-        comm.all_gather_into(&owned, &mut counts[..]);
-        let first: u64 = counts[..comm.rank() as usize].iter().sum();
-        let total: u64 = counts.iter().sum();
-        let owned = particles.owned();
-        for (k, row) in particles.row[..owned].iter_mut().enumerate() {
-            *row = first + k as u64;
-        }
-        (first, total)
     }
 
     /// Appends, as ghosts, copies of every particle of other ranks that lies in a cell
@@ -330,20 +313,18 @@ impl<const D: usize> Decomposition<D> {
         let outgoing: Vec<Vec<f64>> = send
             .iter()
             .map(|indices| {
-                let mut words = Vec::with_capacity(indices.len() * Particle::<D>::PACKED_LEN);
+                let mut words = Vec::with_capacity(indices.len() * particles.packed_len());
                 for &i in indices {
-                    particles.get(i as usize).pack(&mut words);
+                    particles.pack(i as usize, &mut words);
                 }
                 words
             })
             .collect();
         let (incoming, word_counts) = exchange(comm, &outgoing);
-        for words in incoming.chunks_exact(Particle::<D>::PACKED_LEN) {
-            particles.push_ghost(Particle::unpack(words));
-        }
+        particles.push_ghosts_packed(&incoming);
         let receive_counts = word_counts
             .iter()
-            .map(|w| w / Particle::<D>::PACKED_LEN)
+            .map(|w| w / particles.packed_len())
             .collect();
         Halo {
             send,
@@ -370,6 +351,29 @@ impl Halo {
         let owned = field.len() - self.ghosts();
         for (slot, words) in field[owned..].iter_mut().zip(incoming.chunks_exact(K)) {
             slot.copy_from_slice(words);
+        }
+    }
+
+    /// [`Halo::update`] for any particle field, through its packed form.
+    pub fn update_field<T: FieldValue>(&self, comm: &SimpleCommunicator, field: &mut [T]) {
+        let outgoing: Vec<Vec<f64>> = self
+            .send
+            .iter()
+            .map(|indices| {
+                let mut words = Vec::with_capacity(indices.len() * T::WORDS);
+                for &i in indices {
+                    field[i as usize].pack(&mut words);
+                }
+                words
+            })
+            .collect();
+        let (incoming, _) = exchange(comm, &outgoing);
+        let owned = field.len() - self.ghosts();
+        for (slot, words) in field[owned..]
+            .iter_mut()
+            .zip(incoming.chunks_exact(T::WORDS))
+        {
+            *slot = T::unpack(words);
         }
     }
 

@@ -109,9 +109,7 @@ mod tests {
             pressure: 0.0,
             id: 0,
             boundary: false,
-            row: 0,
             acceleration: SVector::zeros(),
-            density_rate: 0.0,
         }
     }
 

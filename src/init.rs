@@ -1,78 +1,5 @@
-//! Initial particle lattice and initial flows (section IV).
+//! The initial flows of section IV on the ring lattice ([`crate::lattice`]).
 use nalgebra::SVector;
-use std::f64::consts::PI;
-
-/// The concentric ring lattice of section IV: one particle at the centre, then rings at
-/// radii k·Δp (k = 1..nr, Δp = R/nr), ring k holding nint(2π k Δp / Δp) = nint(2πk)
-/// equally spaced particles. The outermost `boundary_rows` rings are dummy particles.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RingLattice {
-    pub radius: f64,
-    pub rings: usize,
-    pub boundary_rows: usize,
-}
-
-/// One lattice site.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Site {
-    pub id: u64,
-    pub position: SVector<f64, 2>,
-    pub boundary: bool,
-}
-
-impl RingLattice {
-    /// Ring spacing Δp = R/nr.
-    pub fn spacing(&self) -> f64 {
-        self.radius / self.rings as f64
-    }
-
-    /// Particles on ring k (k ≥ 1).
-    pub fn ring_count(k: usize) -> usize {
-        (2.0 * PI * k as f64).round() as usize
-    }
-
-    /// Total number of particles, boundary included.
-    pub fn particle_count(&self) -> usize {
-        1 + (1..=self.rings).map(Self::ring_count).sum::<usize>()
-    }
-
-    /// Radius of the innermost ring of dummy particles: where the wall starts.
-    pub fn wall_radius(&self) -> f64 {
-        (self.rings + 1 - self.boundary_rows.min(self.rings)) as f64 * self.spacing()
-    }
-
-    /// Number of dummy boundary particles.
-    pub fn boundary_count(&self) -> usize {
-        (self.rings + 1 - self.boundary_rows.min(self.rings)..=self.rings)
-            .map(Self::ring_count)
-            .sum()
-    }
-
-    /// Every site, ids in order: centre 0, then ring by ring counter-clockwise from +x.
-    pub fn sites(&self) -> impl Iterator<Item = Site> + '_ {
-        let dp = self.spacing();
-        let first_boundary_ring = self.rings + 1 - self.boundary_rows.min(self.rings);
-        let centre = Site {
-            id: 0,
-            position: SVector::<f64, 2>::zeros(),
-            boundary: self.boundary_rows > self.rings,
-        };
-        let rings = (1..=self.rings).flat_map(move |k| {
-            let count = Self::ring_count(k);
-            let first_id = 1 + (1..k).map(Self::ring_count).sum::<usize>() as u64;
-            (0..count).map(move |j| {
-                let angle = 2.0 * PI * j as f64 / count as f64;
-                let r = k as f64 * dp;
-                Site {
-                    id: first_id + j as u64,
-                    position: SVector::<f64, 2>::new(r * angle.cos(), r * angle.sin()),
-                    boundary: k >= first_boundary_ring,
-                }
-            })
-        });
-        std::iter::once(centre).chain(rings)
-    }
-}
 
 /// (1 - e^{-r²})/r², the Lamb-Oseen profile divided by r (its limit 1 at r = 0).
 fn lamb_oseen_profile(r2: f64) -> f64 {
@@ -129,20 +56,25 @@ pub fn lamb_oseen_exact_vmax(q: f64, nu: f64, t: f64) -> f64 {
     q * profile(0.5 * (lo + hi)) / spread
 }
 
-/// The case's initial particles of this rank (2D ring lattice), before decomposition:
-/// rank r takes the sites with id ≡ r (mod ranks); the first migration sorts them out.
-pub fn initial_particles(
+/// The case's initial particles of this rank, before decomposition: rank r takes the
+/// lattice sites with id ≡ r (mod ranks); the first migration sorts them out. The ring
+/// lattice and its flows are planar: in D > 2 they lie in the plane of the first two
+/// axes (the case refuses D = 3 until a 3D lattice exists).
+pub fn initial_particles<const D: usize>(
     case: &crate::case::Case,
     rank: usize,
     ranks: usize,
-) -> crate::particles::Particles<2> {
+) -> crate::particles::Particles<D> {
     use crate::case::FlowKind;
     use crate::particles::{Particle, Particles};
-    let lattice = ring_lattice(case);
+    let lattice = case.lattice();
     let rho0 = case.flow.density;
     let mass = rho0 * lattice.spacing() * lattice.spacing();
     let (q, x0) = (case.flow.swirl, case.flow.half_separation);
     let kind = case.flow_kind();
+    let embed = |v: SVector<f64, 2>| {
+        SVector::<f64, D>::from_fn(|axis, _| v.get(axis).copied().unwrap_or(0.0))
+    };
     Particles::from_particles(
         lattice
             .sites()
@@ -160,56 +92,17 @@ pub fn initial_particles(
                     }
                 };
                 Particle {
-                    position: site.position,
-                    velocity,
-                    density: rho0,
-                    mass,
-                    pressure: 0.0,
-                    id: site.id,
+                    velocity: embed(velocity),
                     boundary: site.boundary,
-                    row: 0,
-                    acceleration: SVector::<f64, 2>::zeros(),
-                    density_rate: 0.0,
+                    ..Particle::at_rest(site.id, embed(site.position), rho0, mass)
                 }
             }),
     )
 }
 
-/// The ring lattice of a case's `[domain]`.
-pub fn ring_lattice(case: &crate::case::Case) -> RingLattice {
-    RingLattice {
-        radius: case.domain.radius,
-        rings: case.domain.rings,
-        boundary_rows: case.domain.boundary_rows,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn ring_counts() {
-        let lattice = RingLattice {
-            radius: 20.0,
-            rings: 590,
-            boundary_rows: 3,
-        };
-        assert!(lattice.particle_count() > 1_090_000 && lattice.particle_count() < 1_100_000);
-        let small = RingLattice {
-            radius: 1.0,
-            rings: 4,
-            boundary_rows: 1,
-        };
-        let sites: Vec<Site> = small.sites().collect();
-        assert_eq!(sites.len(), small.particle_count());
-        assert_eq!(
-            sites.iter().filter(|s| s.boundary).count(),
-            small.boundary_count()
-        );
-        assert_eq!(small.boundary_count(), RingLattice::ring_count(4));
-        assert!(sites.iter().enumerate().all(|(i, s)| s.id == i as u64));
-    }
 
     #[test]
     fn dipole_propels_downward_and_is_antisymmetric() {

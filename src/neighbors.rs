@@ -346,6 +346,12 @@ impl NeighborList {
     }
 }
 
+/// Skin of the neighbour lists, in units of h, for a preconditioner reused over
+/// `reuse_steps` steps at CFL number `cfl`: 2 · 1.1 (k - 1) CFL (see [`crate::isph::Isph::new`]).
+pub fn list_skin_in_h(reuse_steps: usize, cfl: f64) -> f64 {
+    2.0 * 1.1 * reuse_steps.saturating_sub(1) as f64 * cfl
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -237,9 +237,7 @@ mod tests {
                 pressure: (t * 0.07).sin(),
                 id: i,
                 boundary: false,
-                row: i,
                 acceleration: SVector::zeros(),
-                density_rate: 0.0,
             }
         }));
         let rows = 650;

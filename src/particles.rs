@@ -2,87 +2,341 @@
 //!
 //! Ghosts are copies of particles owned by other ranks that lie within the kernel support
 //! of this rank's particles (see [`crate::decomp`]); they are read, never integrated.
+//!
+//! Every field is declared once, in the [`particle_fields!`] table below: its type, its
+//! name in snapshots (if written) and whether ghosts are refreshed when the neighbour
+//! lists are reused. Packing for migration and halos, snapshots, resume and the refresh
+//! all follow from that table. A field only one scheme needs is declared by that scheme
+//! as a [`SchemeField`] (a scalar, see [`Particles::declare`]), not here.
 use nalgebra::SVector;
 
-/// Fields of every particle, one `Vec` each, indexed alike.
-#[derive(Debug, Clone, Default)]
-pub struct Particles<const D: usize> {
-    pub position: Vec<SVector<f64, D>>,
-    pub velocity: Vec<SVector<f64, D>>,
-    pub density: Vec<f64>,
-    pub mass: Vec<f64>,
-    pub pressure: Vec<f64>,
-    /// Global particle id, fixed for the whole run (0 is the initial centre particle).
-    pub id: Vec<u64>,
-    /// Fixed dummy (boundary) particle: never moved, zero velocity.
-    pub boundary: Vec<bool>,
-    /// Global row of the particle in the pressure matrix (valid after a halo exchange).
-    pub row: Vec<u64>,
-    /// dv/dt of the last step (the WCSPH leapfrog's half-step kick uses it).
-    pub acceleration: Vec<SVector<f64, D>>,
-    /// dρ/dt of the last step (WCSPH continuity equation).
-    pub density_rate: Vec<f64>,
-    owned: usize,
+/// How a field's values are stored in a snapshot (`particles.vtkhdf`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ColumnKind {
+    F64,
+    I64,
+    I32,
+    U8,
 }
 
-/// One particle's fields, for building, packing and migrating.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Particle<const D: usize> {
-    pub position: SVector<f64, D>,
-    pub velocity: SVector<f64, D>,
-    pub density: f64,
-    pub mass: f64,
-    pub pressure: f64,
-    pub id: u64,
-    pub boundary: bool,
-    pub row: u64,
-    pub acceleration: SVector<f64, D>,
-    pub density_rate: f64,
+/// One column of a snapshot: its name, its components per particle and its type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ColumnSpec {
+    pub name: &'static str,
+    pub components: usize,
+    pub kind: ColumnKind,
 }
 
-impl<const D: usize> Particle<D> {
-    /// Number of f64 words in the packed form.
-    pub const PACKED_LEN: usize = 3 * D + 7;
-
-    /// Appends the particle to `buffer` as f64 words (integers by bit pattern).
-    pub fn pack(&self, buffer: &mut Vec<f64>) {
-        buffer.extend_from_slice(self.position.as_slice());
-        buffer.extend_from_slice(self.velocity.as_slice());
-        buffer.extend_from_slice(self.acceleration.as_slice());
-        buffer.extend_from_slice(&[
-            self.density,
-            self.mass,
-            self.pressure,
-            f64::from_bits(self.id),
-            if self.boundary { 1.0 } else { 0.0 },
-            f64::from_bits(self.row),
-            self.density_rate,
-        ]);
+/// A value a particle field can hold. Packed as f64 words for MPI (integers by bit
+/// pattern, so every value travels exactly); in a snapshot, as f64 words by value that
+/// the writer stores in the column's type, vectors with 3 components (zeros beyond D), as
+/// VTK expects.
+pub trait FieldValue: Copy + Send + Sync {
+    /// Words of the packed form.
+    const WORDS: usize;
+    /// Snapshot column components and type.
+    const COMPONENTS: usize;
+    const KIND: ColumnKind;
+    fn pack(&self, out: &mut Vec<f64>);
+    fn unpack(words: &[f64]) -> Self;
+    /// Appends the snapshot components as f64 values.
+    fn pack_snapshot(&self, out: &mut Vec<f64>) {
+        self.pack(out);
     }
+    fn unpack_snapshot(words: &[f64]) -> Self {
+        Self::unpack(words)
+    }
+    /// No component is NaN or infinite.
+    fn is_finite(&self) -> bool {
+        true
+    }
+}
 
-    /// Reads a particle packed by [`Particle::pack`].
-    pub fn unpack(words: &[f64]) -> Self {
-        let position = SVector::<f64, D>::from_column_slice(&words[..D]);
-        let velocity = SVector::<f64, D>::from_column_slice(&words[D..2 * D]);
-        let acceleration = SVector::<f64, D>::from_column_slice(&words[2 * D..3 * D]);
-        let rest = &words[3 * D..];
-        Particle {
-            position,
-            velocity,
-            density: rest[0],
-            mass: rest[1],
-            pressure: rest[2],
-            id: rest[3].to_bits(),
-            boundary: rest[4] != 0.0,
-            row: rest[5].to_bits(),
-            acceleration,
-            density_rate: rest[6],
+impl FieldValue for f64 {
+    const WORDS: usize = 1;
+    const COMPONENTS: usize = 1;
+    const KIND: ColumnKind = ColumnKind::F64;
+    fn pack(&self, out: &mut Vec<f64>) {
+        out.push(*self);
+    }
+    fn unpack(words: &[f64]) -> Self {
+        words[0]
+    }
+    fn is_finite(&self) -> bool {
+        f64::is_finite(*self)
+    }
+}
+
+impl FieldValue for u64 {
+    const WORDS: usize = 1;
+    const COMPONENTS: usize = 1;
+    const KIND: ColumnKind = ColumnKind::I64;
+    fn pack(&self, out: &mut Vec<f64>) {
+        out.push(f64::from_bits(*self));
+    }
+    fn unpack(words: &[f64]) -> Self {
+        words[0].to_bits()
+    }
+    /// By value: exact below 2⁵³, far above [`MAX_SNAPSHOT_PARTICLES`].
+    fn pack_snapshot(&self, out: &mut Vec<f64>) {
+        out.push(*self as f64);
+    }
+    fn unpack_snapshot(words: &[f64]) -> Self {
+        words[0] as u64
+    }
+}
+
+impl FieldValue for bool {
+    const WORDS: usize = 1;
+    const COMPONENTS: usize = 1;
+    const KIND: ColumnKind = ColumnKind::U8;
+    fn pack(&self, out: &mut Vec<f64>) {
+        out.push(if *self { 1.0 } else { 0.0 });
+    }
+    fn unpack(words: &[f64]) -> Self {
+        words[0] != 0.0
+    }
+}
+
+impl<const D: usize> FieldValue for SVector<f64, D> {
+    const WORDS: usize = D;
+    const COMPONENTS: usize = 3;
+    const KIND: ColumnKind = ColumnKind::F64;
+    fn pack(&self, out: &mut Vec<f64>) {
+        out.extend_from_slice(self.as_slice());
+    }
+    fn unpack(words: &[f64]) -> Self {
+        SVector::<f64, D>::from_column_slice(&words[..D])
+    }
+    fn pack_snapshot(&self, out: &mut Vec<f64>) {
+        out.extend((0..3).map(|axis| if axis < D { self[axis] } else { 0.0 }));
+    }
+    fn unpack_snapshot(words: &[f64]) -> Self {
+        SVector::<f64, D>::from_fn(|axis, _| words[axis])
+    }
+    fn is_finite(&self) -> bool {
+        self.iter().all(|x| x.is_finite())
+    }
+}
+
+/// A scalar per-particle field that one scheme declares for itself (WCSPH's dρ/dt,
+/// ISPH's matrix row): it migrates and travels to ghosts like every field, and is
+/// written to snapshots (and so restored on resume) if `snapshot` is set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SchemeField {
+    pub name: &'static str,
+    pub snapshot: bool,
+}
+
+/// Handle of a [`SchemeField`] in [`Particles`]: its index in the declaration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FieldId(pub usize);
+
+/// Declares the shared particle fields once and derives from the list the structure of
+/// arrays, the one-particle record, packing, gathering, reordering, snapshot columns and
+/// the halo refresh. Each entry: `name: Type, snapshot "column" | none, refresh | keep`.
+macro_rules! particle_fields {
+    ($(
+        $(#[$doc:meta])*
+        $name:ident : $ty:ty, snapshot $column:tt, $refresh:ident;
+    )*) => {
+        /// Fields of every particle, one `Vec` each, indexed alike.
+        #[derive(Debug, Clone, Default)]
+        pub struct Particles<const D: usize> {
+            $( $(#[$doc])* pub $name: Vec<$ty>, )*
+            /// The fields a scheme declared ([`Particles::declare`]), one `Vec` each.
+            scheme_fields: Vec<(SchemeField, Vec<f64>)>,
+            owned: usize,
         }
-    }
+
+        /// One particle's shared fields, for building particles.
+        #[derive(Debug, Clone, Copy, PartialEq)]
+        pub struct Particle<const D: usize> {
+            $( pub $name: $ty, )*
+        }
+
+        impl<const D: usize> Particles<D> {
+            /// Words of one particle in the packed form (shared and scheme fields).
+            pub fn packed_len(&self) -> usize {
+                0 $( + <$ty as FieldValue>::WORDS )* + self.scheme_fields.len()
+            }
+
+            /// Appends particle `i`'s fields to `buffer` as f64 words.
+            pub fn pack(&self, i: usize, buffer: &mut Vec<f64>) {
+                $( self.$name[i].pack(buffer); )*
+                buffer.extend(self.scheme_fields.iter().map(|(_, values)| values[i]));
+            }
+
+            /// Appends a particle packed by [`Particles::pack`]; returns the words read.
+            fn push_packed(&mut self, words: &[f64]) -> usize {
+                let mut at = 0;
+                $(
+                    self.$name.push(<$ty as FieldValue>::unpack(&words[at..]));
+                    at += <$ty as FieldValue>::WORDS;
+                )*
+                for (_, values) in &mut self.scheme_fields {
+                    values.push(words[at]);
+                    at += 1;
+                }
+                at
+            }
+
+            /// Copies particle `i`'s shared fields.
+            pub fn get(&self, i: usize) -> Particle<D> {
+                Particle { $( $name: self.$name[i], )* }
+            }
+
+            fn push(&mut self, p: Particle<D>) {
+                $( self.$name.push(p.$name); )*
+                for (_, values) in &mut self.scheme_fields {
+                    values.push(0.0);
+                }
+            }
+
+            fn truncate(&mut self, n: usize) {
+                $( self.$name.truncate(n); )*
+                for (_, values) in &mut self.scheme_fields {
+                    values.truncate(n);
+                }
+            }
+
+            /// Replaces the owned particles by `old[order[k]]` for k = 0.. (no ghosts present).
+            pub fn reorder(&mut self, order: &[usize]) {
+                debug_assert_eq!(self.ghosts(), 0);
+                fn gather<T: Copy>(field: &mut Vec<T>, order: &[usize]) {
+                    *field = order.iter().map(|&i| field[i]).collect();
+                }
+                $( gather(&mut self.$name, order); )*
+                for (_, values) in &mut self.scheme_fields {
+                    gather(values, order);
+                }
+                self.owned = order.len();
+            }
+
+            /// Refreshes the ghosts of the fields marked `refresh` from their owners
+            /// (collective): what a step reads of ghosts while the lists are reused.
+            pub fn refresh_ghosts(
+                &mut self,
+                comm: &mpi::topology::SimpleCommunicator,
+                halo: &crate::decomp::Halo,
+            ) {
+                $( particle_fields!(@refresh $refresh, self, comm, halo, $name); )*
+            }
+
+            /// Columns of a snapshot, in order: the shared fields written, then the
+            /// scheme's.
+            #[allow(clippy::vec_init_then_push)] // one push per declared field
+            pub fn snapshot_columns(&self) -> Vec<ColumnSpec> {
+                let mut columns = Vec::new();
+                $( particle_fields!(@column $column, $ty, columns); )*
+                columns.extend(
+                    self.scheme_fields
+                        .iter()
+                        .filter(|(field, _)| field.snapshot)
+                        .map(|(field, _)| ColumnSpec {
+                            name: field.name,
+                            components: 1,
+                            kind: ColumnKind::F64,
+                        }),
+                );
+                columns
+            }
+
+            /// Appends particle `i`'s snapshot words, column by column as
+            /// [`Particles::snapshot_columns`] lists them.
+            pub fn pack_snapshot(&self, i: usize, buffer: &mut Vec<f64>) {
+                $( particle_fields!(@pack_snapshot $column, self, i, buffer, $name); )*
+                buffer.extend(
+                    self.scheme_fields
+                        .iter()
+                        .filter(|(field, _)| field.snapshot)
+                        .map(|(_, values)| values[i]),
+                );
+            }
+
+            /// Appends an owned particle from snapshot words (as
+            /// [`Particles::pack_snapshot`] wrote them); fields not in snapshots are 0.
+            pub fn push_snapshot(&mut self, words: &[f64]) {
+                let mut at = 0;
+                $(
+                    let value = particle_fields!(@unpack_snapshot $column, $ty, words, at);
+                    self.$name.push(value);
+                )*
+                for (field, values) in &mut self.scheme_fields {
+                    if field.snapshot {
+                        values.push(words[at]);
+                        at += 1;
+                    } else {
+                        values.push(0.0);
+                    }
+                }
+                debug_assert_eq!(at, words.len());
+                self.owned += 1;
+            }
+
+            /// Every value of the owned particles' fields is finite.
+            pub fn all_finite(&self) -> bool {
+                let owned = self.owned;
+                true $( && self.$name[..owned].iter().all(FieldValue::is_finite) )*
+                    && self
+                        .scheme_fields
+                        .iter()
+                        .all(|(_, values)| values[..owned].iter().all(|v| v.is_finite()))
+            }
+        }
+    };
+    (@refresh refresh, $self:ident, $comm:ident, $halo:ident, $name:ident) => {
+        $halo.update_field($comm, &mut $self.$name);
+    };
+    (@refresh keep, $self:ident, $comm:ident, $halo:ident, $name:ident) => {};
+    (@column none, $ty:ty, $columns:ident) => {};
+    (@column $column:literal, $ty:ty, $columns:ident) => {
+        $columns.push(ColumnSpec {
+            name: $column,
+            components: <$ty as FieldValue>::COMPONENTS,
+            kind: <$ty as FieldValue>::KIND,
+        });
+    };
+    (@pack_snapshot none, $self:ident, $i:ident, $buffer:ident, $name:ident) => {};
+    (@pack_snapshot $column:literal, $self:ident, $i:ident, $buffer:ident, $name:ident) => {
+        $self.$name[$i].pack_snapshot($buffer);
+    };
+    (@unpack_snapshot none, $ty:ty, $words:ident, $at:ident) => {
+        <$ty as FieldValue>::unpack(&[0.0; 3])
+    };
+    (@unpack_snapshot $column:literal, $ty:ty, $words:ident, $at:ident) => {{
+        let value = <$ty as FieldValue>::unpack_snapshot(&$words[$at..]);
+        $at += <$ty as FieldValue>::COMPONENTS;
+        value
+    }};
 }
+
+particle_fields! {
+    /// Written as the snapshot's `Points`.
+    position: SVector<f64, D>, snapshot "points", refresh;
+    velocity: SVector<f64, D>, snapshot "velocity", refresh;
+    density: f64, snapshot "density", refresh;
+    mass: f64, snapshot "mass", keep;
+    pressure: f64, snapshot "pressure", keep;
+    /// Global particle id, fixed for the whole run (0 is the initial centre particle).
+    id: u64, snapshot "id", keep;
+    /// Fixed dummy (boundary) particle: never moved, zero velocity.
+    boundary: bool, snapshot "boundary", keep;
+    /// dv/dt of the last step (the next step's time-step criterion; the WCSPH leapfrog's
+    /// half-step kick).
+    acceleration: SVector<f64, D>, snapshot "acceleration", keep;
+}
+
+/// Most particles a snapshot can gather: MPI counts (and rank 0's displacements) are
+/// 32-bit integers, and a particle's snapshot record (its rank included) takes at most
+/// this many words. The case refuses larger lattices (`domain.rings`).
+pub const MAX_SNAPSHOT_PARTICLES: usize = i32::MAX as usize / MAX_SNAPSHOT_WORDS;
+
+/// Bound on a snapshot record's words: the shared fields' 16 and a few scheme fields.
+pub const MAX_SNAPSHOT_WORDS: usize = 20;
 
 impl<const D: usize> Particles<D> {
-    /// Owned particles from a list (no ghosts).
+    /// Owned particles from a list (no ghosts, no scheme fields yet).
     pub fn from_particles(list: impl IntoIterator<Item = Particle<D>>) -> Self {
         let mut particles = Particles::default();
         for particle in list {
@@ -90,6 +344,44 @@ impl<const D: usize> Particles<D> {
         }
         particles.owned = particles.len();
         particles
+    }
+
+    /// No particles, with the scheme fields `fields` (for [`Particles::push_snapshot`]).
+    pub fn with_fields(fields: &[SchemeField]) -> Self {
+        let mut particles = Particles::default();
+        particles.declare(fields);
+        particles
+    }
+
+    /// Adds a scheme's fields, zero for every particle present (a field already
+    /// declared keeps its values). Snapshots, migration and halos carry them from here on.
+    pub fn declare(&mut self, fields: &[SchemeField]) {
+        assert!(
+            fields.len() + 16 <= MAX_SNAPSHOT_WORDS + 1,
+            "too many scheme fields for MAX_SNAPSHOT_WORDS"
+        );
+        for field in fields {
+            if self.field_id(field.name).is_none() {
+                self.scheme_fields.push((*field, vec![0.0; self.len()]));
+            }
+        }
+    }
+
+    /// The handle of the scheme field named `name`, if declared.
+    pub fn field_id(&self, name: &str) -> Option<FieldId> {
+        self.scheme_fields
+            .iter()
+            .position(|(field, _)| field.name == name)
+            .map(FieldId)
+    }
+
+    /// The values of a scheme field, owned particles then ghosts.
+    pub fn field(&self, id: FieldId) -> &[f64] {
+        &self.scheme_fields[id.0].1
+    }
+
+    pub fn field_mut(&mut self, id: FieldId) -> &mut [f64] {
+        &mut self.scheme_fields[id.0].1
     }
 
     /// Owned plus ghost particles.
@@ -111,66 +403,32 @@ impl<const D: usize> Particles<D> {
         self.len() - self.owned
     }
 
-    pub fn get(&self, i: usize) -> Particle<D> {
-        Particle {
-            position: self.position[i],
-            velocity: self.velocity[i],
-            density: self.density[i],
-            mass: self.mass[i],
-            pressure: self.pressure[i],
-            id: self.id[i],
-            boundary: self.boundary[i],
-            row: self.row[i],
-            acceleration: self.acceleration[i],
-            density_rate: self.density_rate[i],
-        }
-    }
-
-    fn push(&mut self, p: Particle<D>) {
-        self.position.push(p.position);
-        self.velocity.push(p.velocity);
-        self.density.push(p.density);
-        self.mass.push(p.mass);
-        self.pressure.push(p.pressure);
-        self.id.push(p.id);
-        self.boundary.push(p.boundary);
-        self.row.push(p.row);
-        self.acceleration.push(p.acceleration);
-        self.density_rate.push(p.density_rate);
-    }
-
-    /// Appends particles received from other ranks as owned (no ghosts may be present).
-    pub fn push_owned(&mut self, p: Particle<D>) {
+    /// Appends particles packed by [`Particles::pack`] as owned (no ghosts may be
+    /// present).
+    pub fn push_owned_packed(&mut self, words: &[f64]) {
         debug_assert_eq!(
             self.ghosts(),
             0,
             "drop ghosts before adding owned particles"
         );
-        self.push(p);
-        self.owned += 1;
+        let len = self.packed_len();
+        for record in words.chunks_exact(len) {
+            self.push_packed(record);
+            self.owned += 1;
+        }
     }
 
-    /// Appends a ghost copy.
-    pub fn push_ghost(&mut self, p: Particle<D>) {
-        self.push(p);
+    /// Appends ghost copies packed by [`Particles::pack`].
+    pub fn push_ghosts_packed(&mut self, words: &[f64]) {
+        let len = self.packed_len();
+        for record in words.chunks_exact(len) {
+            self.push_packed(record);
+        }
     }
 
     /// Removes every ghost.
     pub fn drop_ghosts(&mut self) {
         self.truncate(self.owned);
-    }
-
-    fn truncate(&mut self, n: usize) {
-        self.position.truncate(n);
-        self.velocity.truncate(n);
-        self.density.truncate(n);
-        self.mass.truncate(n);
-        self.pressure.truncate(n);
-        self.id.truncate(n);
-        self.boundary.truncate(n);
-        self.row.truncate(n);
-        self.acceleration.truncate(n);
-        self.density_rate.truncate(n);
     }
 
     /// Keeps the owned particles for which `keep[i]` holds, in order (no ghosts present).
@@ -179,30 +437,36 @@ impl<const D: usize> Particles<D> {
         let order: Vec<usize> = (0..self.owned).filter(|&i| keep[i]).collect();
         self.reorder(&order);
     }
+}
 
-    /// Replaces the owned particles by `old[order[k]]` for k = 0.. (no ghosts present).
-    pub fn reorder(&mut self, order: &[usize]) {
-        debug_assert_eq!(self.ghosts(), 0);
-        fn gather<T: Copy>(field: &mut Vec<T>, order: &[usize]) {
-            *field = order.iter().map(|&i| field[i]).collect();
+impl<const D: usize> Particle<D> {
+    /// A particle at rest in `position` with density `density` and mass `mass`.
+    pub fn at_rest(id: u64, position: SVector<f64, D>, density: f64, mass: f64) -> Self {
+        Particle {
+            position,
+            velocity: SVector::zeros(),
+            density,
+            mass,
+            pressure: 0.0,
+            id,
+            boundary: false,
+            acceleration: SVector::zeros(),
         }
-        gather(&mut self.position, order);
-        gather(&mut self.velocity, order);
-        gather(&mut self.density, order);
-        gather(&mut self.mass, order);
-        gather(&mut self.pressure, order);
-        gather(&mut self.id, order);
-        gather(&mut self.boundary, order);
-        gather(&mut self.row, order);
-        gather(&mut self.acceleration, order);
-        gather(&mut self.density_rate, order);
-        self.owned = order.len();
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const RATE: SchemeField = SchemeField {
+        name: "rate",
+        snapshot: true,
+    };
+    const ROW: SchemeField = SchemeField {
+        name: "row",
+        snapshot: false,
+    };
 
     fn sample(id: u64) -> Particle<2> {
         Particle {
@@ -213,29 +477,81 @@ mod tests {
             pressure: -3.0,
             id,
             boundary: id % 2 == 1,
-            row: 7,
             acceleration: SVector::<f64, 2>::new(-1.0, 2.0),
-            density_rate: 0.5,
         }
     }
 
+    fn with_scheme_fields(ids: impl Iterator<Item = u64>) -> Particles<2> {
+        let mut particles = Particles::from_particles(ids.map(sample));
+        particles.declare(&[RATE, ROW]);
+        for (a, id) in particles.id.clone().iter().enumerate() {
+            particles.field_mut(FieldId(0))[a] = 0.5 * *id as f64;
+            particles.field_mut(FieldId(1))[a] = 7.0 + *id as f64;
+        }
+        particles
+    }
+
     #[test]
-    fn pack_round_trip() {
+    fn pack_round_trip_carries_every_field() {
+        let particles = with_scheme_fields([123_456_789_012, 3].into_iter());
         let mut buffer = Vec::new();
-        sample(123_456_789_012).pack(&mut buffer);
-        assert_eq!(buffer.len(), Particle::<2>::PACKED_LEN);
-        assert_eq!(Particle::<2>::unpack(&buffer), sample(123_456_789_012));
+        particles.pack(1, &mut buffer);
+        particles.pack(0, &mut buffer);
+        assert_eq!(buffer.len(), 2 * particles.packed_len());
+        assert_eq!(particles.packed_len(), 3 * 2 + 5 + 2);
+        let mut copy = Particles::with_fields(&[RATE, ROW]);
+        copy.push_owned_packed(&buffer);
+        assert_eq!(copy.get(0), particles.get(1));
+        assert_eq!(copy.get(1), particles.get(0));
+        let rate = copy.field_id("rate").unwrap();
+        assert_eq!(copy.field(rate), &[1.5, 0.5 * 123_456_789_012.0]);
+    }
+
+    #[test]
+    fn snapshot_round_trip_keeps_written_fields_and_zeroes_the_others() {
+        let particles = with_scheme_fields([5, 6].into_iter());
+        let columns = particles.snapshot_columns();
+        let names: Vec<&str> = columns.iter().map(|c| c.name).collect();
+        assert_eq!(
+            names,
+            [
+                "points",
+                "velocity",
+                "density",
+                "mass",
+                "pressure",
+                "id",
+                "boundary",
+                "acceleration",
+                "rate"
+            ]
+        );
+        let words: usize = columns.iter().map(|c| c.components).sum();
+        assert!(words < MAX_SNAPSHOT_WORDS);
+        let mut buffer = Vec::new();
+        particles.pack_snapshot(1, &mut buffer);
+        assert_eq!(buffer.len(), words);
+        let mut copy = Particles::<2>::with_fields(&[RATE, ROW]);
+        copy.push_snapshot(&buffer);
+        assert_eq!(copy.get(0), particles.get(1));
+        assert_eq!(copy.field(FieldId(0)), &[3.0]);
+        assert_eq!(copy.field(FieldId(1)), &[0.0]);
+        assert!(copy.all_finite());
     }
 
     #[test]
     fn owned_and_ghosts() {
-        let mut particles = Particles::from_particles((0..4).map(sample));
-        particles.push_ghost(sample(9));
+        let mut particles = with_scheme_fields(0..4);
+        let mut ghost = Vec::new();
+        particles.pack(3, &mut ghost);
+        particles.push_ghosts_packed(&ghost);
         assert_eq!((particles.owned(), particles.ghosts()), (4, 1));
         particles.drop_ghosts();
+        assert_eq!(particles.field(FieldId(0)).len(), 4);
         particles.retain_owned(&[true, false, true, false]);
         assert_eq!(particles.id, vec![0, 2]);
         particles.reorder(&[1, 0]);
         assert_eq!(particles.id, vec![2, 0]);
+        assert_eq!(particles.field(FieldId(1)), &[9.0, 7.0]);
     }
 }

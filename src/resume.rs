@@ -11,8 +11,7 @@
 use crate::case::Case;
 use crate::io::vtkhdf::{read_last_snapshot, Snapshot};
 use crate::io::OutputPaths;
-use crate::particles::{Particle, Particles};
-use nalgebra::SVector;
+use crate::particles::{Particles, SchemeField};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 
@@ -64,9 +63,9 @@ pub enum ResumeError {
 pub fn load<const D: usize>(
     paths: &OutputPaths,
     case: &Case,
+    fields: &[SchemeField],
     expected_particles: usize,
-    rank: usize,
-    ranks: usize,
+    (rank, ranks): (usize, usize),
 ) -> Result<(Particles<D>, ResumePoint), ResumeError> {
     let file = paths.particles();
     if !file.exists() {
@@ -93,22 +92,21 @@ pub fn load<const D: usize>(
             started_with.display()
         );
     }
-    let snapshot = read_last_snapshot(&file)
+    let mut particles = Particles::<D>::with_fields(fields);
+    let snapshot = read_last_snapshot(&file, &particles.snapshot_columns())
         .map_err(|e| unreadable(&file, e.to_string()))?
         .ok_or_else(|| ResumeError::NoSnapshot(file.clone()))?;
-    if snapshot.id.len() != expected_particles {
+    if snapshot.len() != expected_particles {
         return Err(ResumeError::ParticleCount {
-            found: snapshot.id.len(),
+            found: snapshot.len(),
             expected: expected_particles,
         });
     }
-    let finite = |rows: &[[f64; 3]]| rows.iter().flatten().all(|x| x.is_finite());
-    let scalars_finite = snapshot
-        .pressure
+    let finite = snapshot
+        .columns
         .iter()
-        .chain(&snapshot.density)
-        .all(|x| x.is_finite());
-    if !(finite(&snapshot.points) && finite(&snapshot.velocity) && scalars_finite) {
+        .all(|(_, values)| values.iter().all(|x| x.is_finite()));
+    if !finite {
         return Err(ResumeError::NonFinite(snapshot.time));
     }
     let csv = paths.diagnostics();
@@ -117,7 +115,8 @@ pub fn load<const D: usize>(
         path: csv,
         time: snapshot.time,
     })?;
-    Ok((particles_of_rank(&snapshot, rank, ranks), point))
+    keep_particles_of_rank(&snapshot, &mut particles, rank, ranks);
+    Ok((particles, point))
 }
 
 /// Case keys a resumed run may change: when and what it writes, how it solves.
@@ -190,28 +189,25 @@ fn resume_point(csv: &str, time: f64) -> Option<ResumePoint> {
     })
 }
 
-fn particles_of_rank<const D: usize>(
+/// Appends to `particles` those of the snapshot's that start on `rank`.
+fn keep_particles_of_rank<const D: usize>(
     snapshot: &Snapshot,
+    particles: &mut Particles<D>,
     rank: usize,
     ranks: usize,
-) -> Particles<D> {
-    let vector = |row: &[f64; 3]| SVector::<f64, D>::from_fn(|axis, _| row[axis]);
-    Particles::from_particles(
-        (0..snapshot.id.len())
-            .filter(|&k| crate::decomp::initial_rank(snapshot.id[k] as u64, ranks) == rank)
-            .map(|k| Particle {
-                position: vector(&snapshot.points[k]),
-                velocity: vector(&snapshot.velocity[k]),
-                density: snapshot.density[k],
-                mass: snapshot.mass[k],
-                pressure: snapshot.pressure[k],
-                id: snapshot.id[k] as u64,
-                boundary: snapshot.boundary[k] != 0,
-                row: 0,
-                acceleration: vector(&snapshot.acceleration[k]),
-                density_rate: snapshot.density_rate[k],
-            }),
-    )
+) {
+    let ids = snapshot.column("id").expect("id is a snapshot column");
+    let mut words = Vec::new();
+    for (k, &id) in ids.iter().enumerate() {
+        if crate::decomp::initial_rank(id as u64, ranks) != rank {
+            continue;
+        }
+        words.clear();
+        for (spec, values) in &snapshot.columns {
+            words.extend_from_slice(&values[k * spec.components..(k + 1) * spec.components]);
+        }
+        particles.push_snapshot(&words);
+    }
 }
 
 #[cfg(test)]

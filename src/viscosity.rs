@@ -157,9 +157,7 @@ mod tests {
                 pressure: 0.0,
                 id: k as u64,
                 boundary: false,
-                row: k as u64,
                 acceleration: SVector::<f64, 2>::zeros(),
-                density_rate: 0.0,
             }
         }));
         let kernel = GaussianKernel::<2>::new(h_over_dx * dp);

@@ -18,10 +18,20 @@
 use crate::comm;
 use crate::neighbors::PairSet;
 use crate::operators::{self, sum_over_pairs_once};
-use crate::particles::Particles;
-use crate::simulation::{Context, Scheme, StepReport, StepView};
+use crate::particles::{Particles, SchemeField};
+use crate::scheme::{Context, Scheme, StepReport, StepView};
 use crate::viscosity::{ViscosityModel, ViscosityParams};
 use nalgebra::SVector;
+
+/// dρ/dt of the last step, eq. (3): the next step's half kick reaches back with it, so a
+/// snapshot (and a resume) carries it.
+pub const DENSITY_RATE: SchemeField = SchemeField {
+    name: "density_rate",
+    snapshot: true,
+};
+
+/// The particle fields WCSPH adds to the shared ones.
+pub const PARTICLE_FIELDS: &[SchemeField] = &[DENSITY_RATE];
 
 /// Tait equation of state, eq. (16): p = ρ₀c²/γ ((ρ/ρ₀)^γ - 1).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -109,12 +119,16 @@ impl<const D: usize> Scheme<D> for Wcsph<D> {
         });
         // 3.-5. Kick, drift, synchronised prediction.
         let (previous, kick) = (self.previous_dt, 0.5 * (self.previous_dt + dt));
+        let density_rate = particles
+            .field_id(DENSITY_RATE.name)
+            .expect("WCSPH declares its density rate");
         let mut max_acceleration = 0.0f64;
         for (a, rate) in rates.iter().enumerate() {
-            let half_density = particles.density[a] - 0.5 * previous * particles.density_rate[a];
+            let half_density =
+                particles.density[a] - 0.5 * previous * particles.field(density_rate)[a];
             let density = half_density + kick * rate.density_rate;
             particles.density[a] = density + 0.5 * dt * rate.density_rate;
-            particles.density_rate[a] = rate.density_rate;
+            particles.field_mut(density_rate)[a] = rate.density_rate;
             if particles.boundary[a] {
                 continue;
             }

@@ -2,6 +2,7 @@
 //!
 //! Snapshots are gathered to rank 0 (MPI_Gatherv) and written there with serial HDF5;
 //! this keeps the file identical whatever the number of ranks (particles sorted by id).
+mod output;
 pub mod vtkhdf;
 
 use crate::particles::Particles;
@@ -9,42 +10,32 @@ use mpi::datatype::PartitionMut;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use mpi::Count;
+pub use output::OutputFiles;
 use serde::Serialize;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 pub use vtkhdf::{Snapshot, VtkHdfWriter};
 
-/// Words per particle in a gathered snapshot: id, rank, boundary, 3 position,
-/// 3 velocity, pressure, density, mass, 3 acceleration, density rate.
-const WORDS: usize = 16;
-
-/// Most particles a snapshot can gather: MPI counts (and rank 0's displacements) are
-/// 32-bit integers. The case refuses larger lattices (`domain.rings`).
-pub const MAX_SNAPSHOT_PARTICLES: usize = Count::MAX as usize / WORDS;
-
-/// Gathers the owned particles of all ranks onto rank 0, sorted by global id
-/// (collective; `None` on the other ranks).
+/// Gathers the owned particles of all ranks onto rank 0, sorted by global id, with the
+/// columns [`Particles::snapshot_columns`] lists and the owning rank (collective; `None`
+/// on the other ranks).
 pub fn gather_snapshot<const D: usize>(
     comm: &SimpleCommunicator,
     particles: &Particles<D>,
     time: f64,
 ) -> Option<Snapshot> {
-    let mut local = Vec::with_capacity(particles.owned() * WORDS);
-    // Vectors are written with 3 components (zeros beyond D).
-    let push_vector = |local: &mut Vec<f64>, v: &nalgebra::SVector<f64, D>| {
-        local.extend((0..3).map(|axis| if axis < D { v[axis] } else { 0.0 }));
-    };
+    let mut columns = particles.snapshot_columns();
+    columns.push(vtkhdf::RANK_COLUMN);
+    let words: usize = columns.iter().map(|c| c.components).sum();
+    let id_at: usize = columns
+        .iter()
+        .take_while(|c| c.name != "id")
+        .map(|c| c.components)
+        .sum();
+    let mut local = Vec::with_capacity(particles.owned() * words);
     for i in 0..particles.owned() {
-        local.push(f64::from_bits(particles.id[i]));
+        particles.pack_snapshot(i, &mut local);
         local.push(comm.rank() as f64);
-        local.push(particles.boundary[i] as u8 as f64);
-        push_vector(&mut local, &particles.position[i]);
-        push_vector(&mut local, &particles.velocity[i]);
-        local.push(particles.pressure[i]);
-        local.push(particles.density[i]);
-        local.push(particles.mass[i]);
-        push_vector(&mut local, &particles.acceleration[i]);
-        local.push(particles.density_rate[i]);
     }
     let root = comm.process_at_rank(0);
     let count = local.len() as Count;
@@ -61,23 +52,21 @@ pub fn gather_snapshot<const D: usize>(
         let mut partition = PartitionMut::new(&mut all[..], &counts[..], &displs[..]);
         root.gather_varcount_into_root(&local[..], &mut partition);
     }
-    let mut records: Vec<&[f64]> = all.chunks_exact(WORDS).collect();
-    records.sort_unstable_by_key(|r| r[0].to_bits());
+    let mut records: Vec<&[f64]> = all.chunks_exact(words).collect();
+    records.sort_unstable_by_key(|r| r[id_at] as u64);
     let mut snapshot = Snapshot {
         time,
-        ..Default::default()
+        columns: columns
+            .iter()
+            .map(|&spec| (spec, Vec::with_capacity(records.len() * spec.components)))
+            .collect(),
     };
-    for r in records {
-        snapshot.id.push(r[0].to_bits() as i64);
-        snapshot.rank.push(r[1] as i32);
-        snapshot.boundary.push(r[2] as u8);
-        snapshot.points.push([r[3], r[4], r[5]]);
-        snapshot.velocity.push([r[6], r[7], r[8]]);
-        snapshot.pressure.push(r[9]);
-        snapshot.density.push(r[10]);
-        snapshot.mass.push(r[11]);
-        snapshot.acceleration.push([r[12], r[13], r[14]]);
-        snapshot.density_rate.push(r[15]);
+    for record in records {
+        let mut at = 0;
+        for (spec, values) in &mut snapshot.columns {
+            values.extend_from_slice(&record[at..at + spec.components]);
+            at += spec.components;
+        }
     }
     Some(snapshot)
 }
@@ -265,25 +254,10 @@ pub struct Summary {
     /// Wall seconds of the whole run: this invocation plus the parts it resumed.
     pub run_wall_seconds: f64,
     pub seconds: PhaseSeconds,
-    pub mean_ksp_iterations: f64,
-    pub max_ksp_iterations: usize,
-    /// The norm `solver.rtol` was measured in (`solver.residual_norm`, or
-    /// `-ksp_norm_type`; ISPH, "-" for WCSPH).
-    pub residual_norm: String,
-    /// Largest ‖b - A p‖ / ‖b‖ over the pressure solves of this invocation (ISPH).
-    pub max_true_residual: f64,
-    pub preconditioner: String,
-    /// How CG multiplies by the pressure matrix (`solver.operator`; ISPH, "-" for WCSPH).
-    pub krylov_operator: String,
-    /// Nonzeros of the last pressure matrix (ISPH; 0 for WCSPH).
-    pub pressure_matrix_nonzeros: usize,
-    /// `solver.preconditioner_support` in units of h (ISPH; None for WCSPH).
-    pub preconditioner_support: Option<f64>,
-    /// Nonzeros of the last matrix the preconditioner was built from: A's, or fewer with
-    /// `preconditioner_support` < 3 (ISPH; 0 for WCSPH).
-    pub preconditioner_matrix_nonzeros: usize,
-    /// Pressure preconditioners built (ISPH; fewer than `steps` when reused).
-    pub preconditioner_setups: usize,
+    /// The scheme's own entries ([`crate::scheme::Scheme::summary`]: ISPH's solver
+    /// statistics), at the top level of the JSON.
+    #[serde(flatten)]
+    pub scheme_summary: serde_json::Map<String, serde_json::Value>,
     /// Rebuilds of the halo and neighbour lists (fewer than `steps` with a skin).
     pub neighbor_list_builds: usize,
     pub petsc_version: String,

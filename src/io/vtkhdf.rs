@@ -6,9 +6,10 @@
 //! snapshot appends to each, and the file is flushed after it, so a crash loses no
 //! finished snapshot. `Steps/NSteps` is written last: a snapshot cut short by a crash is
 //! not counted, and [`VtkHdfWriter::open`] trims its rows before appending again.
-//! A snapshot holds the whole state a step needs (f64 positions, velocities, density,
-//! pressure, mass, the last step's accelerations and density rates), so a run can be
-//! resumed from it exactly (`isph --resume`).
+//! A snapshot holds every particle field declared with a snapshot column (the whole
+//! state a step needs, in f64), so a run can be resumed from it exactly
+//! (`isph --resume`).
+use crate::particles::{ColumnKind, ColumnSpec};
 use hdf5::types::FixedAscii;
 use hdf5::{Dataset, File, Group, H5Type, SimpleExtents};
 use ndarray::{s, ArrayView1, ArrayView2};
@@ -17,26 +18,42 @@ use std::path::Path;
 /// Rows per chunk of the appended datasets.
 const CHUNK_ROWS: usize = 8192;
 
-/// One snapshot, particles sorted by global id.
+/// One snapshot, particles sorted by global id: one column per written particle field
+/// (see [`crate::particles::Particles::snapshot_columns`]) and the owning rank, each as
+/// f64 values, `components` per particle; the writer stores each in its own type. The
+/// column `points` is the VTK `Points` (x, y, z; z = 0 in 2D).
 #[derive(Debug, Clone, Default)]
 pub struct Snapshot {
     pub time: f64,
-    /// x, y, z per particle (z = 0 in 2D).
-    pub points: Vec<[f64; 3]>,
-    /// Velocity, 3 components (v_z = 0 in 2D).
-    pub velocity: Vec<[f64; 3]>,
-    pub pressure: Vec<f64>,
-    pub density: Vec<f64>,
-    pub mass: Vec<f64>,
-    /// dv/dt of the step that led here, 3 components.
-    pub acceleration: Vec<[f64; 3]>,
-    /// dρ/dt of the step that led here (WCSPH; 0 in ISPH).
-    pub density_rate: Vec<f64>,
-    /// 0 fluid, 1 fixed dummy boundary particle.
-    pub boundary: Vec<u8>,
-    pub id: Vec<i64>,
-    /// Owning MPI rank.
-    pub rank: Vec<i32>,
+    pub columns: Vec<(ColumnSpec, Vec<f64>)>,
+}
+
+/// The column of each particle's owning MPI rank, added to the particle fields.
+pub const RANK_COLUMN: ColumnSpec = ColumnSpec {
+    name: "rank",
+    components: 1,
+    kind: ColumnKind::I32,
+};
+
+impl Snapshot {
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.columns
+            .first()
+            .map_or(0, |(spec, values)| values.len() / spec.components)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The values of the column `name`, `components` per particle.
+    pub fn column(&self, name: &str) -> Option<&[f64]> {
+        self.columns
+            .iter()
+            .find(|(spec, _)| spec.name == name)
+            .map(|(_, values)| values.as_slice())
+    }
 }
 
 /// Appends [`Snapshot`]s to a VTKHDF file.
@@ -71,29 +88,6 @@ fn append<T: H5Type>(group: &Group, name: &str, values: &[T]) -> hdf5::Result<()
     dataset.write_slice(ArrayView1::from(values), s![old..new])
 }
 
-fn append_rows<T: H5Type + Copy>(group: &Group, name: &str, rows: &[[T; 3]]) -> hdf5::Result<()> {
-    let dataset = group.dataset(name)?;
-    let old = dataset.shape()[0];
-    let new = old + rows.len();
-    dataset.resize([new, 3])?;
-    let flat: Vec<T> = rows.iter().flat_map(|row| row.iter().cloned()).collect();
-    let view = ArrayView2::from_shape((rows.len(), 3), &flat).expect("rows of 3");
-    dataset.write_slice(view, s![old..new, ..])
-}
-
-/// Point arrays written for every particle: (name, components).
-const POINT_ARRAYS: [(&str, usize); 9] = [
-    ("velocity", 3),
-    ("pressure", 1),
-    ("density", 1),
-    ("mass", 1),
-    ("acceleration", 3),
-    ("density_rate", 1),
-    ("boundary", 1),
-    ("id", 1),
-    ("rank", 1),
-];
-
 /// Per-snapshot datasets of the `Steps` group (one entry per snapshot).
 const STEP_ARRAYS: [&str; 6] = [
     "Values",
@@ -114,19 +108,6 @@ fn truncate(dataset: &Dataset, rows: usize) -> hdf5::Result<()> {
     Ok(())
 }
 
-fn read_rows<T: H5Type + Copy + Default>(
-    group: &Group,
-    name: &str,
-    range: std::ops::Range<usize>,
-) -> hdf5::Result<Vec<[T; 3]>> {
-    let values = group.dataset(name)?.read_slice_2d::<T, _>(s![range, ..])?;
-    Ok(values
-        .rows()
-        .into_iter()
-        .map(|row| [row[0], row[1], row[2]])
-        .collect())
-}
-
 fn read_range<T: H5Type + Clone>(
     group: &Group,
     name: &str,
@@ -138,9 +119,9 @@ fn read_range<T: H5Type + Clone>(
         .to_vec())
 }
 
-/// Reads the last complete snapshot of a file written by [`VtkHdfWriter`] (`None` if it
-/// holds none).
-pub fn read_last_snapshot(path: &Path) -> hdf5::Result<Option<Snapshot>> {
+/// Reads the columns `columns` (and `points`) of the last complete snapshot of a file
+/// written by [`VtkHdfWriter`] (`None` if it holds none).
+pub fn read_last_snapshot(path: &Path, columns: &[ColumnSpec]) -> hdf5::Result<Option<Snapshot>> {
     let file = File::open(path)?;
     let root = file.group("VTKHDF")?;
     let steps = root.group("Steps")?;
@@ -154,19 +135,105 @@ pub fn read_last_snapshot(path: &Path) -> hdf5::Result<Option<Snapshot>> {
     let n = read_range::<i64>(&root, "NumberOfPoints", last..count)?[0] as usize;
     let points = start..start + n;
     let data = root.group("PointData")?;
-    Ok(Some(Snapshot {
+    let mut snapshot = Snapshot {
         time,
-        points: read_rows(&root, "Points", points.clone())?,
-        velocity: read_rows(&data, "velocity", points.clone())?,
-        pressure: read_range(&data, "pressure", points.clone())?,
-        density: read_range(&data, "density", points.clone())?,
-        mass: read_range(&data, "mass", points.clone())?,
-        acceleration: read_rows(&data, "acceleration", points.clone())?,
-        density_rate: read_range(&data, "density_rate", points.clone())?,
-        boundary: read_range(&data, "boundary", points.clone())?,
-        id: read_range(&data, "id", points.clone())?,
-        rank: read_range(&data, "rank", points)?,
-    }))
+        columns: Vec::new(),
+    };
+    for spec in columns {
+        let dataset = if spec.name == "points" {
+            root.dataset("Points")?
+        } else {
+            data.dataset(spec.name)?
+        };
+        snapshot
+            .columns
+            .push((*spec, read_column(&dataset, spec, points.clone())?));
+    }
+    Ok(Some(snapshot))
+}
+
+/// Rows `range` of a column as f64 values.
+fn read_column(
+    dataset: &Dataset,
+    spec: &ColumnSpec,
+    range: std::ops::Range<usize>,
+) -> hdf5::Result<Vec<f64>> {
+    fn read<T: H5Type + Copy>(
+        dataset: &Dataset,
+        components: usize,
+        range: std::ops::Range<usize>,
+        convert: impl Fn(T) -> f64,
+    ) -> hdf5::Result<Vec<f64>> {
+        let values: Vec<T> = if components == 1 {
+            dataset.read_slice_1d::<T, _>(s![range])?.to_vec()
+        } else {
+            dataset
+                .read_slice_2d::<T, _>(s![range, ..])?
+                .iter()
+                .copied()
+                .collect()
+        };
+        Ok(values.into_iter().map(convert).collect())
+    }
+    match spec.kind {
+        ColumnKind::F64 => read::<f64>(dataset, spec.components, range, |v| v),
+        ColumnKind::I64 => read::<i64>(dataset, spec.components, range, |v| v as f64),
+        ColumnKind::I32 => read::<i32>(dataset, spec.components, range, |v| v as f64),
+        ColumnKind::U8 => read::<u8>(dataset, spec.components, range, |v| v as f64),
+    }
+}
+
+/// Appends a column's values to its dataset in its own type.
+fn append_column(group: &Group, spec: &ColumnSpec, values: &[f64]) -> hdf5::Result<()> {
+    fn write<T: H5Type + Copy>(
+        group: &Group,
+        name: &str,
+        width: usize,
+        values: Vec<T>,
+    ) -> hdf5::Result<()> {
+        if width == 1 {
+            return append(group, name, &values);
+        }
+        let dataset = group.dataset(name)?;
+        let rows = values.len() / width;
+        let old = dataset.shape()[0];
+        dataset.resize([old + rows, width])?;
+        let view = ArrayView2::from_shape((rows, width), &values).expect("whole rows");
+        dataset.write_slice(view, s![old..old + rows, ..])
+    }
+    let (name, width) = (spec.name, spec.components);
+    match spec.kind {
+        ColumnKind::F64 => write(group, name, width, values.to_vec()),
+        ColumnKind::I64 => write(
+            group,
+            name,
+            width,
+            values.iter().map(|&v| v as i64).collect(),
+        ),
+        ColumnKind::I32 => write(
+            group,
+            name,
+            width,
+            values.iter().map(|&v| v as i32).collect(),
+        ),
+        ColumnKind::U8 => write(
+            group,
+            name,
+            width,
+            values.iter().map(|&v| v as u8).collect(),
+        ),
+    }
+}
+
+/// Creates the appendable dataset of a column.
+fn create_column(group: &Group, spec: &ColumnSpec) -> hdf5::Result<Dataset> {
+    let width = spec.components;
+    match spec.kind {
+        ColumnKind::F64 => appendable::<f64>(group, spec.name, width),
+        ColumnKind::I64 => appendable::<i64>(group, spec.name, width),
+        ColumnKind::I32 => appendable::<i32>(group, spec.name, width),
+        ColumnKind::U8 => appendable::<u8>(group, spec.name, width),
+    }
 }
 
 impl VtkHdfWriter {
@@ -193,16 +260,8 @@ impl VtkHdfWriter {
         }
         appendable::<u8>(&root, "Types", 1)?;
         appendable::<f64>(&root, "Points", 3)?;
-        let point_data = root.create_group("PointData")?;
-        appendable::<f64>(&point_data, "velocity", 3)?;
-        appendable::<f64>(&point_data, "pressure", 1)?;
-        appendable::<f64>(&point_data, "density", 1)?;
-        appendable::<f64>(&point_data, "mass", 1)?;
-        appendable::<f64>(&point_data, "acceleration", 3)?;
-        appendable::<f64>(&point_data, "density_rate", 1)?;
-        appendable::<u8>(&point_data, "boundary", 1)?;
-        appendable::<i64>(&point_data, "id", 1)?;
-        appendable::<i32>(&point_data, "rank", 1)?;
+        // Its datasets are made by the first snapshot, from its columns.
+        root.create_group("PointData")?;
         let steps = root.create_group("Steps")?;
         steps
             .new_attr::<i64>()
@@ -212,10 +271,7 @@ impl VtkHdfWriter {
         for name in &STEP_ARRAYS[1..] {
             appendable::<i64>(&steps, name, 1)?;
         }
-        let offsets = steps.create_group("PointDataOffsets")?;
-        for (name, _) in POINT_ARRAYS {
-            appendable::<i64>(&offsets, name, 1)?;
-        }
+        steps.create_group("PointDataOffsets")?;
         file.flush()?;
         Ok(VtkHdfWriter {
             file,
@@ -245,9 +301,9 @@ impl VtkHdfWriter {
         truncate(&root.dataset("Offsets")?, rows + snapshots)?;
         let data = root.group("PointData")?;
         let offsets = steps.group("PointDataOffsets")?;
-        for (name, _) in POINT_ARRAYS {
-            truncate(&data.dataset(name)?, rows)?;
-            truncate(&offsets.dataset(name)?, snapshots)?;
+        for name in data.member_names()? {
+            truncate(&data.dataset(&name)?, rows)?;
+            truncate(&offsets.dataset(&name)?, snapshots)?;
         }
         for name in STEP_ARRAYS {
             truncate(&steps.dataset(name)?, snapshots)?;
@@ -263,8 +319,10 @@ impl VtkHdfWriter {
     }
 
     /// Appends one snapshot as a new time step and flushes the file.
+    /// The first snapshot makes the file's point arrays from its columns; a later one
+    /// must have the same columns.
     pub fn append(&mut self, snapshot: &Snapshot) -> hdf5::Result<()> {
-        let n = snapshot.points.len();
+        let n = snapshot.len();
         let n_i64 = n as i64;
         let root = &self.root;
         let before = self.points_before;
@@ -272,22 +330,52 @@ impl VtkHdfWriter {
         append(root, "NumberOfPoints", &[n_i64])?;
         append(root, "NumberOfCells", &[n_i64])?;
         append(root, "NumberOfConnectivityIds", &[n_i64])?;
-        append_rows(root, "Points", &snapshot.points)?;
+        let points = snapshot
+            .column("points")
+            .ok_or_else(|| hdf5::Error::from("a snapshot without points"))?;
+        append_column(
+            root,
+            &ColumnSpec {
+                name: "Points",
+                components: 3,
+                kind: ColumnKind::F64,
+            },
+            points,
+        )?;
         append(root, "Types", &vec![1u8; n])?;
         let connectivity: Vec<i64> = (0..n_i64).collect();
         append(root, "Connectivity", &connectivity)?;
         let offsets: Vec<i64> = (0..=n_i64).collect();
         append(root, "Offsets", &offsets)?;
         let data = root.group("PointData")?;
-        append_rows(&data, "velocity", &snapshot.velocity)?;
-        append(&data, "pressure", &snapshot.pressure)?;
-        append(&data, "density", &snapshot.density)?;
-        append(&data, "mass", &snapshot.mass)?;
-        append_rows(&data, "acceleration", &snapshot.acceleration)?;
-        append(&data, "density_rate", &snapshot.density_rate)?;
-        append(&data, "boundary", &snapshot.boundary)?;
-        append(&data, "id", &snapshot.id)?;
-        append(&data, "rank", &snapshot.rank)?;
+        let offsets = self.steps.group("PointDataOffsets")?;
+        let arrays: Vec<&(ColumnSpec, Vec<f64>)> = snapshot
+            .columns
+            .iter()
+            .filter(|(spec, _)| spec.name != "points")
+            .collect();
+        let mut names = data.member_names()?;
+        names.sort();
+        let mut expected: Vec<String> = arrays.iter().map(|(s, _)| s.name.to_string()).collect();
+        expected.sort();
+        if self.snapshots == 0 && names.is_empty() {
+            for (spec, _) in &arrays {
+                create_column(&data, spec)?;
+                appendable::<i64>(&offsets, spec.name, 1)?;
+            }
+        } else if names != expected {
+            return Err(hdf5::Error::from(
+                format!(
+                    "the file's point arrays ({}) are not this run's ({})",
+                    names.join(", "),
+                    expected.join(", ")
+                )
+                .as_str(),
+            ));
+        }
+        for (spec, values) in &arrays {
+            append_column(&data, spec, values)?;
+        }
         // Time-step bookkeeping.
         let steps = &self.steps;
         let index = self.snapshots as i64;
@@ -297,9 +385,8 @@ impl VtkHdfWriter {
         append(steps, "PointOffsets", &[before])?;
         append(steps, "CellOffsets", &[before])?;
         append(steps, "ConnectivityIdOffsets", &[before])?;
-        let offsets = steps.group("PointDataOffsets")?;
-        for (name, _) in POINT_ARRAYS {
-            append(&offsets, name, &[before])?;
+        for (spec, _) in &arrays {
+            append(&offsets, spec.name, &[before])?;
         }
         self.snapshots += 1;
         self.points_before += n_i64;

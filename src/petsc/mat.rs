@@ -317,6 +317,10 @@ impl CompressedRows {
 /// hook was already set, the container frees the arrays; otherwise they are freed here.
 fn give_arrays(block: ffi::Mat, arrays: Box<CompressedRows>) -> Result<()> {
     /// PETSc's destroy hook of the container: takes the box back and drops it.
+    ///
+    /// # Safety
+    /// `context` is the `Box::into_raw` of a `CompressedRows`, and this is called once
+    /// for it (when the container is destroyed).
     unsafe extern "C" fn drop_arrays(context: *mut c_void) -> ffi::PetscErrorCode {
         // SAFETY: `context` is the pointer of `Box::into_raw` below, and PETSc calls this
         // once, when the container is destroyed.

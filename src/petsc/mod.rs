@@ -27,6 +27,7 @@ mod error;
 mod ksp;
 mod mat;
 mod symmetric;
+mod upper_triangle;
 mod vec;
 
 pub use error::{PetscError, Result};

@@ -1,0 +1,259 @@
+//! Incompressible SPH: the projection scheme of Lee et al. (2008), ref. [13] of the paper
+//! (sections II and VI). One step, from tⁿ to tⁿ⁺¹ with all SPH sums on the particle
+//! positions xⁿ:
+//!
+//! 1. intermediate velocity  v* = vⁿ + Δt Πₐ(vⁿ)   (viscosity, eq. (10), (11) or (13));
+//! 2. pressure Poisson equation  ∇²p = (ρ/Δt) ∇·v*, with the Laplacian of eq. (9),
+//!    assembled into a PETSc AIJ matrix and solved with KSP CG; p = 0 at the particle
+//!    initially at the centre (or a constant null space);
+//! 3. projection  vⁿ⁺¹ = v* - (Δt/ρ) ∇p;
+//! 4. positions  xⁿ⁺¹ = xⁿ + Δt (vⁿ + vⁿ⁺¹)/2  (trapezoidal, second order).
+//!
+//! Dummy boundary particles take part in every sum and carry pressure unknowns, but keep
+//! zero velocity and never move. The homogeneous Neumann condition needs no extra term
+//! (eqs. (5)-(8)).
+mod poisson;
+mod pressure_solver;
+
+pub use poisson::{
+    assemble_poisson_rows, number_rows, preconditioner_cutoff, PoissonRows, RowEntries,
+    PINNED_PARTICLE, ROW,
+};
+pub use pressure_solver::{petsc_preconditioner, PressureSolution, PressureSolver};
+
+use crate::comm;
+use crate::decomp::ParticleOrder;
+use crate::neighbors::list_skin_in_h;
+use crate::operators;
+use crate::particles::{Particles, SchemeField};
+use crate::petsc;
+use crate::scheme::{Context, Scheme, StepReport, StepView};
+use crate::viscosity::{ViscosityModel, ViscosityParams};
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+use nalgebra::SVector;
+use serde::Serialize;
+
+/// The particle fields ISPH adds to the shared ones: the pressure matrix row.
+pub const PARTICLE_FIELDS: &[SchemeField] = &[ROW];
+
+/// What the pressure solves of one invocation did, for `summary.json`.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SolverSummary {
+    pub mean_ksp_iterations: f64,
+    pub max_ksp_iterations: usize,
+    /// The norm `solver.rtol` was measured in (`solver.residual_norm`, or
+    /// `-ksp_norm_type`; "-" before a solve).
+    pub residual_norm: String,
+    /// Largest ‖b - A p‖ / ‖b‖ over the pressure solves.
+    pub max_true_residual: f64,
+    pub preconditioner: String,
+    /// How CG multiplies by the pressure matrix (`solver.operator`).
+    pub krylov_operator: String,
+    /// Nonzeros of the last pressure matrix.
+    pub pressure_matrix_nonzeros: usize,
+    /// `solver.preconditioner_support` in units of h.
+    pub preconditioner_support: f64,
+    /// Nonzeros of the last matrix the preconditioner was built from: A's, or fewer with
+    /// `preconditioner_support` < 3.
+    pub preconditioner_matrix_nonzeros: usize,
+    /// Pressure preconditioners built (fewer than the steps when reused).
+    pub preconditioner_setups: usize,
+}
+
+/// Running totals of the pressure solves.
+#[derive(Debug, Clone, Default)]
+struct SolveTotals {
+    solves: usize,
+    iterations: usize,
+    max_iterations: usize,
+    max_true_residual: f64,
+    residual_norm: Option<&'static str>,
+    matrix_nonzeros: usize,
+    preconditioner_nonzeros: usize,
+    preconditioner_setups: usize,
+}
+
+impl SolveTotals {
+    fn add(&mut self, solution: &PressureSolution) {
+        let info = &solution.info;
+        self.solves += 1;
+        self.iterations += info.iterations;
+        self.max_iterations = self.max_iterations.max(info.iterations);
+        self.max_true_residual = self.max_true_residual.max(info.true_residual);
+        self.residual_norm = Some(info.norm);
+        self.matrix_nonzeros = solution.nonzeros;
+        self.preconditioner_nonzeros = solution.preconditioner_nonzeros;
+        self.preconditioner_setups += usize::from(solution.preconditioner_built);
+    }
+
+    fn mean_iterations(&self) -> f64 {
+        if self.solves == 0 {
+            0.0
+        } else {
+            self.iterations as f64 / self.solves as f64
+        }
+    }
+}
+
+/// The ISPH scheme: viscosity model, pressure solver and neighbour-list skin.
+pub struct Isph<'a, const D: usize> {
+    pub viscosity: ViscosityModel,
+    pub params: ViscosityParams<D>,
+    pub solver: PressureSolver<'a>,
+    /// Skin of the neighbour lists (0: rebuilt every step).
+    pub skin: f64,
+    /// Steps one build of the lists (and so one preconditioner) serves at most.
+    pub lifetime: usize,
+    /// `solver.operator` and `solver.preconditioner_support`, for the summary.
+    pub operator: crate::case::Operator,
+    pub preconditioner_support: f64,
+    totals: SolveTotals,
+}
+
+impl<'a, const D: usize> Isph<'a, D> {
+    /// A preconditioner is only reusable while particles keep their rows, i.e. while the
+    /// neighbour lists are. To reuse one over `reuse_steps` steps the lists need a skin
+    /// of twice the distance a particle may travel meanwhile: the lists built at the
+    /// start of the first step must hold at the start of the last, `reuse_steps - 1`
+    /// steps later, and CFL on h bounds each step's move by `cfl` h (10% margin, since
+    /// vmax is that of the step's start). The lists then live `reuse_steps` steps, so
+    /// each rebuild of theirs is one of the preconditioner's.
+    pub fn new(
+        case: &crate::case::Case,
+        params: ViscosityParams<D>,
+        solver: PressureSolver<'a>,
+    ) -> Self {
+        let reuse_steps = case.solver.reuse_preconditioner_steps;
+        let skin = list_skin_in_h(reuse_steps, case.time.cfl) * params.kernel.h();
+        Isph {
+            viscosity: case.sph.viscosity,
+            params,
+            solver,
+            skin,
+            lifetime: reuse_steps,
+            operator: case.solver.operator,
+            preconditioner_support: case.solver.preconditioner_support,
+            totals: SolveTotals::default(),
+        }
+    }
+}
+
+impl<const D: usize> Scheme<D> for Isph<'_, D> {
+    fn advance(
+        &mut self,
+        context: &Context<D>,
+        particles: &mut Particles<D>,
+        view: &StepView,
+        dt: f64,
+    ) -> anyhow::Result<StepReport> {
+        let comm = context.comm;
+        let owned = particles.owned();
+        let old_velocity: Vec<SVector<f64, D>> = particles.velocity[..owned].to_vec();
+
+        // 1. Intermediate velocity from the viscous term.
+        let viscous = self
+            .viscosity
+            .acceleration(particles, view.neighbors, &self.params);
+        let mut intermediate = particles.velocity.clone();
+        for (a, acceleration) in viscous.iter().enumerate() {
+            intermediate[a] += acceleration * dt;
+        }
+        view.halo.update_vectors(comm, &mut intermediate);
+
+        // 2. Pressure Poisson equation, eq. (9): A p = -(ρ/Δt) ∇·v*.
+        let divergence = operators::divergence(particles, view.neighbors, &intermediate);
+        let rhs: Vec<f64> = (0..owned)
+            .map(|a| -particles.density[a] / dt * divergence[a])
+            .collect();
+        let solution =
+            match self
+                .solver
+                .solve(comm, particles, view.neighbors, view.generation, &rhs)
+            {
+                Ok(solution) => solution,
+                // Non-convergence is seen alike by every rank: stop cleanly.
+                Err(petsc::PetscError::NotConverged(reason)) => return Err(reason.into()),
+                // A failed PETSc call may leave other ranks inside a collective: abort them all.
+                Err(error) => {
+                    log::error!("pressure solve failed: {error}; aborting all ranks");
+                    comm.abort(3)
+                }
+            };
+        self.totals.add(&solution);
+        particles.pressure[..owned].copy_from_slice(&solution.pressure);
+        view.halo.update_scalars(comm, &mut particles.pressure);
+
+        // 3. Projection onto (discretely) divergence-free velocities.
+        let gradient = operators::pressure_gradient_difference(particles, view.neighbors);
+        let mut max_acceleration = 0.0f64;
+        for a in 0..owned {
+            if particles.boundary[a] {
+                continue;
+            }
+            let new_velocity = intermediate[a] - gradient[a] * (dt / particles.density[a]);
+            // Kept (and written) for the next step's acceleration criterion.
+            particles.acceleration[a] = (new_velocity - old_velocity[a]) / dt;
+            max_acceleration = max_acceleration.max(particles.acceleration[a].norm());
+            // 4. Trapezoidal position update.
+            particles.position[a] += (old_velocity[a] + new_velocity) * (0.5 * dt);
+            particles.velocity[a] = new_velocity;
+        }
+        Ok(StepReport {
+            solve: Some(solution.info),
+            assembly_seconds: solution.assembly_seconds,
+            setup_seconds: solution.setup_seconds,
+            solve_seconds: solution.solve_seconds,
+            max_acceleration: comm::max(comm, max_acceleration),
+        })
+    }
+
+    fn neighbor_skin(&self) -> f64 {
+        self.skin
+    }
+
+    fn neighbor_list_lifetime(&self) -> usize {
+        self.lifetime
+    }
+
+    /// Sweep order: rows numbered in an order good for incomplete Cholesky.
+    fn particle_order(&self) -> ParticleOrder {
+        ParticleOrder::Sweep
+    }
+
+    /// The matrix rows follow the particles' new order.
+    fn after_reorder(&mut self, comm: &SimpleCommunicator, particles: &mut Particles<D>) {
+        number_rows(comm, particles);
+    }
+
+    fn summary(&self) -> serde_json::Map<String, serde_json::Value> {
+        let totals = &self.totals;
+        let summary = SolverSummary {
+            mean_ksp_iterations: totals.mean_iterations(),
+            max_ksp_iterations: totals.max_iterations,
+            residual_norm: totals.residual_norm.unwrap_or("-").into(),
+            max_true_residual: totals.max_true_residual,
+            preconditioner: self.solver.preconditioner_description(),
+            krylov_operator: format!("{:?}", self.operator).to_lowercase(),
+            pressure_matrix_nonzeros: totals.matrix_nonzeros,
+            preconditioner_support: self.preconditioner_support,
+            preconditioner_matrix_nonzeros: totals.preconditioner_nonzeros,
+            preconditioner_setups: totals.preconditioner_setups,
+        };
+        match serde_json::to_value(summary) {
+            Ok(serde_json::Value::Object(map)) => map,
+            _ => unreachable!("a struct serialises to an object"),
+        }
+    }
+
+    fn closing_note(&self) -> String {
+        if self.totals.solves == 0 {
+            return String::new();
+        }
+        format!(
+            "; mean KSP iterations {:.1} ({})",
+            self.totals.mean_iterations(),
+            self.solver.preconditioner_description()
+        )
+    }
+}

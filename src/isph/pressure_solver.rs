@@ -1,0 +1,440 @@
+//! The PETSc solver of the pressure Poisson equation: KSP (CG) and PC configured from
+//! the case with PETSc's options last, the trial set-up before the run, preconditioner
+//! reuse across steps, and the checks of every solve (converged reason, true residual).
+use super::poisson::{assemble_poisson_rows, RowEntries, PINNED_PARTICLE};
+use crate::case::{
+    InitialGuess, Operator, Preconditioner, PressureReference, ResidualNorm, SolverConfig,
+};
+use crate::comm;
+use crate::neighbors::NeighborList;
+use crate::particles::Particles;
+use crate::petsc::{
+    self, Index, KrylovOperator, Ksp, Matrix, Petsc, Rows, SolveInfo, SolveParams,
+    SymmetricOperator, Vector,
+};
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+use std::time::Instant;
+
+/// The solved pressure and what it cost.
+#[derive(Debug, Clone)]
+pub struct PressureSolution {
+    /// One value per owned particle.
+    pub pressure: Vec<f64>,
+    pub info: SolveInfo,
+    pub assembly_seconds: f64,
+    pub setup_seconds: f64,
+    pub solve_seconds: f64,
+    /// Nonzeros of the assembled matrix over all ranks.
+    pub nonzeros: usize,
+    /// Nonzeros of the matrix the preconditioner is built from, over all ranks.
+    pub preconditioner_nonzeros: usize,
+    /// The preconditioner was built for this step's matrix (not reused).
+    pub preconditioner_built: bool,
+}
+
+/// The KSP (CG) and PC for the pressure Poisson equation; its PETSc objects live no
+/// longer than the [`Petsc`] and communicator it was made with (`'a`).
+pub struct PressureSolver<'a> {
+    params: SolveParams,
+    /// The communicator as PETSc takes it.
+    comm: petsc::Comm<'a>,
+    /// The KSP of the last solve, with its preconditioner.
+    ksp: Option<Ksp<'a>>,
+    reference: PressureReference,
+    initial_guess: InitialGuess,
+    operator: Operator,
+    /// Solves one preconditioner may serve (`solver.reuse_preconditioner_steps`).
+    reuse_steps: usize,
+    /// Build the preconditioner from the near pairs only ([`preconditioner_cutoff`]).
+    preconditioner_cutoff: Option<f64>,
+    /// The share of A's nonzeros that matrix keeps has been logged.
+    sparsity_logged: bool,
+    /// The preconditioner in `ksp`, once one has been built.
+    built: Option<BuiltPreconditioner<'a>>,
+    /// A solve that stopped at its iteration count without a convergence test has been
+    /// reported.
+    untested_logged: bool,
+}
+
+/// A preconditioner in use: the matrix it was built from (kept, since reusing steps hand
+/// it to PETSc again instead of a new one), that matrix's nonzeros over all ranks, the
+/// neighbour-list generation it was built in and the solves it has served.
+struct BuiltPreconditioner<'a> {
+    matrix: Matrix<'a>,
+    nonzeros: usize,
+    generation: usize,
+    served: usize,
+}
+
+/// PETSc PC type for a case's choice on `ranks` ranks, and the default sub-options.
+pub fn petsc_preconditioner(
+    pc: Preconditioner,
+    ranks: usize,
+) -> (&'static str, Vec<(&'static str, &'static str)>) {
+    match pc {
+        Preconditioner::None => ("none", vec![]),
+        Preconditioner::Jacobi => ("jacobi", vec![]),
+        // ICC(0) factors in the rows' own order: the ISPH scheme numbers them in sweep
+        // order (`ParticleOrder::Sweep`), which suits incomplete Cholesky without a
+        // reordering each step. The measurements behind these choices (orderings, fill
+        // levels, storage) are in docs/solvers.md.
+        Preconditioner::Icc if ranks == 1 => ("icc", vec![]),
+        Preconditioner::Icc => ("bjacobi", vec![("-sub_pc_type", "icc")]),
+        Preconditioner::Gamg => ("gamg", vec![]),
+        // BoomerAMG as a symmetric V-cycle for CG: one forward Gauss-Seidel sweep down
+        // and one backward sweep up (half the smoothing of symmetric sweeps on both legs,
+        // which dominate on the ~47-entry rows of eq. (9)); the coarsest level smoothed,
+        // since Gaussian elimination breaks down on the singular coarse matrix of
+        // `pressure_reference = "nullspace"`; PMIS coarsening with extended+i
+        // interpolation. docs/solvers.md gives the measurements and what else was tried.
+        Preconditioner::Hypre => (
+            "hypre",
+            vec![
+                ("-pc_hypre_type", "boomeramg"),
+                ("-pc_hypre_boomeramg_coarsen_type", "PMIS"),
+                ("-pc_hypre_boomeramg_interp_type", "ext+i"),
+                ("-pc_hypre_boomeramg_P_max", "4"),
+                ("-pc_hypre_boomeramg_strong_threshold", "0.3"),
+                ("-pc_hypre_boomeramg_relax_type_down", "SOR/Jacobi"),
+                ("-pc_hypre_boomeramg_relax_type_up", "backward-SOR/Jacobi"),
+                (
+                    "-pc_hypre_boomeramg_relax_type_coarse",
+                    "symmetric-SOR/Jacobi",
+                ),
+            ],
+        ),
+    }
+}
+
+/// Sets a throwaway solver with `params` (and the PETSc options) up on a small SPD
+/// matrix, the 1D Laplacian with four rows per rank, every rank alike. Options PETSc
+/// cannot use with this layout (a factorisation without a parallel solver package, an
+/// unknown one) thus fail before the run, as an error the ranks agree on; in a step's
+/// KSPSetUp a failed call aborts all ranks, since another rank may be waiting in a
+/// collective call.
+fn try_set_up(comm: petsc::Comm, rank: usize, params: &SolveParams) -> petsc::Result<()> {
+    const ROWS_PER_RANK: usize = 4;
+    let global = ROWS_PER_RANK * comm.size();
+    let first = rank * ROWS_PER_RANK;
+    let (mut offsets, mut columns, mut values) = (vec![0], Vec::new(), Vec::new());
+    for row in first..first + ROWS_PER_RANK {
+        for (column, value) in [
+            (row.checked_sub(1), -1.0),
+            (Some(row), 2.0),
+            (Some(row + 1), -1.0),
+        ] {
+            if let Some(column) = column.filter(|&c| c < global) {
+                columns.push(column as Index);
+                values.push(value);
+            }
+        }
+        offsets.push(columns.len());
+    }
+    let matrix = Matrix::from_rows(comm, Rows::new(comm, global, &offsets, &columns, &values)?)?;
+    let mut ksp = Ksp::new(comm, params)?;
+    ksp.set_operator(&matrix)?;
+    ksp.set_up()
+}
+
+impl<'a> PressureSolver<'a> {
+    /// Configures KSP and PC from the case; PETSc options (`-ksp_type`, `-pc_type`, ...)
+    /// override it, since `KSPSetFromOptions` runs last.
+    pub fn new(
+        petsc: &'a Petsc<'_>,
+        comm: &'a SimpleCommunicator,
+        solver: &SolverConfig,
+        ranks: usize,
+        preconditioner_cutoff: Option<f64>,
+    ) -> petsc::Result<Self> {
+        let petsc_comm = petsc::Comm::new(petsc, comm);
+        let (pc_type, defaults) = petsc_preconditioner(solver.pc, ranks);
+        // A user's `-pc_hypre_boomeramg_relax_type_all` must not be overridden by our
+        // per-leg defaults (PETSc reads the legs after it).
+        let relax_all = petsc.has_option("-pc_hypre_boomeramg_relax_type_all")?;
+        for (name, value) in defaults {
+            if relax_all && name.starts_with("-pc_hypre_boomeramg_relax_type_") {
+                continue;
+            }
+            petsc.set_default_option(name, value)?;
+        }
+        let params = SolveParams {
+            ksp_type: solver.ksp.clone(),
+            pc_type: pc_type.to_string(),
+            rtol: solver.rtol,
+            atol: solver.atol,
+            max_iterations: solver.max_iterations,
+            initial_guess_nonzero: solver.initial_guess == InitialGuess::Previous,
+            unpreconditioned_norm: solver.residual_norm == ResidualNorm::Unpreconditioned,
+        };
+        // Fail early, on every rank alike, if the options are unusable.
+        let ksp = Ksp::new(petsc_comm, &params)?;
+        // PETSc's own ICC and ILU factor one process's matrix only; on several ranks
+        // KSPSetUp would fail in the first step with a pointer to its solver table.
+        let pc_type = ksp.pc_type()?;
+        if ranks > 1
+            && matches!(pc_type.as_str(), "icc" | "ilu")
+            && !petsc.has_option("-pc_factor_mat_solver_type")?
+        {
+            return Err(petsc::PetscError::Invalid(format!(
+                "-pc_type {pc_type} has no parallel implementation in PETSc ({ranks} ranks): \
+                 use solver.pc = \"icc\" (block Jacobi with ICC(0) on each rank's block), \
+                 or -pc_type bjacobi -sub_pc_type {pc_type}"
+            )));
+        }
+        let tried = try_set_up(petsc_comm, comm.rank() as usize, &params);
+        if !petsc::all_ranks_agree(petsc_comm, tried.is_ok())? {
+            let error = tried
+                .err()
+                .map_or("on another rank".to_string(), |e| e.to_string());
+            return Err(petsc::PetscError::Invalid(format!(
+                "the solver options fail on a small test matrix, before the first step: {error}"
+            )));
+        }
+        if solver.pc == Preconditioner::Icc && ranks > 1 && pc_type == "bjacobi" {
+            log::info!(
+                "pc = \"icc\" on {ranks} ranks: block Jacobi with ICC(0) on each rank's block"
+            );
+        }
+        if let Some(warning) = ksp.symmetry_warning()? {
+            if comm.rank() == 0 {
+                log::warn!("{warning}");
+            }
+        }
+        if pc_type == "hypre"
+            && solver.pressure_reference == PressureReference::Nullspace
+            && comm.rank() == 0
+        {
+            log::warn!(
+                "BoomerAMG with solver.pressure_reference = \"nullspace\": CG has stopped \
+                 with DIVERGED_INDEFINITE_PC on this singular matrix within the first steps \
+                 (README); \"pin_center\" is the reference that works with hypre"
+            );
+        }
+        Ok(PressureSolver {
+            params,
+            comm: petsc_comm,
+            ksp: Some(ksp),
+            reference: solver.pressure_reference,
+            initial_guess: solver.initial_guess,
+            operator: solver.operator,
+            reuse_steps: solver.reuse_preconditioner_steps,
+            preconditioner_cutoff,
+            sparsity_logged: false,
+            built: None,
+            untested_logged: false,
+        })
+    }
+
+    /// The PC in use, e.g. "icc" or "bjacobi+icc" (after the first solve).
+    pub fn preconditioner_description(&self) -> String {
+        self.ksp
+            .as_ref()
+            .map_or(Ok("-".to_string()), Ksp::preconditioner_description)
+            .unwrap_or_else(|e| format!("unknown ({e})"))
+    }
+
+    /// Solves A p = rhs for the owned particles (collective). `generation` identifies the
+    /// particle-to-row numbering (see [`StepView::generation`]): the preconditioner of an
+    /// earlier step is reused only within the same numbering.
+    pub fn solve<const D: usize>(
+        &mut self,
+        comm: &SimpleCommunicator,
+        particles: &Particles<D>,
+        neighbors: &NeighborList,
+        generation: usize,
+        rhs: &[f64],
+    ) -> petsc::Result<PressureSolution> {
+        let raw = self.comm;
+        let owned = particles.owned();
+        let global = comm::sum(comm, owned as f64) as usize;
+        // The preconditioner of an earlier step still fits while the rows mean the same
+        // particles (same list generation): it is then applied to this step's matrix,
+        // and the matrix it was built from is kept instead of building one PETSc would
+        // ignore (KSPSetReusePreconditioner). A new one gets a fresh KSP, since local
+        // sizes may have changed and GAMG keeps coarse-level solvers sized for the old
+        // matrix even through KSPReset (PETSc 3.18).
+        let reuse = self
+            .built
+            .as_ref()
+            .is_some_and(|built| built.generation == generation && built.served < self.reuse_steps);
+        let started = Instant::now();
+        let pinned = (self.reference == PressureReference::PinCenter).then_some(PINNED_PARTICLE);
+        let cutoff = if reuse {
+            None
+        } else {
+            self.preconditioner_cutoff
+        };
+        // A reused preconditioner needs no matrix, so a symmetric operator is all that is
+        // built, and it reads only the upper triangle and the coupling.
+        let entries = if reuse && self.operator == Operator::Symmetric {
+            RowEntries::UpperAndCoupling
+        } else {
+            RowEntries::All
+        };
+        let (poisson, near) = assemble_poisson_rows(particles, neighbors, pinned, cutoff, entries);
+        let nonzeros = comm::sum(comm, poisson.nonzeros as f64) as usize;
+        // Rows are numbered rank after rank (`Decomposition::assign_rows`), as PETSc lays
+        // them out.
+        let rows = Rows::new(
+            raw,
+            global,
+            &poisson.offsets,
+            &poisson.columns,
+            &poisson.values,
+        )?;
+        // The preconditioner is built from an AIJ matrix: A itself, or its near-pair part
+        // (`solver.preconditioner_support`). CG multiplies by A: stored once as the
+        // symmetric shell (`solver.operator = "symmetric"`), or as AIJ.
+        let mut new_preconditioning = if reuse {
+            None
+        } else {
+            let preconditioner_nonzeros = near.as_ref().map_or(nonzeros, |near| {
+                comm::sum(comm, near.nonzeros as f64) as usize
+            });
+            if near.is_some() && !self.sparsity_logged && comm.rank() == 0 {
+                log::info!(
+                    "preconditioner built from the pairs closer than solver.preconditioner_support: \
+                     {preconditioner_nonzeros} of A's {nonzeros} nonzeros ({:.0}%)",
+                    100.0 * preconditioner_nonzeros as f64 / nonzeros as f64
+                );
+            }
+            self.sparsity_logged = true;
+            let matrix = match &near {
+                Some(near) => Matrix::from_rows(
+                    raw,
+                    Rows::new(raw, global, &near.offsets, &near.columns, &near.values)?,
+                )?,
+                None => Matrix::from_rows(raw, rows)?,
+            };
+            Some((matrix, preconditioner_nonzeros))
+        };
+        // A is the preconditioning matrix itself only when it was just built from A as AIJ.
+        let a_is_preconditioning = new_preconditioning.is_some() && near.is_none();
+        let mut operator = match self.operator {
+            Operator::Symmetric => Some(OwnedOperator::Symmetric(SymmetricOperator::from_rows(
+                raw, rows,
+            )?)),
+            Operator::Aij if a_is_preconditioning => None,
+            Operator::Aij => Some(OwnedOperator::Assembled(Matrix::from_rows(raw, rows)?)),
+        };
+        // A has the constant null space (zero row sums), so A p = b is solvable only for
+        // Σ b = 0. The SPH divergence does not sum to zero exactly; remove its mean so the
+        // mismatch is spread evenly instead of landing on the pinned particle's equation
+        // (which would otherwise absorb it all and drive a local instability there).
+        let mean = comm::sum(comm, rhs.iter().sum()) / global as f64;
+        let mut rhs: Vec<f64> = rhs.iter().map(|b| b - mean).collect();
+        match self.reference {
+            PressureReference::PinCenter => {
+                for (b, id) in rhs.iter_mut().zip(&particles.id) {
+                    if *id == PINNED_PARTICLE {
+                        *b = 0.0;
+                    }
+                }
+            }
+            PressureReference::Nullspace => {
+                if let Some((matrix, _)) = &mut new_preconditioning {
+                    matrix.set_constant_null_space(raw)?;
+                }
+                match &mut operator {
+                    Some(OwnedOperator::Symmetric(shell)) => shell.set_constant_null_space(raw)?,
+                    Some(OwnedOperator::Assembled(matrix)) => {
+                        matrix.set_constant_null_space(raw)?
+                    }
+                    None => {}
+                }
+            }
+        }
+        let mut b = Vector::new(raw, owned, global)?;
+        b.set_local(&rhs)?;
+        let mut x = Vector::new(raw, owned, global)?;
+        if self.initial_guess == InitialGuess::Previous {
+            x.set_local(&particles.pressure[..owned])?;
+        }
+        let assembly_seconds = started.elapsed().as_secs_f64();
+        let started = Instant::now();
+        let mut setup_seconds = 0.0;
+        if let Some((matrix, nonzeros)) = new_preconditioning {
+            self.ksp = None;
+            self.built = None;
+            let ksp = self.ksp.insert(Ksp::new(raw, &self.params)?);
+            ksp.set_reuse_preconditioner(self.reuse_steps > 1)?;
+            set_operators(ksp, operator.as_ref(), &matrix)?;
+            ksp.set_up()?;
+            self.built = Some(BuiltPreconditioner {
+                matrix,
+                nonzeros,
+                generation,
+                served: 0,
+            });
+            setup_seconds = started.elapsed().as_secs_f64();
+        }
+        let (Some(ksp), Some(built)) = (self.ksp.as_mut(), self.built.as_mut()) else {
+            unreachable!("a preconditioner is built above unless one is reused");
+        };
+        if reuse {
+            set_operators(ksp, operator.as_ref(), &built.matrix)?;
+        }
+        built.served += 1;
+        let preconditioner_nonzeros = built.nonzeros;
+        let started = Instant::now();
+        let info = ksp.solve(&b, &mut x)?;
+        let solve_seconds = started.elapsed().as_secs_f64();
+        if info.tested_no_tolerance() && !self.untested_logged {
+            self.untested_logged = true;
+            if comm.rank() == 0 {
+                log::warn!(
+                    "the pressure solve stopped after {} iterations without testing a \
+                     tolerance (CONVERGED_ITS, as with -ksp_norm_type none or -ksp_type \
+                     preonly): its true residual is {:.2e}; diagnostics.csv has every \
+                     step's in true_residual",
+                    info.iterations,
+                    info.true_residual
+                );
+            }
+        }
+        let mut pressure = x.to_local_vec()?;
+        if self.reference == PressureReference::Nullspace {
+            // The singular system fixes p only up to a constant; choose the paper's,
+            // p = 0 at the initial centre particle. Since A p = b is consistent, this is
+            // the solution of the pinned system (to the solver's tolerance).
+            let local: f64 = (0..owned)
+                .filter(|&a| particles.id[a] == PINNED_PARTICLE)
+                .map(|a| pressure[a])
+                .sum();
+            let reference = comm::sum(comm, local);
+            pressure.iter_mut().for_each(|p| *p -= reference);
+        }
+        Ok(PressureSolution {
+            pressure,
+            info,
+            assembly_seconds,
+            setup_seconds,
+            solve_seconds,
+            nonzeros,
+            preconditioner_nonzeros,
+            preconditioner_built: !reuse,
+        })
+    }
+}
+
+/// CG's operator when it is not the preconditioning matrix itself.
+enum OwnedOperator<'a> {
+    Symmetric(SymmetricOperator<'a>),
+    Assembled(Matrix<'a>),
+}
+
+/// Hands the KSP its operator (`operator`, or else `preconditioning`, which is then A)
+/// and the matrix to build the preconditioner from.
+fn set_operators(
+    ksp: &mut Ksp,
+    operator: Option<&OwnedOperator>,
+    preconditioning: &Matrix,
+) -> petsc::Result<()> {
+    let operator = match operator {
+        Some(OwnedOperator::Symmetric(shell)) => KrylovOperator::Symmetric(shell),
+        Some(OwnedOperator::Assembled(matrix)) => KrylovOperator::Assembled(matrix),
+        None => KrylovOperator::Assembled(preconditioning),
+    };
+    ksp.set_operators(operator, preconditioning)
+}

@@ -1,0 +1,105 @@
+//! The particle lattice of section IV: concentric rings of equally spaced particles, the
+//! outermost rows fixed as the wall. The case validates its particle count and wall radius
+//! with it, and the initial flows are set on its sites ([`crate::init`]).
+use nalgebra::SVector;
+use std::f64::consts::PI;
+
+/// The concentric ring lattice of section IV: one particle at the centre, then rings at
+/// radii k·Δp (k = 1..nr, Δp = R/nr), ring k holding nint(2π k Δp / Δp) = nint(2πk)
+/// equally spaced particles. The outermost `boundary_rows` rings are dummy particles.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RingLattice {
+    pub radius: f64,
+    pub rings: usize,
+    pub boundary_rows: usize,
+}
+
+/// One lattice site.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Site {
+    pub id: u64,
+    pub position: SVector<f64, 2>,
+    pub boundary: bool,
+}
+
+impl RingLattice {
+    /// Ring spacing Δp = R/nr.
+    pub fn spacing(&self) -> f64 {
+        self.radius / self.rings as f64
+    }
+
+    /// Particles on ring k (k ≥ 1).
+    pub fn ring_count(k: usize) -> usize {
+        (2.0 * PI * k as f64).round() as usize
+    }
+
+    /// Total number of particles, boundary included.
+    pub fn particle_count(&self) -> usize {
+        1 + (1..=self.rings).map(Self::ring_count).sum::<usize>()
+    }
+
+    /// Radius of the innermost ring of dummy particles: where the wall starts.
+    pub fn wall_radius(&self) -> f64 {
+        (self.rings + 1 - self.boundary_rows.min(self.rings)) as f64 * self.spacing()
+    }
+
+    /// Number of dummy boundary particles.
+    pub fn boundary_count(&self) -> usize {
+        (self.rings + 1 - self.boundary_rows.min(self.rings)..=self.rings)
+            .map(Self::ring_count)
+            .sum()
+    }
+
+    /// Every site, ids in order: centre 0, then ring by ring counter-clockwise from +x.
+    pub fn sites(&self) -> impl Iterator<Item = Site> + '_ {
+        let dp = self.spacing();
+        let first_boundary_ring = self.rings + 1 - self.boundary_rows.min(self.rings);
+        let centre = Site {
+            id: 0,
+            position: SVector::<f64, 2>::zeros(),
+            boundary: self.boundary_rows > self.rings,
+        };
+        let rings = (1..=self.rings).flat_map(move |k| {
+            let count = Self::ring_count(k);
+            let first_id = 1 + (1..k).map(Self::ring_count).sum::<usize>() as u64;
+            (0..count).map(move |j| {
+                let angle = 2.0 * PI * j as f64 / count as f64;
+                let r = k as f64 * dp;
+                Site {
+                    id: first_id + j as u64,
+                    position: SVector::<f64, 2>::new(r * angle.cos(), r * angle.sin()),
+                    boundary: k >= first_boundary_ring,
+                }
+            })
+        });
+        std::iter::once(centre).chain(rings)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ring_counts() {
+        let lattice = RingLattice {
+            radius: 20.0,
+            rings: 590,
+            boundary_rows: 3,
+        };
+        assert!(lattice.particle_count() > 1_090_000 && lattice.particle_count() < 1_100_000);
+        let small = RingLattice {
+            radius: 1.0,
+            rings: 4,
+            boundary_rows: 1,
+        };
+        let sites: Vec<Site> = small.sites().collect();
+        assert_eq!(sites.len(), small.particle_count());
+        assert_eq!(
+            sites.iter().filter(|s| s.boundary).count(),
+            small.boundary_count()
+        );
+        assert_eq!(small.boundary_count(), RingLattice::ring_count(4));
+        assert!(sites.iter().enumerate().all(|(i, s)| s.id == i as u64));
+    }
+}

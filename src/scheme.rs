@@ -1,0 +1,102 @@
+//! What a scheme is to the time loop: the [`Scheme`] trait, the read-only [`Context`] of
+//! a run, the [`StepView`] of one step's lists and the [`StepReport`] a step returns.
+//! Both schemes and the time loop import this module; it imports neither.
+use crate::case::Case;
+use crate::decomp::{Halo, ParticleOrder};
+use crate::kernel::GaussianKernel;
+use crate::neighbors::{NeighborList, PairSet};
+use crate::particles::Particles;
+use crate::petsc::SolveInfo;
+use crate::resume::ResumePoint;
+use crate::stop::StopRequest;
+use crate::timestep::StabilityLimits;
+use mpi::topology::SimpleCommunicator;
+
+/// What every part of a run reads and nobody changes.
+pub struct Context<'a, const D: usize> {
+    pub comm: &'a SimpleCommunicator,
+    pub case: &'a Case,
+    pub kernel: GaussianKernel<D>,
+    pub limits: StabilityLimits,
+    /// Where the run resumes (`isph --resume`); `None` starts at t = 0.
+    pub resumed_from: Option<ResumePoint>,
+    /// Set by SIGUSR1: end after the current step, with a snapshot.
+    pub stop: &'a StopRequest,
+}
+
+/// This step's halo and neighbour lists, valid for the positions at the step's start.
+pub struct StepView<'a> {
+    pub halo: &'a Halo,
+    pub neighbors: &'a NeighborList,
+    /// Counts the rebuilds of the lists: while it stays the same, no particle migrated
+    /// or was reordered, so particles keep their matrix rows.
+    pub generation: usize,
+}
+
+/// What a scheme's step reports back to the time loop: its linear solve, if it made one,
+/// for the diagnostics line, and the seconds of the solve's phases (the rest of the
+/// step's time is counted as `rest`). What a scheme keeps over the run goes to
+/// `summary.json` through [`Scheme::summary`].
+#[derive(Debug, Clone, Default)]
+pub struct StepReport {
+    pub solve: Option<SolveInfo>,
+    pub assembly_seconds: f64,
+    pub setup_seconds: f64,
+    pub solve_seconds: f64,
+    /// Largest particle acceleration over all ranks (for the next step's Δt).
+    pub max_acceleration: f64,
+}
+
+/// One SPH formulation.
+pub trait Scheme<const D: usize> {
+    /// Advances the owned particles by `dt` (collective).
+    fn advance(
+        &mut self,
+        context: &Context<D>,
+        particles: &mut Particles<D>,
+        view: &StepView,
+        dt: f64,
+    ) -> anyhow::Result<StepReport>;
+
+    /// Extra search radius beyond 3h that lets neighbour lists and halos be reused over
+    /// several steps (0: rebuild every step).
+    fn neighbor_skin(&self) -> f64 {
+        0.0
+    }
+
+    /// Steps a build of the neighbour lists may serve at most, even if no particle has
+    /// moved beyond the skin (a scheme aligning other reuse, such as a preconditioner's,
+    /// with the lists').
+    fn neighbor_list_lifetime(&self) -> usize {
+        usize::MAX
+    }
+
+    /// Restores what the scheme keeps between steps when a run resumes after a step of
+    /// `last_dt` (the particle fields are restored by the caller).
+    fn resume(&mut self, _last_dt: f64) {}
+
+    /// Which pairs the neighbour lists hold: every pair from both ends, or each once.
+    fn neighbor_pairs(&self) -> PairSet {
+        PairSet::Both
+    }
+
+    /// How each rank orders its particles after a rebuild of the lists.
+    fn particle_order(&self) -> ParticleOrder {
+        ParticleOrder::Curve
+    }
+
+    /// Called after every rebuild of the lists, once particles have migrated and been
+    /// reordered and before the halo is exchanged (collective): where a scheme numbers
+    /// what follows the particles' order, such as ISPH's matrix rows.
+    fn after_reorder(&mut self, _comm: &SimpleCommunicator, _particles: &mut Particles<D>) {}
+
+    /// The scheme's own entries of `summary.json` (solver statistics and the like).
+    fn summary(&self) -> serde_json::Map<String, serde_json::Value> {
+        serde_json::Map::new()
+    }
+
+    /// A few words on the run's solves for the closing log line ("" for none).
+    fn closing_note(&self) -> String {
+        String::new()
+    }
+}

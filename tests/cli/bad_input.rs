@@ -1,0 +1,123 @@
+//! Checking a case (`--check`) and refusing bad input with a one-line error.
+use crate::common::*;
+
+#[test]
+fn check_prints_the_resolved_configuration() {
+    let output = isph(
+        1,
+        &[case("lamb_oseen_dipole.toml").to_str().unwrap(), "--check"],
+    );
+    assert_success(&output);
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert!(text.contains("particles = 50273"), "{text}");
+    assert!(
+        text.contains("h = 0.211111") && text.contains("estimated dt"),
+        "{text}"
+    );
+    let nr590 = isph(
+        1,
+        &[
+            case("lamb_oseen_dipole.toml").to_str().unwrap(),
+            "--check",
+            "--set",
+            "domain.rings=590",
+        ],
+    );
+    assert!(String::from_utf8_lossy(&nr590.stdout).contains("particles = 1095444"));
+}
+
+#[test]
+fn bad_input_is_one_line_error_on_every_rank_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        path.to_str().unwrap().to_string()
+    };
+    let base = std::fs::read_to_string(case("lamb_oseen_dipole.toml")).unwrap();
+    let malformed = write("malformed.toml", "name = \"x\"\nscheme = \n");
+    let unknown = write("unknown.toml", &base.replace("rings = 126", "rimgs = 126"));
+    let good = case("lamb_oseen_dipole.toml").to_str().unwrap().to_string();
+    let blocker = write("not_a_dir", "a file where a directory should be");
+    let unwritable = format!("{blocker}/out");
+    let scenarios: Vec<(Vec<String>, &str)> = vec![
+        (vec![malformed], "line 2"),
+        (
+            vec![unknown, "--set".into(), "time.end=0.1".into()],
+            "rimgs",
+        ),
+        (
+            vec![good.clone(), "--set".into(), "flow.reynolds=-100".into()],
+            "flow.reynolds",
+        ),
+        (
+            vec![good.clone(), "--set".into(), "sph.h_over_dx=0.8".into()],
+            "sph.h_over_dx",
+        ),
+        (
+            vec![
+                good.clone(),
+                "--set".into(),
+                "solver.reuse_preconditioner_steps=0".into(),
+            ],
+            "solver.reuse_preconditioner_steps",
+        ),
+        (
+            vec![
+                good.clone(),
+                "--set".into(),
+                "solver.residual_norm=true".into(),
+            ],
+            "solver.residual_norm",
+        ),
+        (
+            vec![dir.path().join("missing.toml").to_str().unwrap().into()],
+            "cannot read case file",
+        ),
+        (
+            vec![
+                good.clone(),
+                "--set".into(),
+                "domain.rings=10".into(),
+                "-o".into(),
+                unwritable,
+            ],
+            "cannot create output directory",
+        ),
+    ];
+    for ranks in [1, 2] {
+        for (args, expected) in &scenarios {
+            let args: Vec<&str> = args.iter().map(String::as_str).collect();
+            let output = isph(ranks, &args);
+            let text = stderr(&output);
+            assert!(!output.status.success(), "{args:?} succeeded");
+            assert!(!text.contains("panicked"), "{args:?} panicked:\n{text}");
+            let errors: Vec<&str> = text.lines().filter(|l| l.starts_with("error:")).collect();
+            assert_eq!(errors.len(), 1, "{args:?} on {ranks} ranks:\n{text}");
+            assert!(errors[0].contains(expected), "{args:?}: {}", errors[0]);
+        }
+    }
+}
+
+#[test]
+fn wcsph_refuses_a_sound_speed_with_mach_above_0_3() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = isph(
+        1,
+        &[
+            case("lamb_oseen_dipole_wcsph.toml").to_str().unwrap(),
+            "-o",
+            dir.path().to_str().unwrap(),
+            "--set",
+            "domain.rings=20",
+            "--set",
+            "wcsph.sound_speed=1.0",
+        ],
+    );
+    assert!(!output.status.success());
+    assert!(
+        stderr(&output).contains("wcsph.sound_speed"),
+        "{}",
+        stderr(&output)
+    );
+}

@@ -1,0 +1,9 @@
+//! End-to-end tests of the `isph` binary under `mpirun` (one integration-test binary),
+//! in modules by topic; the helpers they share are in `common`.
+mod common;
+
+mod bad_input;
+mod output;
+mod physics;
+mod resume_and_stop;
+mod solver;

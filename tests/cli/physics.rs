@@ -1,0 +1,141 @@
+//! Flow results: agreement between rank counts, the dipole's descent, Lamb-Oseen decay,
+//! still fluid and WCSPH physics.
+use crate::common::*;
+
+#[test]
+fn dipole_gives_the_same_particles_on_one_two_and_three_ranks() {
+    let overrides = ["domain.rings=32", "time.end=0.8", "output.interval=0.4"];
+    let (dirs, differences) = compare_rank_counts("lamb_oseen_dipole.toml", &overrides);
+    for (dv, dp) in differences {
+        // CG to rtol 1e-13 with different block preconditioners and summation orders:
+        // differences stay many orders of magnitude below the flow's scale.
+        assert!(dv < 1e-8, "velocity differs by {dv:e} (relative)");
+        assert!(dp < 1e-7, "pressure differs by {dp:e} (relative)");
+    }
+    let times = diagnostics(dirs[1].path(), "time");
+    assert_eq!(*times.last().unwrap(), 0.8);
+    assert_eq!(summary(dirs[1].path())["preconditioner"], "bjacobi+icc");
+    assert_eq!(summary(dirs[0].path())["preconditioner"], "icc");
+}
+
+#[test]
+fn dipole_centroid_descends_monotonically_after_the_first_time_unit() {
+    let dir = tempfile::tempdir().unwrap();
+    run_case(
+        2,
+        "lamb_oseen_dipole.toml",
+        dir.path(),
+        &["domain.rings=40", "time.end=4"],
+    );
+    let (time, y_v) = (
+        diagnostics(dir.path(), "time"),
+        diagnostics(dir.path(), "y_v"),
+    );
+    let after: Vec<f64> = time
+        .iter()
+        .zip(&y_v)
+        .filter(|(t, _)| **t >= 1.0)
+        .map(|(_, y)| *y)
+        .collect();
+    assert!(after.len() > 10);
+    assert!(
+        after.windows(2).all(|w| w[1] < w[0]),
+        "y_v not decreasing: {after:?}"
+    );
+    assert!(*after.last().unwrap() < -0.3);
+    let reasons = std::fs::read_to_string(dir.path().join("diagnostics.csv")).unwrap();
+    assert!(reasons.lines().skip(2).all(|l| l.contains("CONVERGED")));
+}
+
+/// Relative error of vmax at t = 2 against the exact decay of an isolated Lamb-Oseen
+/// vortex (R = 10, nr = 60, 2 ranks).
+fn vortex_decay_error(scheme: &str, model: &str) -> f64 {
+    let dir = tempfile::tempdir().unwrap();
+    let (scheme, model) = (format!("scheme={scheme}"), format!("sph.viscosity={model}"));
+    let overrides = [
+        "domain.radius=10",
+        "domain.rings=60",
+        "time.end=2",
+        &scheme,
+        &model,
+    ];
+    run_case(2, "lamb_oseen_vortex.toml", dir.path(), &overrides);
+    let vmax = *diagnostics(dir.path(), "vmax").last().unwrap();
+    let exact = isph::init::lamb_oseen_exact_vmax(0.5, std::f64::consts::PI / 100.0, 2.0);
+    (vmax - exact).abs() / exact
+}
+
+#[test]
+fn lamb_oseen_vortex_decays_as_the_exact_solution_with_morris() {
+    let error = vortex_decay_error("isph", "morris");
+    // Measured 0.6%.
+    assert!(
+        error < 0.02,
+        "ISPH Morris vmax off by {:.2}%",
+        100.0 * error
+    );
+}
+
+#[test]
+fn still_fluid_stays_still_in_both_schemes() {
+    for scheme in ["isph", "wcsph"] {
+        let dir = tempfile::tempdir().unwrap();
+        let scheme_key = format!("scheme={scheme}");
+        run_case(
+            2,
+            "lamb_oseen_dipole.toml",
+            dir.path(),
+            &[
+                &scheme_key,
+                "flow.kind=still",
+                "wcsph.sound_speed=2.0",
+                "domain.rings=30",
+                "time.end=1000",
+                "time.max_steps=300",
+            ],
+        );
+        let vmax = diagnostics(dir.path(), "vmax");
+        assert_eq!(vmax.len(), 301);
+        // Bound: no motion at all beyond round-off.
+        assert!(
+            vmax.iter().all(|v| *v < 1e-12),
+            "{scheme}: max speed {:e}",
+            vmax.iter().cloned().fold(0.0, f64::max)
+        );
+    }
+}
+
+#[test]
+fn wcsph_lamb_oseen_vortex_decays_as_the_exact_solution() {
+    for model in ["morris", "monaghan_cleary", "takeda"] {
+        let error = vortex_decay_error("wcsph", model);
+        // Measured: Morris 0.6%, Monaghan-Cleary 0.06%, Takeda 0.2%.
+        assert!(
+            error < 0.015,
+            "WCSPH {model}: vmax off by {:.2}%",
+            100.0 * error
+        );
+    }
+}
+
+#[test]
+fn wcsph_dipole_agrees_on_one_two_three_ranks_and_only_dissipates() {
+    let overrides = ["domain.rings=32", "time.end=1.0", "output.interval=0.5"];
+    let (dirs, differences) = compare_rank_counts("lamb_oseen_dipole_wcsph.toml", &overrides);
+    for (dv, dp) in differences {
+        // Explicit scheme: only the order of floating-point sums differs between rank
+        // counts (ghosts come after owned particles); over ~130 steps that stays near 1e-13.
+        assert!(
+            dv < 1e-10 && dp < 1e-10,
+            "relative differences {dv:e} (velocity), {dp:e} (pressure)"
+        );
+    }
+    let energy = diagnostics(dirs[1].path(), "kinetic_energy");
+    // Viscous flow only dissipates; WCSPH may trade a little with compression: bound 1e-4.
+    assert!(
+        energy.iter().all(|e| *e <= energy[0] * (1.0 + 1e-4)),
+        "kinetic energy grew: {energy:?}"
+    );
+    assert!(*energy.last().unwrap() < energy[0]);
+    assert_eq!(summary(dirs[1].path())["scheme"], "wcsph");
+}
