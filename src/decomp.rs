@@ -9,7 +9,7 @@
 //! and the owners of those cells are exactly the ranks that need it as a ghost.
 use crate::comm::exchange;
 use crate::neighbors::CellGrid;
-use crate::particles::{FieldValue, Particles};
+use crate::particles::{FieldValue, FieldVisitor, Particles};
 use mpi::collective::SystemOperation;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
@@ -352,6 +352,20 @@ impl Halo {
         for (slot, words) in field[owned..].iter_mut().zip(incoming.chunks_exact(K)) {
             slot.copy_from_slice(words);
         }
+    }
+
+    /// Refreshes the ghosts of every field the particles mark for it (collective).
+    pub fn refresh<const D: usize>(&self, comm: &SimpleCommunicator, particles: &mut Particles<D>) {
+        struct Refresh<'a> {
+            halo: &'a Halo,
+            comm: &'a SimpleCommunicator,
+        }
+        impl FieldVisitor for Refresh<'_> {
+            fn visit<T: FieldValue>(&mut self, field: &mut [T]) {
+                self.halo.update_field(self.comm, field);
+            }
+        }
+        particles.visit_refreshed_fields(&mut Refresh { halo: self, comm });
     }
 
     /// [`Halo::update`] for any particle field, through its packed form.

@@ -97,7 +97,7 @@ impl<const D: usize> Neighborhood<D> {
             self.age += 1;
             let lists = self.lists.as_mut().expect("checked");
             let started = Instant::now();
-            particles.refresh_ghosts(comm, &lists.halo);
+            lists.halo.refresh(comm, particles);
             seconds.decomposition += started.elapsed().as_secs_f64();
             let started = Instant::now();
             lists

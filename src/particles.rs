@@ -119,6 +119,11 @@ impl<const D: usize> FieldValue for SVector<f64, D> {
     }
 }
 
+/// Something done to several particle fields of different types, one at a time.
+pub trait FieldVisitor {
+    fn visit<T: FieldValue>(&mut self, field: &mut [T]);
+}
+
 /// A scalar per-particle field that one scheme declares for itself (WCSPH's dρ/dt,
 /// ISPH's matrix row): it migrates and travels to ghosts like every field, and is
 /// written to snapshots (and so restored on resume) if `snapshot` is set.
@@ -213,14 +218,10 @@ macro_rules! particle_fields {
                 self.owned = order.len();
             }
 
-            /// Refreshes the ghosts of the fields marked `refresh` from their owners
-            /// (collective): what a step reads of ghosts while the lists are reused.
-            pub fn refresh_ghosts(
-                &mut self,
-                comm: &mpi::topology::SimpleCommunicator,
-                halo: &crate::decomp::Halo,
-            ) {
-                $( particle_fields!(@refresh $refresh, self, comm, halo, $name); )*
+            /// Hands each field marked `refresh` to `visitor`: what a step reads of
+            /// ghosts while the lists are reused ([`crate::decomp::Halo::refresh`]).
+            pub fn visit_refreshed_fields(&mut self, visitor: &mut impl FieldVisitor) {
+                $( particle_fields!(@refresh $refresh, self, visitor, $name); )*
             }
 
             /// Columns of a snapshot, in order: the shared fields written, then the
@@ -285,10 +286,10 @@ macro_rules! particle_fields {
             }
         }
     };
-    (@refresh refresh, $self:ident, $comm:ident, $halo:ident, $name:ident) => {
-        $halo.update_field($comm, &mut $self.$name);
+    (@refresh refresh, $self:ident, $visitor:ident, $name:ident) => {
+        $visitor.visit(&mut $self.$name);
     };
-    (@refresh keep, $self:ident, $comm:ident, $halo:ident, $name:ident) => {};
+    (@refresh keep, $self:ident, $visitor:ident, $name:ident) => {};
     (@column none, $ty:ty, $columns:ident) => {};
     (@column $column:literal, $ty:ty, $columns:ident) => {
         $columns.push(ColumnSpec {

@@ -7,9 +7,8 @@ use crate::kernel::GaussianKernel;
 use crate::neighbors::{NeighborList, PairSet};
 use crate::particles::Particles;
 use crate::petsc::SolveInfo;
-use crate::resume::ResumePoint;
 use crate::stop::StopRequest;
-use crate::timestep::StabilityLimits;
+use crate::timestep::{ResumePoint, StabilityLimits};
 use mpi::topology::SimpleCommunicator;
 
 /// What every part of a run reads and nobody changes.

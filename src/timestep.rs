@@ -121,6 +121,21 @@ impl Clock {
     }
 }
 
+/// Where a resumed run starts (read by [`crate::resume`], used by the time loop).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ResumePoint {
+    pub time: f64,
+    pub step: usize,
+    /// Δt of the step that reached `time` (0 at t = 0).
+    pub last_dt: f64,
+    /// vmax of the initial state (step 0).
+    pub initial_vmax: f64,
+    /// Kinetic energy of the initial state (0 if `diagnostics.csv` lacks it).
+    pub initial_kinetic_energy: f64,
+    /// Wall seconds of the run up to `step`, over all its earlier parts.
+    pub elapsed_seconds: f64,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

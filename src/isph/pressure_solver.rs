@@ -208,7 +208,7 @@ impl<'a> PressureSolver<'a> {
             log::warn!(
                 "BoomerAMG with solver.pressure_reference = \"nullspace\": CG has stopped \
                  with DIVERGED_INDEFINITE_PC on this singular matrix within the first steps \
-                 (README); \"pin_center\" is the reference that works with hypre"
+                 (docs/solvers.md); \"pin_center\" is the reference that works with hypre"
             );
         }
         Ok(PressureSolver {
