@@ -21,7 +21,7 @@ def main():
     args = parser.parse_args()
     path = args.run_dir / "particles.vtkhdf"
     mesh = pyvista.read(path)
-    expected = {"velocity": 3, "pressure": 1, "density": 1, "boundary": 1, "id": 1, "rank": 1}
+    expected = {"velocity": 3, "pressure": 1, "density": 1, "vorticity": 1, "boundary": 1, "id": 1, "rank": 1}
     for name, components in expected.items():
         if name not in mesh.point_data:
             sys.exit(f"{path}: point array '{name}' missing (have {list(mesh.point_data)})")

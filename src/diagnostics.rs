@@ -71,6 +71,70 @@ pub fn flow_diagnostics<const D: usize>(
     }
 }
 
+/// Vorticity measures of one instant, from the particles' `vorticity` (fluid particles
+/// only: the dummies' vorticity is the wall's, not the flow's), each a sum of ωᵢ Vᵢ
+/// standing for the area integral, Vᵢ = mᵢ/ρᵢ.
+///
+/// The circulation and the centroid are taken over the inner disc r < R/2 (`region`),
+/// away from the no-slip wall: its vorticity layer (the jump from the flow's speed to the
+/// dummies' zero) is thin but lies at r ≈ R, where the centroid's lever arm is largest;
+/// over the whole half plane it moves x_c of the R = 20 dipole from 2.01 to 1.56 at
+/// t = 0. The vortices (core radius 1, at |x| ≤ 2.2, |y| ≤ 2) hold all but e^{-64} of
+/// their vorticity there for R ≥ 20.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct VorticityDiagnostics {
+    /// Circulation of the inner half disc x > 0, r < R/2: Γ₊ = Σ ωᵢ Vᵢ over it.
+    pub circulation: f64,
+    /// Vorticity centroid of the same half disc: Σ (xᵢ, yᵢ) ωᵢ Vᵢ / Γ₊ (0 when Γ₊ = 0):
+    /// where the vortex of that half is; `y_c` is where the dipole is.
+    pub x_c: f64,
+    pub y_c: f64,
+    /// Enstrophy ½ Σ ωᵢ² Vᵢ over all fluid particles; a viscous flow in a no-slip
+    /// container loses kinetic energy at dE/dt = -2ν × enstrophy.
+    pub enstrophy: f64,
+}
+
+/// Evaluates [`VorticityDiagnostics`] over the owned particles of every rank
+/// (collective). The half plane is that of the first axis, the centroid's y the second;
+/// the circulation and centroid count the particles within `region` of the origin.
+pub fn vorticity_diagnostics<const D: usize>(
+    comm: &SimpleCommunicator,
+    particles: &Particles<D>,
+    region: f64,
+) -> VorticityDiagnostics {
+    let mut local = [0.0; 4];
+    for i in 0..particles.owned() {
+        if particles.boundary[i] {
+            continue;
+        }
+        let (omega, volume) = (
+            particles.vorticity[i],
+            particles.mass[i] / particles.density[i],
+        );
+        let x = particles.position[i];
+        local[3] += 0.5 * omega * omega * volume;
+        if x[0] > 0.0 && x.norm_squared() < region * region {
+            local[0] += omega * volume;
+            local[1] += x[0] * omega * volume;
+            local[2] += x[1] * omega * volume;
+        }
+    }
+    let [circulation, x_moment, y_moment, enstrophy] = comm::sums(comm, local);
+    let centroid = |moment: f64| {
+        if circulation != 0.0 {
+            moment / circulation
+        } else {
+            0.0
+        }
+    };
+    VorticityDiagnostics {
+        circulation,
+        x_c: centroid(x_moment),
+        y_c: centroid(y_moment),
+        enstrophy,
+    }
+}
+
 /// Kinetic energy, as a multiple of the initial one, beyond which a run has blown up.
 /// The flows here are unforced, so viscosity only takes energy away (WCSPH trades a
 /// little with compression, ISPH none); growing tenfold, it has come from an instability
@@ -110,6 +174,7 @@ mod tests {
             id: 0,
             boundary: false,
             acceleration: SVector::zeros(),
+            vorticity: 0.0,
         }
     }
 

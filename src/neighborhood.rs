@@ -73,7 +73,7 @@ impl<const D: usize> Neighborhood<D> {
         comm::max(comm, local)
     }
 
-    /// Lists valid for the particles' current positions (collective).
+    /// Makes the lists valid for the particles' current positions (collective).
     pub fn prepare(
         &mut self,
         context: &Context<D>,
@@ -81,7 +81,7 @@ impl<const D: usize> Neighborhood<D> {
         decomposition: &mut Decomposition<D>,
         particles: &mut Particles<D>,
         seconds: &mut PhaseSeconds,
-    ) -> &Lists {
+    ) {
         let comm = context.comm;
         let moved = if self.lists.is_some() && self.skin > 0.0 {
             self.moved(comm, particles)
@@ -104,7 +104,7 @@ impl<const D: usize> Neighborhood<D> {
                 .neighbors
                 .refresh(&context.kernel, &particles.position);
             seconds.neighbors += started.elapsed().as_secs_f64();
-            return lists;
+            return;
         }
         let started = Instant::now();
         self.lists = None;
@@ -133,10 +133,15 @@ impl<const D: usize> Neighborhood<D> {
         self.built_at = particles.position[..particles.owned()].to_vec();
         self.builds += 1;
         self.age = 1;
-        self.lists.insert(Lists {
+        self.lists = Some(Lists {
             halo,
             neighbors,
             generation: self.builds,
-        })
+        });
+    }
+
+    /// The lists [`Neighborhood::prepare`] made valid.
+    pub fn lists(&self) -> &Lists {
+        self.lists.as_ref().expect("prepared")
     }
 }

@@ -6,7 +6,7 @@
 use crate::kernel::GaussianKernel;
 use crate::neighbors::{NeighborList, PairSet};
 use crate::particles::Particles;
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 use rayon::prelude::*;
 
 /// One interacting pair as seen from particle a: what every pairwise term needs.
@@ -135,6 +135,25 @@ where
     total
 }
 
+/// Σᵦ term(pair) for every owned particle, from either kind of list: [`sum_over_pairs`]
+/// for lists of every pair, [`sum_over_pairs_once`] for lists of each pair once.
+pub fn sum_over_neighbors<const D: usize, T, F>(
+    particles: &Particles<D>,
+    neighbors: &NeighborList,
+    kernel: &GaussianKernel<D>,
+    zero: T,
+    term: F,
+) -> Vec<T>
+where
+    T: Copy + Send + Sync + std::ops::AddAssign,
+    F: Fn(&Pair<D>) -> T + Sync,
+{
+    match neighbors.pair_set() {
+        PairSet::Both => sum_over_pairs(particles, neighbors, zero, term),
+        PairSet::Once => sum_over_pairs_once(particles, neighbors, kernel, zero, term),
+    }
+}
+
 /// Volume Vᵦ = mᵦ/ρᵦ.
 pub fn volume<const D: usize>(particles: &Particles<D>, b: usize) -> f64 {
     particles.mass[b] / particles.density[b]
@@ -149,6 +168,68 @@ pub fn divergence<const D: usize>(
     sum_over_pairs(particles, neighbors, 0.0, |pair| {
         volume(particles, pair.b) * (field[pair.b] - field[pair.a]).dot(&pair.kernel_gradient())
     })
+}
+
+/// Sums of [`velocity_gradient`] for one particle: Σᵦ Vᵦ (vᵦ - vₐ) ⊗ ∇ₐWₐᵦ and the
+/// same of the positions, Σᵦ Vᵦ (xᵦ - xₐ) ⊗ ∇ₐWₐᵦ (≈ I for a full, uniform support).
+#[derive(Debug, Clone, Copy)]
+struct GradientSums<const D: usize> {
+    velocity: SMatrix<f64, D, D>,
+    position: SMatrix<f64, D, D>,
+}
+
+impl<const D: usize> std::ops::AddAssign for GradientSums<D> {
+    fn add_assign(&mut self, other: Self) {
+        self.velocity += other.velocity;
+        self.position += other.position;
+    }
+}
+
+/// The velocity gradient (∇v)ᵢⱼ = ∂vᵢ/∂xⱼ at every owned particle, kernel-gradient
+/// corrected: the difference form G = Σᵦ Vᵦ (vᵦ - vₐ) ⊗ ∇ₐWₐᵦ times the inverse of the
+/// same sum of the positions, M = Σᵦ Vᵦ (xᵦ - xₐ) ⊗ ∇ₐWₐᵦ (Bonet and Lok, 1999), so
+/// that every linear field has its exact gradient whatever the lattice and near the
+/// wall. On a uniform lattice with a full support M ≈ I, and the plain difference form
+/// (that of [`divergence`]) is off by the few per cent by which M differs from I on the
+/// ring lattice. Where M cannot be inverted the plain form is returned.
+pub fn velocity_gradient<const D: usize>(
+    particles: &Particles<D>,
+    neighbors: &NeighborList,
+    kernel: &GaussianKernel<D>,
+) -> Vec<SMatrix<f64, D, D>> {
+    let (x, v) = (&particles.position, &particles.velocity);
+    let zero = GradientSums {
+        velocity: SMatrix::zeros(),
+        position: SMatrix::zeros(),
+    };
+    let sums = sum_over_neighbors(particles, neighbors, kernel, zero, |pair| {
+        let (gradient, volume) = (pair.kernel_gradient(), volume(particles, pair.b));
+        GradientSums {
+            velocity: (v[pair.b] - v[pair.a]) * gradient.transpose() * volume,
+            position: (x[pair.b] - x[pair.a]) * gradient.transpose() * volume,
+        }
+    });
+    sums.into_iter()
+        .map(|sum| match sum.position.try_inverse() {
+            Some(inverse) => sum.velocity * inverse,
+            None => sum.velocity,
+        })
+        .collect()
+}
+
+/// The axial vorticity ω = ∂v_y/∂x - ∂v_x/∂y (the curl in the plane of the first two
+/// axes) at every owned particle, from the corrected [`velocity_gradient`]. Dummy
+/// particles take part with their zero velocity; their own vorticity is returned too (the
+/// wall's layer), and the diagnostics leave it out.
+pub fn vorticity<const D: usize>(
+    particles: &Particles<D>,
+    neighbors: &NeighborList,
+    kernel: &GaussianKernel<D>,
+) -> Vec<f64> {
+    velocity_gradient(particles, neighbors, kernel)
+        .iter()
+        .map(|gradient| gradient[(1, 0)] - gradient[(0, 1)])
+        .collect()
 }
 
 /// One pair's term of the continuity equation (3) in SPH form,
@@ -238,6 +319,7 @@ mod tests {
                 id: i,
                 boundary: false,
                 acceleration: SVector::zeros(),
+                vorticity: 0.0,
             }
         }));
         let rows = 650;
@@ -263,6 +345,64 @@ mod tests {
         let scale = expected.iter().map(|v| v.norm()).fold(0.0, f64::max);
         for (a, (e, g)) in expected.iter().zip(&got).enumerate() {
             assert!((e - g).norm() < 1e-12 * scale, "particle {a}: {e} vs {g}");
+        }
+    }
+
+    /// The ring lattice of radius 5 with a velocity field, and its lists of every pair
+    /// and of each pair once.
+    fn lattice_with(
+        velocity: impl Fn(SVector<f64, 2>) -> SVector<f64, 2>,
+    ) -> (Particles<2>, GaussianKernel<2>, NeighborList, NeighborList) {
+        let lattice = crate::lattice::RingLattice {
+            radius: 5.0,
+            rings: 60,
+            boundary_rows: 3,
+        };
+        let dp = lattice.spacing();
+        let particles = Particles::from_particles(lattice.sites().map(|site| Particle {
+            velocity: velocity(site.position),
+            ..Particle::at_rest(site.id, site.position, 1.0, dp * dp)
+        }));
+        let kernel = GaussianKernel::<2>::new(1.33 * dp);
+        let extent = SVector::<f64, 2>::repeat(5.0 + kernel.support_radius());
+        let grid = CellGrid::new(-extent, extent, kernel.support_radius());
+        let (positions, owned) = (&particles.position, particles.owned());
+        let both =
+            NeighborList::build_with_skin(&grid, &kernel, positions, owned, 0.0, PairSet::Both);
+        let once =
+            NeighborList::build_with_skin(&grid, &kernel, positions, owned, 0.0, PairSet::Once);
+        (particles, kernel, both, once)
+    }
+
+    #[test]
+    fn vorticity_of_rotation_and_of_a_lamb_oseen_vortex() {
+        // Solid-body rotation plus a shear, v = Ω (-y, x) + (0.3 y, 0): ω = 2Ω - 0.3
+        // everywhere, the edge of the lattice included (the correction makes every linear
+        // field exact).
+        let (particles, kernel, both, once) =
+            lattice_with(|x| SVector::<f64, 2>::new(-0.7 * x[1] + 0.3 * x[1], 0.7 * x[0]));
+        let interior = 5.0 - kernel.support_radius() - 0.2;
+        for list in [&both, &once] {
+            let omega = vorticity(&particles, list, &kernel);
+            let worst = omega.iter().map(|w| (w - 1.1).abs()).fold(0.0, f64::max);
+            assert!(worst < 1e-9, "rotation and shear: worst error {worst}");
+        }
+        // Lamb-Oseen, q = 0.5: ω = 2q e^{-r²}. What is left is the kernel's smoothing,
+        // (h²/4)∇²ω = -h² at the centre: 1.2% of the peak at h = 0.11.
+        let (particles, kernel, both, once) =
+            lattice_with(|x| crate::init::lamb_oseen_velocity(0.5, x));
+        let omega = vorticity(&particles, &both, &kernel);
+        let worst = (0..particles.owned())
+            .filter(|a| particles.position[*a].norm() < interior)
+            .map(|a| (omega[a] - (-particles.position[a].norm_squared()).exp()).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 0.013,
+            "Lamb-Oseen: worst error {worst} of a peak of 1"
+        );
+        let from_once = vorticity(&particles, &once, &kernel);
+        for (a, (x, y)) in omega.iter().zip(&from_once).enumerate() {
+            assert!((x - y).abs() < 1e-12, "particle {a}: {x} vs {y}");
         }
     }
 }

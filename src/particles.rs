@@ -25,6 +25,9 @@ pub struct ColumnSpec {
     pub name: &'static str,
     pub components: usize,
     pub kind: ColumnKind,
+    /// Read back on resume. A derived column (one the time loop recomputes from the
+    /// others, such as the vorticity) is only written: a file without it resumes with 0.
+    pub restored: bool,
 }
 
 /// A value a particle field can hold. Packed as f64 words for MPI (integers by bit
@@ -139,11 +142,13 @@ pub struct FieldId(pub usize);
 
 /// Declares the shared particle fields once and derives from the list the structure of
 /// arrays, the one-particle record, packing, gathering, reordering, snapshot columns and
-/// the halo refresh. Each entry: `name: Type, snapshot "column" | none, refresh | keep`.
+/// the halo refresh. Each entry: `name: Type, WRITTEN, refresh | keep;` where WRITTEN is
+/// `snapshot "column"` (written and restored on resume), `derived "column"` (written,
+/// recomputed by the time loop) or `snapshot none` (never written).
 macro_rules! particle_fields {
     ($(
         $(#[$doc:meta])*
-        $name:ident : $ty:ty, snapshot $column:tt, $refresh:ident;
+        $name:ident : $ty:ty, $written:ident $column:tt, $refresh:ident;
     )*) => {
         /// Fields of every particle, one `Vec` each, indexed alike.
         #[derive(Debug, Clone, Default)]
@@ -229,7 +234,7 @@ macro_rules! particle_fields {
             #[allow(clippy::vec_init_then_push)] // one push per declared field
             pub fn snapshot_columns(&self) -> Vec<ColumnSpec> {
                 let mut columns = Vec::new();
-                $( particle_fields!(@column $column, $ty, columns); )*
+                $( particle_fields!(@column $written $column, $ty, columns); )*
                 columns.extend(
                     self.scheme_fields
                         .iter()
@@ -238,6 +243,7 @@ macro_rules! particle_fields {
                             name: field.name,
                             components: 1,
                             kind: ColumnKind::F64,
+                            restored: true,
                         }),
                 );
                 columns
@@ -290,14 +296,17 @@ macro_rules! particle_fields {
         $visitor.visit(&mut $self.$name);
     };
     (@refresh keep, $self:ident, $visitor:ident, $name:ident) => {};
-    (@column none, $ty:ty, $columns:ident) => {};
-    (@column $column:literal, $ty:ty, $columns:ident) => {
+    (@column snapshot none, $ty:ty, $columns:ident) => {};
+    (@column $written:ident $column:literal, $ty:ty, $columns:ident) => {
         $columns.push(ColumnSpec {
             name: $column,
             components: <$ty as FieldValue>::COMPONENTS,
             kind: <$ty as FieldValue>::KIND,
+            restored: particle_fields!(@restored $written),
         });
     };
+    (@restored snapshot) => { true };
+    (@restored derived) => { false };
     (@pack_snapshot none, $self:ident, $i:ident, $buffer:ident, $name:ident) => {};
     (@pack_snapshot $column:literal, $self:ident, $i:ident, $buffer:ident, $name:ident) => {
         $self.$name[$i].pack_snapshot($buffer);
@@ -326,6 +335,9 @@ particle_fields! {
     /// dv/dt of the last step (the next step's time-step criterion; the WCSPH leapfrog's
     /// half-step kick).
     acceleration: SVector<f64, D>, snapshot "acceleration", keep;
+    /// Axial vorticity ω of the current velocities ([`crate::operators::vorticity`]),
+    /// computed by the time loop for diagnostics and snapshots; no step reads it.
+    vorticity: f64, derived "vorticity", keep;
 }
 
 /// Most particles a snapshot can gather: MPI counts (and rank 0's displacements) are
@@ -333,8 +345,8 @@ particle_fields! {
 /// this many words. The case refuses larger lattices (`domain.rings`).
 pub const MAX_SNAPSHOT_PARTICLES: usize = i32::MAX as usize / MAX_SNAPSHOT_WORDS;
 
-/// Bound on a snapshot record's words: the shared fields' 16 and a few scheme fields.
-pub const MAX_SNAPSHOT_WORDS: usize = 20;
+/// Bound on a snapshot record's words: the shared fields' 17 and a few scheme fields.
+pub const MAX_SNAPSHOT_WORDS: usize = 22;
 
 impl<const D: usize> Particles<D> {
     /// Owned particles from a list (no ghosts, no scheme fields yet).
@@ -358,7 +370,7 @@ impl<const D: usize> Particles<D> {
     /// declared keeps its values). Snapshots, migration and halos carry them from here on.
     pub fn declare(&mut self, fields: &[SchemeField]) {
         assert!(
-            fields.len() + 16 <= MAX_SNAPSHOT_WORDS + 1,
+            fields.len() + 17 <= MAX_SNAPSHOT_WORDS,
             "too many scheme fields for MAX_SNAPSHOT_WORDS"
         );
         for field in fields {
@@ -452,6 +464,7 @@ impl<const D: usize> Particle<D> {
             id,
             boundary: false,
             acceleration: SVector::zeros(),
+            vorticity: 0.0,
         }
     }
 }
@@ -479,6 +492,7 @@ mod tests {
             id,
             boundary: id % 2 == 1,
             acceleration: SVector::<f64, 2>::new(-1.0, 2.0),
+            vorticity: 0.25,
         }
     }
 
@@ -499,7 +513,7 @@ mod tests {
         particles.pack(1, &mut buffer);
         particles.pack(0, &mut buffer);
         assert_eq!(buffer.len(), 2 * particles.packed_len());
-        assert_eq!(particles.packed_len(), 3 * 2 + 5 + 2);
+        assert_eq!(particles.packed_len(), 3 * 2 + 6 + 2);
         let mut copy = Particles::with_fields(&[RATE, ROW]);
         copy.push_owned_packed(&buffer);
         assert_eq!(copy.get(0), particles.get(1));
@@ -524,6 +538,7 @@ mod tests {
                 "id",
                 "boundary",
                 "acceleration",
+                "vorticity",
                 "rate"
             ]
         );

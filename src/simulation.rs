@@ -3,9 +3,12 @@
 //! [`Scheme::advance`](crate::scheme::Scheme::advance).
 use crate::comm;
 use crate::decomp::Decomposition;
-use crate::diagnostics::{blow_up, flow_diagnostics, FlowDiagnostics};
+use crate::diagnostics::{
+    blow_up, flow_diagnostics, vorticity_diagnostics, FlowDiagnostics, VorticityDiagnostics,
+};
 use crate::io::{DiagnosticsRow, OutputFiles, PhaseSeconds};
-use crate::neighborhood::Neighborhood;
+use crate::neighborhood::{Lists, Neighborhood};
+use crate::operators;
 use crate::particles::Particles;
 use crate::progress::Progress;
 use crate::scheme::{Context, Scheme, StepReport, StepView};
@@ -35,16 +38,26 @@ impl RunClock {
     }
 }
 
+/// What a diagnostics line says of the flow: the instant's measures and the energy
+/// budget of the step that led to it.
+struct Measures {
+    flow: FlowDiagnostics,
+    vorticity: VorticityDiagnostics,
+    /// -dE/dt over the step, measured: (Eⁿ - Eⁿ⁺¹)/Δt (NaN at the start).
+    dissipation: f64,
+    /// What viscosity removes over the step: 2ν × the step's mean enstrophy.
+    viscous_dissipation: f64,
+}
+
 fn row(
-    step: usize,
-    time: f64,
-    dt: f64,
-    flow: &FlowDiagnostics,
+    (step, time, dt): (usize, f64, f64),
+    measures: &Measures,
     report: &StepReport,
     (seconds, elapsed_seconds): (f64, f64),
     limit: &str,
 ) -> DiagnosticsRow {
     let solve = report.solve.as_ref();
+    let (flow, vorticity) = (&measures.flow, &measures.vorticity);
     DiagnosticsRow {
         step,
         time,
@@ -52,6 +65,12 @@ fn row(
         vmax: flow.vmax,
         y_v: flow.y_v,
         kinetic_energy: flow.kinetic_energy,
+        x_c: vorticity.x_c,
+        y_c: vorticity.y_c,
+        circulation: vorticity.circulation,
+        enstrophy: vorticity.enstrophy,
+        dissipation: measures.dissipation,
+        viscous_dissipation: measures.viscous_dissipation,
         ksp_iterations: solve.map_or(0, |s| s.iterations),
         ksp_residual: solve.map_or(0.0, |s| s.residual),
         true_residual: solve.map_or(0.0, |s| s.true_residual),
@@ -62,6 +81,19 @@ fn row(
         dt_limit: limit.to_string(),
         elapsed_seconds,
     }
+}
+
+/// The vorticity of the current velocities on the lists just prepared, into the
+/// particles' `vorticity`, and its measures (collective).
+fn measure_vorticity<const D: usize>(
+    context: &Context<D>,
+    particles: &mut Particles<D>,
+    lists: &Lists,
+) -> VorticityDiagnostics {
+    let omega = operators::vorticity(particles, &lists.neighbors, &context.kernel);
+    let owned = particles.owned();
+    particles.vorticity[..owned].copy_from_slice(&omega[..owned]);
+    vorticity_diagnostics(context.comm, particles, 0.5 * context.case.domain.radius)
 }
 
 /// How a run that did not fail ended.
@@ -77,6 +109,10 @@ pub enum Outcome {
 /// case's end time, or until a stop is requested (collective). On a failed step the state
 /// at the start of that step is written before the error is returned; `totals` holds
 /// what was done either way.
+///
+/// Each step: the scheme's step on the lists prepared for its start; the blow-up check;
+/// the lists for the new positions (which the next step uses, and on which the vorticity
+/// of the new state is measured); the diagnostics line and, when due, the snapshot.
 pub fn run<const D: usize>(
     context: &Context<D>,
     scheme: &mut dyn Scheme<D>,
@@ -88,23 +124,41 @@ pub fn run<const D: usize>(
 ) -> anyhow::Result<Outcome> {
     let comm = context.comm;
     let case = context.case;
+    let nu = context.limits.nu;
     let mut clock = Clock::new(case.time.end, case.output.interval, case.time.max_steps);
     let run_clock = RunClock {
         started: Instant::now(),
         before: context.resumed_from.map_or(0.0, |r| r.elapsed_seconds),
     };
-    let mut flow = flow_diagnostics(comm, particles);
-    totals.particles = flow.particles;
+    let mut neighborhood = Neighborhood::new(
+        scheme.neighbor_skin(),
+        scheme.neighbor_pairs(),
+        scheme.particle_order(),
+        scheme.neighbor_list_lifetime(),
+    );
+    neighborhood.prepare(
+        context,
+        scheme,
+        decomposition,
+        particles,
+        &mut totals.seconds,
+    );
+    let mut measures = Measures {
+        flow: flow_diagnostics(comm, particles),
+        vorticity: measure_vorticity(context, particles, neighborhood.lists()),
+        dissipation: f64::NAN,
+        viscous_dissipation: 0.0,
+    };
+    measures.viscous_dissipation = 2.0 * nu * measures.vorticity.enstrophy;
+    totals.particles = measures.flow.particles;
     let initial_energy = context
         .resumed_from
-        .map_or(flow.kinetic_energy, |r| r.initial_kinetic_energy);
+        .map_or(measures.flow.kinetic_energy, |r| r.initial_kinetic_energy);
     let mut max_acceleration = 0.0;
     match &context.resumed_from {
         None => {
-            output.diagnostics(
-                comm,
-                &row(0, 0.0, 0.0, &flow, &StepReport::default(), (0.0, 0.0), "-"),
-            )?;
+            let start = ((0, 0.0, 0.0), &StepReport::default());
+            output.diagnostics(comm, &row(start.0, &measures, start.1, (0.0, 0.0), "-"))?;
             output.snapshot(comm, particles, 0.0)?;
         }
         Some(point) => {
@@ -126,24 +180,12 @@ pub fn run<const D: usize>(
             max_acceleration = comm::max(comm, local);
         }
     }
-    let mut neighborhood = Neighborhood::new(
-        scheme.neighbor_skin(),
-        scheme.neighbor_pairs(),
-        scheme.particle_order(),
-        scheme.neighbor_list_lifetime(),
-    );
     while !clock.finished() {
         let step_started = Instant::now();
         let seconds_before = totals.seconds.clone();
-        let lists = neighborhood.prepare(
-            context,
-            scheme,
-            decomposition,
-            particles,
-            &mut totals.seconds,
-        );
-        let (stable_dt, limit) = context.limits.dt(flow.vmax, max_acceleration);
+        let (stable_dt, limit) = context.limits.dt(measures.flow.vmax, max_acceleration);
         let dt = clock.clip(stable_dt);
+        let lists = neighborhood.lists();
         let view = StepView {
             halo: &lists.halo,
             neighbors: &lists.neighbors,
@@ -180,8 +222,9 @@ pub fn run<const D: usize>(
 
         let started = Instant::now();
         let snapshot_due = clock.advance(dt);
-        flow = flow_diagnostics(comm, particles);
+        let flow = flow_diagnostics(comm, particles);
         if let Some(reason) = blow_up(&flow, initial_energy) {
+            // The particles' vorticity is still that of the step's start.
             let written = match output.blowup_snapshot(comm, particles, clock.time) {
                 Ok(file) => format!("the state is in {}", file.display()),
                 Err(write) => format!("its state could not be written ({write:#})"),
@@ -194,14 +237,34 @@ pub fn run<const D: usize>(
                 output.last_snapshot_time().unwrap_or(0.0),
             );
         }
+        totals.seconds.output += started.elapsed().as_secs_f64();
+        if snapshot_due {
+            // A run resumed from this snapshot builds new lists: so does this one.
+            neighborhood.expire();
+        }
+        neighborhood.prepare(
+            context,
+            scheme,
+            decomposition,
+            particles,
+            &mut totals.seconds,
+        );
+        let started = Instant::now();
+        let vorticity = measure_vorticity(context, particles, neighborhood.lists());
+        let energy_before = measures.flow.kinetic_energy;
+        let enstrophy_before = measures.vorticity.enstrophy;
+        measures = Measures {
+            flow,
+            vorticity,
+            dissipation: (energy_before - flow.kinetic_energy) / dt,
+            viscous_dissipation: nu * (enstrophy_before + vorticity.enstrophy),
+        };
         let seconds = step_started.elapsed().as_secs_f64();
         output.diagnostics(
             comm,
             &row(
-                clock.step,
-                clock.time,
-                dt,
-                &flow,
+                (clock.step, clock.time, dt),
+                &measures,
                 &report,
                 (seconds, run_clock.elapsed()),
                 &format!("{limit:?}").to_lowercase(),
@@ -209,7 +272,6 @@ pub fn run<const D: usize>(
         )?;
         if snapshot_due {
             output.snapshot(comm, particles, clock.time)?;
-            neighborhood.expire();
         }
         totals.seconds.output += started.elapsed().as_secs_f64();
         log::debug!(

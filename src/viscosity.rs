@@ -158,6 +158,7 @@ mod tests {
                 id: k as u64,
                 boundary: false,
                 acceleration: SVector::<f64, 2>::zeros(),
+                vorticity: 0.0,
             }
         }));
         let kernel = GaussianKernel::<2>::new(h_over_dx * dp);

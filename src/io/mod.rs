@@ -80,6 +80,15 @@ pub struct DiagnosticsRow {
     pub vmax: f64,
     pub y_v: f64,
     pub kinetic_energy: f64,
+    /// Vorticity centroid and circulation of the half plane x > 0, enstrophy
+    /// ([`crate::diagnostics::VorticityDiagnostics`]).
+    pub x_c: f64,
+    pub y_c: f64,
+    pub circulation: f64,
+    pub enstrophy: f64,
+    /// -dE/dt over the step, measured, and 2ν × the step's mean enstrophy.
+    pub dissipation: f64,
+    pub viscous_dissipation: f64,
     pub ksp_iterations: usize,
     pub ksp_residual: f64,
     /// ‖b - A p‖ / ‖b‖ of the solution, ‖A p‖ for b = 0
@@ -100,9 +109,10 @@ pub struct DiagnosticsCsv {
 }
 
 impl DiagnosticsCsv {
-    pub const HEADER: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,ksp_iterations,ksp_residual,true_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit,elapsed_seconds";
-    /// The layout before `true_residual` (2026-12-15): a run written with it is resumed
-    /// with "nan" in that column for its earlier steps.
+    pub const HEADER: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,x_c,y_c,circulation,enstrophy,dissipation,viscous_dissipation,ksp_iterations,ksp_residual,true_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit,elapsed_seconds";
+    /// The layout before `true_residual` (2026-12-15), for the tests: a run written in an
+    /// older layout is resumed with "nan" in the columns it lacks for its earlier steps.
+    #[cfg(test)]
     const HEADER_WITHOUT_TRUE_RESIDUAL: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,ksp_iterations,ksp_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit,elapsed_seconds";
 
     pub fn create(path: &Path) -> std::io::Result<Self> {
@@ -119,8 +129,8 @@ impl DiagnosticsCsv {
     /// or beyond `last_step`.
     pub fn resume(path: &Path, last_step: usize) -> std::io::Result<Self> {
         let mut text = std::fs::read_to_string(path)?;
-        if text.lines().next() == Some(Self::HEADER_WITHOUT_TRUE_RESIDUAL) {
-            text = Self::add_true_residual_column(&text);
+        if text.lines().next() != Some(Self::HEADER) {
+            text = Self::in_current_layout(&text);
         }
         let fields = Self::HEADER.split(',').count();
         let kept: Vec<&str> = text
@@ -146,22 +156,30 @@ impl DiagnosticsCsv {
         })
     }
 
-    /// `text` in the older layout with a `true_residual` column of "nan" after
-    /// `ksp_residual`.
-    fn add_true_residual_column(text: &str) -> String {
-        let column = Self::HEADER
+    /// `text` of an older layout in the current one, column by column by name: a column
+    /// the old header lacks is "nan", one the current layout lacks is dropped. Torn lines
+    /// (fewer fields than their header) stay torn, for [`DiagnosticsCsv::resume`] to cut.
+    fn in_current_layout(text: &str) -> String {
+        let mut lines = text.lines();
+        let old: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+        let columns: Vec<Option<usize>> = Self::HEADER
             .split(',')
-            .position(|name| name == "true_residual")
-            .expect("in the header");
-        let mut lines = vec![Self::HEADER.to_string()];
-        for line in text.lines().skip(1) {
-            let mut fields: Vec<&str> = line.split(',').collect();
-            if fields.len() > column {
-                fields.insert(column, "nan");
+            .map(|name| old.iter().position(|&o| o == name))
+            .collect();
+        let mut converted = vec![Self::HEADER.to_string()];
+        for line in lines {
+            let fields: Vec<&str> = line.split(',').collect();
+            if fields.len() != old.len() {
+                converted.push(String::new());
+                continue;
             }
-            lines.push(fields.join(","));
+            let row: Vec<&str> = columns
+                .iter()
+                .map(|column| column.map_or("nan", |k| fields[k]))
+                .collect();
+            converted.push(row.join(","));
         }
-        lines.join("\n") + "\n"
+        converted.join("\n") + "\n"
     }
 
     /// Time, Δt and vmax are written exactly (shortest round-trip form): a resumed run
@@ -169,13 +187,19 @@ impl DiagnosticsCsv {
     pub fn write(&mut self, row: &DiagnosticsRow) -> std::io::Result<()> {
         writeln!(
             self.file,
-            "{},{:e},{:e},{:e},{:.12e},{:.12e},{},{:.6e},{:.6e},{},{:.6e},{:.6e},{:.6e},{},{:.3}",
+            "{},{:e},{:e},{:e},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e},{:.6e},{:.6e},{},{:.6e},{:.6e},{},{:.6e},{:.6e},{:.6e},{},{:.3}",
             row.step,
             row.time,
             row.dt,
             row.vmax,
             row.y_v,
             row.kinetic_energy,
+            row.x_c,
+            row.y_c,
+            row.circulation,
+            row.enstrophy,
+            row.dissipation,
+            row.viscous_dissipation,
             row.ksp_iterations,
             row.ksp_residual,
             row.true_residual,
@@ -309,7 +333,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn resume_keeps_the_steps_of_a_file_written_before_true_residual() {
+    fn resume_keeps_the_steps_of_a_file_written_in_an_older_layout() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("diagnostics.csv");
         let old = [
@@ -344,6 +368,8 @@ mod tests {
             .map(|line| line.split(',').nth(column).unwrap())
             .collect();
         assert_eq!(true_residuals, ["nan", "nan", "5.000000e-14"]);
-        assert!(lines[2].starts_with("1,1e-2,1e-2,1e0,0,0,12,1.0e-13,nan,CONVERGED_RTOL,"));
+        assert!(lines[2].starts_with(
+            "1,1e-2,1e-2,1e0,0,0,nan,nan,nan,nan,nan,nan,12,1.0e-13,nan,CONVERGED_RTOL,"
+        ));
     }
 }

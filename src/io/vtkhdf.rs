@@ -33,6 +33,7 @@ pub const RANK_COLUMN: ColumnSpec = ColumnSpec {
     name: "rank",
     components: 1,
     kind: ColumnKind::I32,
+    restored: false,
 };
 
 impl Snapshot {
@@ -140,6 +141,12 @@ pub fn read_last_snapshot(path: &Path, columns: &[ColumnSpec]) -> hdf5::Result<O
         columns: Vec::new(),
     };
     for spec in columns {
+        if spec.name != "points" && !spec.restored && !data.link_exists(spec.name) {
+            // A derived column a file written before it existed lacks: recomputed.
+            let zeros = vec![0.0; n * spec.components];
+            snapshot.columns.push((*spec, zeros));
+            continue;
+        }
         let dataset = if spec.name == "points" {
             root.dataset("Points")?
         } else {
@@ -339,6 +346,7 @@ impl VtkHdfWriter {
                 name: "Points",
                 components: 3,
                 kind: ColumnKind::F64,
+                restored: true,
             },
             points,
         )?;

@@ -1,0 +1,163 @@
+#!/usr/bin/env python3
+"""Compares dipole runs with the converged free-space reference solution
+(../shared/reference/lamb_oseen_dipole_re100_x0_2.csv, Re = 100, x0 = 2): errors in vmax,
+the vorticity centroid (x_c, y_c) and circulation of the half plane x > 0, y_V, and the
+energy budget, at the reference's times up to each run's end.
+
+usage: compare_reference.py RUN_DIR [RUN_DIR ...] [--reference CSV] [--times 1,7,14]
+                            [--csv errors.csv] [--plot compare.png] [--label NAME ...]
+
+Prints one markdown table row per run: the largest relative vmax error over t, the
+errors at the listed times and at the run's end, and over the first 0.1 time units the
+measured kinetic-energy loss against 2ν∫enstrophy (the physical dissipation) and the
+reference's loss. Run values are interpolated linearly to the reference times (steps of
+Δt ≈ 0.01-0.05 against the reference's 0.1).
+"""
+import argparse
+import csv
+import math
+import os
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+# The project's shared data sits beside the repository; ISPH_REFERENCE names another copy.
+REFERENCE = Path(os.environ.get("ISPH_REFERENCE",
+                                ROOT.parent / "shared/reference/lamb_oseen_dipole_re100_x0_2.csv"))
+
+# Run column -> reference column.
+PAIRS = {"vmax": "vmax", "x_c": "xc", "y_c": "yc", "circulation": "circ", "y_v": "yV"}
+
+
+def read_csv(path):
+    """The numeric columns of a CSV file, by name."""
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    columns = {}
+    for key in rows[0] if rows else []:
+        try:
+            columns[key] = [float(r[key]) for r in rows]
+        except ValueError:
+            pass  # a text column (ksp_reason, dt_limit)
+    return columns
+
+
+def interpolate(times, values, t):
+    """Linear interpolation of values(times) at t (times increasing); None outside."""
+    if not times or t < times[0] - 1e-12 or t > times[-1] + 1e-9:
+        return None
+    lo, hi = 0, len(times) - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if times[mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    if times[hi] == times[lo]:
+        return values[lo]
+    w = (t - times[lo]) / (times[hi] - times[lo])
+    return values[lo] + w * (values[hi] - values[lo])
+
+
+def compare(run_dir, reference, at_times):
+    run = read_csv(run_dir / "diagnostics.csv")
+    missing = [c for c in PAIRS if c not in run]
+    if missing:
+        raise SystemExit(f"{run_dir}: diagnostics.csv lacks {', '.join(missing)}")
+    t_run, t_ref = run["time"], reference["t"]
+    end = t_run[-1]
+    result = {"run": run_dir.name, "end": end, "max_vmax_error": 0.0, "t_max_vmax_error": 0.0}
+    series = {key: [] for key in ("t", *PAIRS)}
+    for k, t in enumerate(t_ref):
+        if t > end + 1e-9:
+            break
+        series["t"].append(t)
+        for column, ref_column in PAIRS.items():
+            value = interpolate(t_run, run[column], t)
+            series[column].append((value, reference[ref_column][k]))
+        value, ref = series["vmax"][-1]
+        error = abs(value / ref - 1.0)
+        if error > result["max_vmax_error"]:
+            result["max_vmax_error"], result["t_max_vmax_error"] = error, t
+    for t in [*at_times, end]:
+        k = min(range(len(series["t"])), key=lambda i: abs(series["t"][i] - t))
+        if abs(series["t"][k] - t) > 0.051:
+            continue
+        tag = "end" if t == end else f"{t:g}"
+        for column in PAIRS:
+            value, ref = series[column][k]
+            result[f"{column}({tag})"] = value
+            result[f"{column}_error({tag})"] = value / ref - 1.0 if column == "vmax" else value - ref
+    # Energy budget over the first 0.1 time units.
+    if "dissipation" in run and t_run[-1] >= 0.1:
+        steps = [k for k in range(1, len(t_run)) if t_run[k] <= 0.1 + 1e-9]
+        loss = run["kinetic_energy"][0] - run["kinetic_energy"][steps[-1]]
+        viscous = sum(run["viscous_dissipation"][k] * run["dt"][k] for k in steps)
+        result["energy_loss_0.1"] = loss
+        result["viscous_loss_0.1"] = viscous
+        result["reference_loss_0.1"] = reference["energy"][0] - interpolate(t_ref, reference["energy"], 0.1)
+    return result, series
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("runs", nargs="+", type=Path)
+    parser.add_argument("--reference", type=Path, default=REFERENCE)
+    parser.add_argument("--times", default="1,7,14")
+    parser.add_argument("--csv", type=Path)
+    parser.add_argument("--plot", type=Path)
+    parser.add_argument("--label", action="append", default=[])
+    args = parser.parse_args()
+    if not args.reference.exists():
+        sys.exit(f"no reference solution at {args.reference} (set ISPH_REFERENCE or --reference)")
+    reference = read_csv(args.reference)
+    at_times = [float(t) for t in args.times.split(",") if t]
+    results = []
+    all_series = []
+    for k, run_dir in enumerate(args.runs):
+        result, series = compare(run_dir, reference, at_times)
+        if k < len(args.label):
+            result["run"] = args.label[k]
+        results.append(result)
+        all_series.append((result["run"], series))
+    print("| run | t end | max vmax error (at t) | vmax err (end) | x_c - ref (end) | y_c - ref (end) "
+          "| Γ₊ - ref (end) | y_V - ref (end) | ΔE(0.1) run / 2ν∫Z / reference |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in results:
+        budget = "-"
+        if "energy_loss_0.1" in r:
+            budget = f"{r['energy_loss_0.1']:.4f} / {r['viscous_loss_0.1']:.4f} / {r['reference_loss_0.1']:.4f}"
+        print(f"| {r['run']} | {r['end']:g} | {100 * r['max_vmax_error']:.2f}% ({r['t_max_vmax_error']:.1f}) "
+              f"| {100 * r.get('vmax_error(end)', math.nan):+.2f}% | {r.get('x_c_error(end)', math.nan):+.4f} "
+              f"| {r.get('y_c_error(end)', math.nan):+.4f} | {r.get('circulation_error(end)', math.nan):+.4f} "
+              f"| {r.get('y_v_error(end)', math.nan):+.4f} | {budget} |")
+    if args.csv:
+        keys = sorted({key for r in results for key in r}, key=lambda k: (k != "run", k))
+        with open(args.csv, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=keys)
+            writer.writeheader()
+            writer.writerows(results)
+        print(f"wrote {args.csv}")
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+        panels = [("vmax", "vmax"), ("y_c", "y_c"), ("x_c", "x_c"), ("y_v", "y_V (eq. 17)")]
+        for ax, (column, title) in zip(axes.flat, panels):
+            for name, series in all_series:
+                ax.plot(series["t"], [v for v, _ in series[column]], label=name)
+            t_ref = [t for t in reference["t"] if t <= max(s["t"][-1] for _, s in all_series) + 1e-9]
+            ax.plot(t_ref, reference[PAIRS[column]][: len(t_ref)], "k--", label="reference (free space)")
+            ax.set_title(title)
+            ax.set_xlabel("t")
+        axes[0, 0].legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(args.plot, dpi=110)
+        print(f"wrote {args.plot}")
+
+
+if __name__ == "__main__":
+    main()
