@@ -89,8 +89,8 @@ def compare(run_dir, reference, at_times):
             result[f"{column}({tag})"] = value
             result[f"{column}_error({tag})"] = value / ref - 1.0 if column == "vmax" else value - ref
     # Energy budget over the first 0.1 time units.
-    if "dissipation" in run and t_run[-1] >= 0.1:
-        steps = [k for k in range(1, len(t_run)) if t_run[k] <= 0.1 + 1e-9]
+    steps = [k for k in range(1, len(t_run)) if t_run[k] <= 0.1 + 1e-9]
+    if "dissipation" in run and steps:
         loss = run["kinetic_energy"][0] - run["kinetic_energy"][steps[-1]]
         viscous = sum(run["viscous_dissipation"][k] * run["dt"][k] for k in steps)
         result["energy_loss_0.1"] = loss
