@@ -42,6 +42,12 @@ pub enum SchemeKind {
 pub enum FlowKind {
     /// Counter-rotating Lamb-Oseen dipole, eqs. (14)-(15).
     LambOseenDipole,
+    /// The same dipole with the axial flow of eq. (18), W (e^{-r₋²} + e^{-r₊²})
+    /// (section VII).
+    BatchelorDipole,
+    /// One Batchelor vortex at the origin: Lamb-Oseen swirl and the axial flow W e^{-r²}
+    /// (exact viscous decay known).
+    Batchelor,
     /// One Lamb-Oseen vortex at the origin (exact viscous decay known).
     LambOseen,
     /// Fluid at rest.
@@ -52,15 +58,29 @@ impl FlowKind {
     fn parse(text: &str) -> Option<FlowKind> {
         match text {
             "lamb_oseen_dipole" => Some(FlowKind::LambOseenDipole),
+            "batchelor_dipole" => Some(FlowKind::BatchelorDipole),
+            "batchelor" => Some(FlowKind::Batchelor),
             "lamb_oseen" => Some(FlowKind::LambOseen),
             "still" => Some(FlowKind::Still),
             _ => None,
         }
     }
 
+    /// The pair of vortices at (±x₀, 0), with or without axial flow.
+    pub fn is_dipole(self) -> bool {
+        matches!(self, FlowKind::LambOseenDipole | FlowKind::BatchelorDipole)
+    }
+
+    /// A flow with axial velocity (`flow.axial_velocity` applies).
+    pub fn has_axial_flow(self) -> bool {
+        matches!(self, FlowKind::BatchelorDipole | FlowKind::Batchelor)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             FlowKind::LambOseenDipole => "lamb_oseen_dipole",
+            FlowKind::BatchelorDipole => "batchelor_dipole",
+            FlowKind::Batchelor => "batchelor",
             FlowKind::LambOseen => "lamb_oseen",
             FlowKind::Still => "still",
         }
@@ -83,6 +103,10 @@ pub struct Flow {
     /// ρ₀.
     #[serde(default = "defaults::density")]
     pub density: f64,
+    /// W, the peak axial velocity of each Batchelor vortex (eq. (18)); the swirl ratio is
+    /// q/W (the paper's 0.5 with the defaults q = 0.5, W = 1). Only for the Batchelor flows.
+    #[serde(default = "defaults::axial_velocity")]
+    pub axial_velocity: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -293,6 +317,9 @@ mod defaults {
         100.0
     }
     pub fn density() -> f64 {
+        1.0
+    }
+    pub fn axial_velocity() -> f64 {
         1.0
     }
     pub fn radius() -> f64 {
@@ -581,7 +608,7 @@ impl Case {
             return Err(invalid(
                 "flow.kind",
                 format!("\"{}\"", self.flow.kind),
-                "one of \"lamb_oseen_dipole\", \"lamb_oseen\", \"still\"",
+                "one of \"lamb_oseen_dipole\", \"batchelor_dipole\", \"lamb_oseen\", \"batchelor\", \"still\"",
             ));
         }
         if !(self.flow.swirl.is_finite() && self.flow.swirl != 0.0) {
@@ -592,6 +619,13 @@ impl Case {
             ));
         }
         positive("flow.half_separation", self.flow.half_separation)?;
+        if !self.flow.axial_velocity.is_finite() {
+            return Err(invalid(
+                "flow.axial_velocity",
+                self.flow.axial_velocity,
+                "must be a finite number (W of eq. (18))",
+            ));
+        }
         positive("domain.radius", self.domain.radius)?;
         positive("flow.reynolds", self.flow.reynolds)?;
         positive("flow.density", self.flow.density)?;
@@ -633,8 +667,7 @@ impl Case {
         // The vortices lie at ±half_separation with core radius 1 (section IV); the
         // fixed rings, whose velocity is zero, start at the wall radius.
         let wall = lattice.wall_radius();
-        if self.flow_kind() == FlowKind::LambOseenDipole && self.flow.half_separation + 1.0 >= wall
-        {
+        if self.flow_kind().is_dipole() && self.flow.half_separation + 1.0 >= wall {
             return Err(invalid(
                 "flow.half_separation",
                 self.flow.half_separation,

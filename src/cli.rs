@@ -206,7 +206,7 @@ fn load_case(args: &Args) -> anyhow::Result<Case> {
 fn scheme_fields(case: &Case) -> &'static [SchemeField] {
     match case.scheme {
         SchemeKind::Isph => crate::isph::PARTICLE_FIELDS,
-        SchemeKind::Wcsph => crate::wcsph::PARTICLE_FIELDS,
+        SchemeKind::Wcsph => crate::wcsph::particle_fields(case.flow_kind().has_axial_flow()),
     }
 }
 
@@ -559,6 +559,7 @@ fn summarize<const D: usize>(
         seconds: totals.seconds.clone(),
         scheme_summary: scheme.summary(),
         neighbor_list_builds: totals.list_builds,
+        energy_gain: totals.energy_gain,
         petsc_version: ending.petsc_version.clone(),
         h: resolved.h,
         spacing: resolved.spacing,

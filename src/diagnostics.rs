@@ -11,8 +11,14 @@ pub struct FlowDiagnostics {
     pub vmax: f64,
     /// Eq. (17): y_V = Σ yᵢ|vᵢ| / Σ |vᵢ| over all particles (0 for fluid at rest).
     pub y_v: f64,
-    /// ½ Σ mᵢ |vᵢ|².
+    /// ½ Σ mᵢ |vᵢ|² of the in-plane velocity.
     pub kinetic_energy: f64,
+    /// Largest |w| of the axial velocity over the fluid particles, and their axial
+    /// momentum Σ mᵢ wᵢ (per unit length; ρ₀ ∫ w dA). The pair terms of the viscous
+    /// models are antisymmetric for equal densities (ISPH; WCSPH's Morris term for any),
+    /// so it changes only by the viscous flux through the wall.
+    pub max_axial_velocity: f64,
+    pub axial_momentum: f64,
     /// Number of particles over all ranks.
     pub particles: usize,
 }
@@ -24,6 +30,8 @@ struct LocalSums {
     weighted_y: f64,
     speed_sum: f64,
     energy: f64,
+    max_axial: f64,
+    axial_momentum: f64,
 }
 
 /// Sums over the owned particles of this rank.
@@ -40,6 +48,11 @@ fn local_sums<const D: usize>(particles: &Particles<D>) -> LocalSums {
         sums.weighted_y += y * speed;
         sums.speed_sum += speed;
         sums.energy += 0.5 * particles.mass[i] * speed * speed;
+        if !particles.boundary[i] {
+            let w = particles.axial_velocity[i];
+            sums.max_axial = sums.max_axial.max(w.abs());
+            sums.axial_momentum += w * particles.mass[i];
+        }
     }
     sums
 }
@@ -50,12 +63,13 @@ pub fn flow_diagnostics<const D: usize>(
     particles: &Particles<D>,
 ) -> FlowDiagnostics {
     let local = local_sums(particles);
-    let [weighted_y, speed_sum, energy, count] = comm::sums(
+    let [weighted_y, speed_sum, energy, axial_momentum, count] = comm::sums(
         comm,
         [
             local.weighted_y,
             local.speed_sum,
             local.energy,
+            local.axial_momentum,
             particles.owned() as f64,
         ],
     );
@@ -67,6 +81,8 @@ pub fn flow_diagnostics<const D: usize>(
             0.0
         },
         kinetic_energy: energy,
+        max_axial_velocity: comm::max(comm, local.max_axial),
+        axial_momentum,
         particles: count as usize,
     }
 }
@@ -135,6 +151,33 @@ pub fn vorticity_diagnostics<const D: usize>(
     }
 }
 
+/// Relative rise of the kinetic energy over one output interval beyond which a run is
+/// said to gain energy: an unforced viscous flow only loses it, so a sustained rise is
+/// numerical (particle-scale noise feeding the flow, say), though far from a blow-up.
+pub const ENERGY_GAIN_TOLERANCE: f64 = 1e-3;
+
+/// A rise of the kinetic energy over an output interval (see [`ENERGY_GAIN_TOLERANCE`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct EnergyGain {
+    /// The interval over which the energy first rose: from `from_time` to `to_time`.
+    pub from_time: f64,
+    pub to_time: f64,
+    /// E(to_time)/E(from_time) - 1.
+    pub relative_rise: f64,
+}
+
+/// The rise of `energy` against `earlier` (the energy one output interval before) if it
+/// exceeds [`ENERGY_GAIN_TOLERANCE`].
+pub fn energy_gain(earlier: (f64, f64), now: (f64, f64)) -> Option<EnergyGain> {
+    let ((from_time, before), (to_time, energy)) = (earlier, now);
+    let relative_rise = energy / before - 1.0;
+    (before > 0.0 && relative_rise > ENERGY_GAIN_TOLERANCE).then_some(EnergyGain {
+        from_time,
+        to_time,
+        relative_rise,
+    })
+}
+
 /// Kinetic energy, as a multiple of the initial one, beyond which a run has blown up.
 /// The flows here are unforced, so viscosity only takes energy away (WCSPH trades a
 /// little with compression, ISPH none); growing tenfold, it has come from an instability
@@ -161,6 +204,16 @@ pub fn blow_up(flow: &FlowDiagnostics, initial_energy: f64) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_energy_rise_above_the_tolerance_is_a_gain() {
+        assert_eq!(energy_gain((1.0, 2.0), (2.0, 1.999)), None);
+        assert_eq!(energy_gain((1.0, 2.0), (2.0, 2.001)), None);
+        let gain = energy_gain((1.0, 2.0), (2.0, 2.01)).expect("a gain");
+        assert_eq!((gain.from_time, gain.to_time), (1.0, 2.0));
+        assert!((gain.relative_rise - 0.005).abs() < 1e-12);
+        assert_eq!(energy_gain((0.0, 0.0), (1.0, 1e-9)), None, "fluid at rest");
+    }
     use crate::particles::Particle;
     use nalgebra::SVector;
 
@@ -175,6 +228,7 @@ mod tests {
             boundary: false,
             acceleration: SVector::zeros(),
             vorticity: 0.0,
+            axial_velocity: 0.0,
         }
     }
 

@@ -36,6 +36,18 @@ pub fn batchelor_axial_velocity(w: f64, x0: f64, x: SVector<f64, 2>) -> f64 {
     w * ((-minus).exp() + (-plus).exp())
 }
 
+/// Axial velocity of one Batchelor vortex at the origin, core radius 1: vz = W e^{-r²}.
+pub fn batchelor_vortex_axial_velocity(w: f64, x: SVector<f64, 2>) -> f64 {
+    w * (-x.norm_squared()).exp()
+}
+
+/// The exact axial velocity of a decaying Batchelor vortex (z-independent, so vz obeys
+/// the heat equation with diffusivity ν): vz(r, t) = W e^{-r²/(1+4νt)}/(1 + 4νt).
+pub fn batchelor_exact_axial_velocity(w: f64, nu: f64, r: f64, t: f64) -> f64 {
+    let spread = 1.0 + 4.0 * nu * t;
+    w * (-r * r / spread).exp() / spread
+}
+
 /// Exact maximum speed of a decaying Lamb-Oseen vortex: v_θ = Γ/(2πr)(1 - e^{-r²/(1+4νt)})
 /// peaks at r = 1.12091 √(1+4νt) with value 0.638 q/√(1+4νt).
 pub fn lamb_oseen_exact_vmax(q: f64, nu: f64, t: f64) -> f64 {
@@ -70,7 +82,11 @@ pub fn initial_particles<const D: usize>(
     let lattice = case.lattice();
     let rho0 = case.flow.density;
     let mass = rho0 * lattice.spacing() * lattice.spacing();
-    let (q, x0) = (case.flow.swirl, case.flow.half_separation);
+    let (q, x0, w) = (
+        case.flow.swirl,
+        case.flow.half_separation,
+        case.flow.axial_velocity,
+    );
     let kind = case.flow_kind();
     let embed = |v: SVector<f64, 2>| {
         SVector::<f64, D>::from_fn(|axis, _| v.get(axis).copied().unwrap_or(0.0))
@@ -80,21 +96,28 @@ pub fn initial_particles<const D: usize>(
             .sites()
             .filter(|s| crate::decomp::initial_rank(s.id, ranks) == rank)
             .map(|site| {
-                let velocity = if site.boundary {
-                    SVector::<f64, 2>::zeros()
-                } else {
-                    match kind {
-                        FlowKind::LambOseenDipole => {
-                            lamb_oseen_dipole_velocity(q, x0, site.position)
-                        }
-                        FlowKind::LambOseen => lamb_oseen_velocity(q, site.position),
-                        FlowKind::Still => SVector::<f64, 2>::zeros(),
-                    }
+                let x = site.position;
+                let (velocity, axial) = match kind {
+                    _ if site.boundary => (SVector::<f64, 2>::zeros(), 0.0),
+                    FlowKind::LambOseenDipole => (lamb_oseen_dipole_velocity(q, x0, x), 0.0),
+                    FlowKind::BatchelorDipole => (
+                        lamb_oseen_dipole_velocity(q, x0, x),
+                        batchelor_axial_velocity(w, x0, x),
+                    ),
+                    FlowKind::LambOseen => (lamb_oseen_velocity(q, x), 0.0),
+                    FlowKind::Batchelor => (
+                        lamb_oseen_velocity(q, x),
+                        batchelor_vortex_axial_velocity(w, x),
+                    ),
+                    FlowKind::Still => (SVector::<f64, 2>::zeros(), 0.0),
                 };
                 Particle {
                     velocity: embed(velocity),
+                    // The ring lattice is planar: in 3D the axial flow is the third
+                    // component of the velocity, which no flow here sets.
+                    axial_velocity: if D == 2 { axial } else { 0.0 },
                     boundary: site.boundary,
-                    ..Particle::at_rest(site.id, embed(site.position), rho0, mass)
+                    ..Particle::at_rest(site.id, embed(x), rho0, mass)
                 }
             }),
     )

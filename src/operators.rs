@@ -320,6 +320,7 @@ mod tests {
                 boundary: false,
                 acceleration: SVector::zeros(),
                 vorticity: 0.0,
+                axial_velocity: 0.0,
             }
         }));
         let rows = 650;

@@ -235,6 +235,7 @@ macro_rules! particle_fields {
             pub fn snapshot_columns(&self) -> Vec<ColumnSpec> {
                 let mut columns = Vec::new();
                 $( particle_fields!(@column $written $column, $ty, columns); )*
+                columns.push(VELOCITY_COLUMN);
                 columns.extend(
                     self.scheme_fields
                         .iter()
@@ -253,6 +254,7 @@ macro_rules! particle_fields {
             /// [`Particles::snapshot_columns`] lists them.
             pub fn pack_snapshot(&self, i: usize, buffer: &mut Vec<f64>) {
                 $( particle_fields!(@pack_snapshot $column, self, i, buffer, $name); )*
+                buffer.extend_from_slice(&self.snapshot_velocity(i));
                 buffer.extend(
                     self.scheme_fields
                         .iter()
@@ -269,6 +271,8 @@ macro_rules! particle_fields {
                     let value = particle_fields!(@unpack_snapshot $column, $ty, words, at);
                     self.$name.push(value);
                 )*
+                self.set_last_from_snapshot_velocity(&words[at..at + 3]);
+                at += 3;
                 for (field, values) in &mut self.scheme_fields {
                     if field.snapshot {
                         values.push(words[at]);
@@ -324,7 +328,12 @@ macro_rules! particle_fields {
 particle_fields! {
     /// Written as the snapshot's `Points`.
     position: SVector<f64, D>, snapshot "points", refresh;
-    velocity: SVector<f64, D>, snapshot "velocity", refresh;
+    /// In-plane velocity (D components); written with the axial one as `velocity`.
+    velocity: SVector<f64, D>, snapshot none, refresh;
+    /// Velocity normal to the plane (D = 2), carried by the in-plane motion and diffused
+    /// by the viscous term: the Batchelor vortex's axial flow. No pressure gradient acts
+    /// on it, and it moves no particle.
+    axial_velocity: f64, snapshot none, refresh;
     density: f64, snapshot "density", refresh;
     mass: f64, snapshot "mass", keep;
     pressure: f64, snapshot "pressure", keep;
@@ -340,12 +349,41 @@ particle_fields! {
     vorticity: f64, derived "vorticity", keep;
 }
 
+/// The snapshot's `velocity`: the in-plane components, and in 2D the axial one as the
+/// third, so that readers see the 3-vector of the flow.
+const VELOCITY_COLUMN: ColumnSpec = ColumnSpec {
+    name: "velocity",
+    components: 3,
+    kind: ColumnKind::F64,
+    restored: true,
+};
+
+impl<const D: usize> Particles<D> {
+    /// Particle `i`'s velocity as a snapshot writes it ([`VELOCITY_COLUMN`]).
+    fn snapshot_velocity(&self, i: usize) -> [f64; 3] {
+        let v = &self.velocity[i];
+        std::array::from_fn(|axis| match axis {
+            _ if axis < D => v[axis],
+            2 => self.axial_velocity[i],
+            _ => 0.0,
+        })
+    }
+
+    /// Sets the last particle's velocities from a snapshot's `velocity`.
+    fn set_last_from_snapshot_velocity(&mut self, words: &[f64]) {
+        let last = self.velocity.len() - 1;
+        self.velocity[last] = SVector::<f64, D>::from_fn(|axis, _| words[axis]);
+        self.axial_velocity[last] = if D == 2 { words[2] } else { 0.0 };
+    }
+}
+
 /// Most particles a snapshot can gather: MPI counts (and rank 0's displacements) are
 /// 32-bit integers, and a particle's snapshot record (its rank included) takes at most
 /// this many words. The case refuses larger lattices (`domain.rings`).
 pub const MAX_SNAPSHOT_PARTICLES: usize = i32::MAX as usize / MAX_SNAPSHOT_WORDS;
 
-/// Bound on a snapshot record's words: the shared fields' 17 and a few scheme fields.
+/// Bound on a snapshot record's words: the shared fields' 17 (with the rank) and a few
+/// scheme fields.
 pub const MAX_SNAPSHOT_WORDS: usize = 22;
 
 impl<const D: usize> Particles<D> {
@@ -465,6 +503,7 @@ impl<const D: usize> Particle<D> {
             boundary: false,
             acceleration: SVector::zeros(),
             vorticity: 0.0,
+            axial_velocity: 0.0,
         }
     }
 }
@@ -493,6 +532,7 @@ mod tests {
             boundary: id % 2 == 1,
             acceleration: SVector::<f64, 2>::new(-1.0, 2.0),
             vorticity: 0.25,
+            axial_velocity: -0.75,
         }
     }
 
@@ -513,7 +553,7 @@ mod tests {
         particles.pack(1, &mut buffer);
         particles.pack(0, &mut buffer);
         assert_eq!(buffer.len(), 2 * particles.packed_len());
-        assert_eq!(particles.packed_len(), 3 * 2 + 6 + 2);
+        assert_eq!(particles.packed_len(), 3 * 2 + 7 + 2);
         let mut copy = Particles::with_fields(&[RATE, ROW]);
         copy.push_owned_packed(&buffer);
         assert_eq!(copy.get(0), particles.get(1));
@@ -531,7 +571,6 @@ mod tests {
             names,
             [
                 "points",
-                "velocity",
                 "density",
                 "mass",
                 "pressure",
@@ -539,6 +578,7 @@ mod tests {
                 "boundary",
                 "acceleration",
                 "vorticity",
+                "velocity",
                 "rate"
             ]
         );

@@ -124,7 +124,11 @@ fn changed_keys(started_with: &str, case: &Case) -> Result<Vec<String>, String> 
             }
         }
     }
-    let before: toml::Value = toml::from_str(started_with).map_err(|e| e.to_string())?;
+    // Through the schema first, so that a key added since (at its default) is no change.
+    let before: toml::Value = match toml::from_str::<Case>(started_with) {
+        Ok(case) => toml::Value::try_from(case).map_err(|e| e.to_string())?,
+        Err(_) => toml::from_str(started_with).map_err(|e| e.to_string())?,
+    };
     let now = toml::Value::try_from(case).map_err(|e| e.to_string())?;
     let (mut old, mut new) = (BTreeMap::new(), BTreeMap::new());
     flatten("", &before, &mut old);

@@ -4,7 +4,8 @@
 use crate::comm;
 use crate::decomp::Decomposition;
 use crate::diagnostics::{
-    blow_up, flow_diagnostics, vorticity_diagnostics, FlowDiagnostics, VorticityDiagnostics,
+    blow_up, energy_gain, flow_diagnostics, vorticity_diagnostics, EnergyGain, FlowDiagnostics,
+    VorticityDiagnostics,
 };
 use crate::io::{DiagnosticsRow, OutputFiles, PhaseSeconds};
 use crate::neighborhood::{Lists, Neighborhood};
@@ -13,6 +14,7 @@ use crate::particles::Particles;
 use crate::progress::Progress;
 use crate::scheme::{Context, Scheme, StepReport, StepView};
 use crate::timestep::Clock;
+use mpi::traits::*;
 use std::time::Instant;
 
 /// Totals of a finished (or failed) run.
@@ -24,6 +26,9 @@ pub struct RunTotals {
     pub particles: usize,
     /// Rebuilds of the halo and neighbour lists.
     pub list_builds: usize,
+    /// The first output interval over which the kinetic energy rose
+    /// ([`crate::diagnostics::ENERGY_GAIN_TOLERANCE`]).
+    pub energy_gain: Option<EnergyGain>,
 }
 
 /// Wall-clock seconds of a run, counting those of the parts it resumed from.
@@ -50,6 +55,7 @@ struct Measures {
 }
 
 fn row(
+    rest_density: f64,
     (step, time, dt): (usize, f64, f64),
     measures: &Measures,
     report: &StepReport,
@@ -71,6 +77,8 @@ fn row(
         enstrophy: vorticity.enstrophy,
         dissipation: measures.dissipation,
         viscous_dissipation: measures.viscous_dissipation,
+        max_axial_velocity: flow.max_axial_velocity,
+        axial_flux: flow.axial_momentum / rest_density,
         ksp_iterations: solve.map_or(0, |s| s.iterations),
         ksp_residual: solve.map_or(0.0, |s| s.residual),
         true_residual: solve.map_or(0.0, |s| s.true_residual),
@@ -155,10 +163,25 @@ pub fn run<const D: usize>(
         .resumed_from
         .map_or(measures.flow.kinetic_energy, |r| r.initial_kinetic_energy);
     let mut max_acceleration = 0.0;
+    // (time, kinetic energy) at the last snapshot, for the energy-gain check.
+    let mut last_mark = (
+        context.resumed_from.map_or(0.0, |r| r.time),
+        measures.flow.kinetic_energy,
+    );
     match &context.resumed_from {
         None => {
             let start = ((0, 0.0, 0.0), &StepReport::default());
-            output.diagnostics(comm, &row(start.0, &measures, start.1, (0.0, 0.0), "-"))?;
+            output.diagnostics(
+                comm,
+                &row(
+                    case.flow.density,
+                    start.0,
+                    &measures,
+                    start.1,
+                    (0.0, 0.0),
+                    "-",
+                ),
+            )?;
             output.snapshot(comm, particles, 0.0)?;
         }
         Some(point) => {
@@ -263,6 +286,7 @@ pub fn run<const D: usize>(
         output.diagnostics(
             comm,
             &row(
+                case.flow.density,
                 (clock.step, clock.time, dt),
                 &measures,
                 &report,
@@ -272,6 +296,21 @@ pub fn run<const D: usize>(
         )?;
         if snapshot_due {
             output.snapshot(comm, particles, clock.time)?;
+            let now = (clock.time, flow.kinetic_energy);
+            if let Some(gain) = energy_gain(last_mark, now) {
+                if totals.energy_gain.is_none() && comm.rank() == 0 {
+                    log::warn!(
+                        "the kinetic energy rose by {:.3}% from t = {} to t = {}, though an \
+                         unforced viscous flow only loses it: numerical noise is feeding \
+                         the flow (the first such interval; summary.json energy_gain)",
+                        100.0 * gain.relative_rise,
+                        gain.from_time,
+                        gain.to_time
+                    );
+                }
+                totals.energy_gain.get_or_insert(gain);
+            }
+            last_mark = now;
         }
         totals.seconds.output += started.elapsed().as_secs_f64();
         log::debug!(

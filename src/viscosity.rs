@@ -99,6 +99,46 @@ pub fn takeda<const D: usize>(
     (shear + compressible) * (-mu / particles.density[a] * particles.mass[b] / particles.density[b])
 }
 
+/// The axial (normal to the plane) component of each model's term, for a flow that does
+/// not depend on z: the pair's contribution to ν∇²w, w the `axial_velocity`
+/// (docs/method.md derives each form).
+///
+/// - Morris, eq. (11): the same as in the plane, its pair term being a multiple of vₐᵦ:
+///   Σᵦ mᵦ (μₐ + μᵦ)/(ρₐρᵦ) wₐᵦ G.
+/// - Monaghan-Cleary-Gingold, eq. (10): its term projects vₐᵦ on the separation, which
+///   lies in the plane, so as printed it never diffuses w. Its in-plane form approximates
+///   ν(∇²v + 2∇(∇·v)) (the 2(d+2) normalises the projection); for w the second part is
+///   ∂_z(∇·v) = 0, and the first is the scalar Laplacian of the same Taylor expansion,
+///   2 Σᵦ Vᵦ wₐᵦ G (Brookshaw 1985; Cleary and Monaghan 1999): (μ/ρₐ) 2 Σᵦ (mᵦ/ρᵦ) wₐᵦ G.
+/// - Takeda, eq. (13): its bracket is ∇²W vₐᵦ plus ⅓ ∂ᵢ∂ⱼW vⱼ,ₐᵦ (the compressible part);
+///   the kernel does not depend on z, so ∂_z∂ⱼW = 0 and w keeps the first part only:
+///   -(μ/ρₐ) Σᵦ (mᵦ/ρᵦ) (r G' + d G) wₐᵦ.
+pub fn axial_pair_term<const D: usize>(
+    model: ViscosityModel,
+    particles: &Particles<D>,
+    pair: &Pair<D>,
+    params: &ViscosityParams<D>,
+) -> f64 {
+    let (a, b) = (pair.a, pair.b);
+    let (rho_a, rho_b) = (particles.density[a], particles.density[b]);
+    let w_ab = particles.axial_velocity[a] - particles.axial_velocity[b];
+    let g = pair.gradient_factor;
+    match model {
+        ViscosityModel::Morris => {
+            w_ab * (particles.mass[b] * (rho_a + rho_b) * params.nu / (rho_a * rho_b) * g)
+        }
+        ViscosityModel::MonaghanCleary => 2.0 * params.nu * particles.mass[b] / rho_b * w_ab * g,
+        ViscosityModel::Takeda => {
+            let r = pair.r_ab.norm();
+            if r == 0.0 {
+                return 0.0;
+            }
+            let dg = params.kernel.gradient_factor_derivative_from(r, g);
+            -params.nu * particles.mass[b] / rho_b * (r * dg + D as f64 * g) * w_ab
+        }
+    }
+}
+
 impl ViscosityModel {
     /// The pair term of this model.
     pub fn pair_term<const D: usize>(
@@ -131,6 +171,25 @@ impl ViscosityModel {
         }
         acceleration
     }
+
+    /// The axial viscous acceleration ν∇²w of every owned particle ([`axial_pair_term`];
+    /// zero for fixed boundary particles).
+    pub fn axial_acceleration<const D: usize>(
+        self,
+        particles: &Particles<D>,
+        neighbors: &NeighborList,
+        params: &ViscosityParams<D>,
+    ) -> Vec<f64> {
+        let mut acceleration = sum_over_pairs(particles, neighbors, 0.0, |pair| {
+            axial_pair_term(self, particles, pair, params)
+        });
+        for (a, value) in acceleration.iter_mut().enumerate() {
+            if particles.boundary[a] {
+                *value = 0.0;
+            }
+        }
+        acceleration
+    }
 }
 
 #[cfg(test)]
@@ -159,6 +218,7 @@ mod tests {
                 boundary: false,
                 acceleration: SVector::<f64, 2>::zeros(),
                 vorticity: 0.0,
+                axial_velocity: 0.0,
             }
         }));
         let kernel = GaussianKernel::<2>::new(h_over_dx * dp);
@@ -204,6 +264,57 @@ mod tests {
                     acceleration[1]
                 );
             }
+        }
+    }
+
+    #[test]
+    fn every_model_diffuses_the_axial_velocity_as_nu_laplacian() {
+        // w = 1 + x² + 2y² - xy: ν∇²w = 6ν everywhere. Beside it, the in-plane term of the
+        // same models on the divergence-free v = (y², x²) (ν∇²v = (2ν, 2ν)) for the
+        // accuracy the in-plane terms reach on the same lattice.
+        let (mut particles, neighbors, params) =
+            square(1.33, |x| SVector::<f64, 2>::new(x[1] * x[1], x[0] * x[0]));
+        for a in 0..particles.owned() {
+            let x = particles.position[a];
+            particles.axial_velocity[a] = 1.0 + x[0] * x[0] + 2.0 * x[1] * x[1] - x[0] * x[1];
+        }
+        let centre = (0..particles.owned())
+            .min_by(|&a, &b| {
+                let (da, db) = (particles.position[a].norm(), particles.position[b].norm());
+                da.partial_cmp(&db).unwrap()
+            })
+            .unwrap();
+        for model in [
+            ViscosityModel::Morris,
+            ViscosityModel::MonaghanCleary,
+            ViscosityModel::Takeda,
+        ] {
+            let axial = model.axial_acceleration(&particles, &neighbors, &params)[centre];
+            let axial_error = (axial - 6.0 * params.nu).abs() / (6.0 * params.nu);
+            let planar = model.acceleration(&particles, &neighbors, &params)[centre][0];
+            let planar_error = (planar - 2.0 * params.nu).abs() / (2.0 * params.nu);
+            eprintln!("{model:?}: axial error {axial_error:.2e}, in-plane {planar_error:.2e}");
+            // Measured: Morris 0.21% (in-plane 0.21%), Monaghan-Cleary-Gingold 0.21%
+            // (6.3%), Takeda 1.9% (2.0%): no model diffuses w worse than it does v.
+            assert!(
+                axial_error < 0.025,
+                "{model:?}: {axial} against {}",
+                6.0 * params.nu
+            );
+            assert!(
+                axial_error <= 1.1 * planar_error,
+                "{model:?}: axial error {axial_error} beyond the in-plane {planar_error}"
+            );
+        }
+        // A uniform axial flow feels nothing.
+        particles.axial_velocity.iter_mut().for_each(|w| *w = 0.7);
+        for model in [
+            ViscosityModel::Morris,
+            ViscosityModel::MonaghanCleary,
+            ViscosityModel::Takeda,
+        ] {
+            let axial = model.axial_acceleration(&particles, &neighbors, &params);
+            assert!(axial.iter().all(|w| w.abs() < 1e-12), "{model:?}");
         }
     }
 

@@ -20,7 +20,7 @@ use crate::neighbors::PairSet;
 use crate::operators::{self, sum_over_pairs_once};
 use crate::particles::{Particles, SchemeField};
 use crate::scheme::{Context, Scheme, StepReport, StepView};
-use crate::viscosity::{ViscosityModel, ViscosityParams};
+use crate::viscosity::{self, ViscosityModel, ViscosityParams};
 use nalgebra::SVector;
 
 /// dρ/dt of the last step, eq. (3): the next step's half kick reaches back with it, so a
@@ -30,8 +30,22 @@ pub const DENSITY_RATE: SchemeField = SchemeField {
     snapshot: true,
 };
 
-/// The particle fields WCSPH adds to the shared ones.
-pub const PARTICLE_FIELDS: &[SchemeField] = &[DENSITY_RATE];
+/// dw/dt of the last step for the axial velocity w (Batchelor flows), for the same half
+/// kick.
+pub const AXIAL_RATE: SchemeField = SchemeField {
+    name: "axial_rate",
+    snapshot: true,
+};
+
+/// The particle fields WCSPH adds to the shared ones, for a flow with or without axial
+/// velocity.
+pub fn particle_fields(axial: bool) -> &'static [SchemeField] {
+    if axial {
+        &[DENSITY_RATE, AXIAL_RATE]
+    } else {
+        &[DENSITY_RATE]
+    }
+}
 
 /// Tait equation of state, eq. (16): p = ρ₀c²/γ ((ρ/ρ₀)^γ - 1).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -62,12 +76,15 @@ impl TaitEquationOfState {
 struct Rates<const D: usize> {
     acceleration: SVector<f64, D>,
     density_rate: f64,
+    /// dw/dt of the axial velocity (0 without axial flow).
+    axial: f64,
 }
 
 impl<const D: usize> std::ops::AddAssign for Rates<D> {
     fn add_assign(&mut self, other: Self) {
         self.acceleration += other.acceleration;
         self.density_rate += other.density_rate;
+        self.axial += other.axial;
     }
 }
 
@@ -110,12 +127,18 @@ impl<const D: usize> Scheme<D> for Wcsph<D> {
         let zero = Rates {
             acceleration: SVector::zeros(),
             density_rate: 0.0,
+            axial: 0.0,
         };
+        let axial = particles.field_id(AXIAL_RATE.name);
         let (kernel, params) = (&self.params.kernel, &self.params);
         let rates = sum_over_pairs_once(particles, view.neighbors, kernel, zero, |pair| Rates {
             acceleration: operators::pressure_acceleration_term(particles, pair)
                 + self.viscosity.pair_term(particles, pair, params),
             density_rate: operators::continuity_term(particles, pair),
+            axial: match axial {
+                Some(_) => viscosity::axial_pair_term(self.viscosity, particles, pair, params),
+                None => 0.0,
+            },
         });
         // 3.-5. Kick, drift, synchronised prediction.
         let (previous, kick) = (self.previous_dt, 0.5 * (self.previous_dt + dt));
@@ -131,6 +154,13 @@ impl<const D: usize> Scheme<D> for Wcsph<D> {
             particles.field_mut(density_rate)[a] = rate.density_rate;
             if particles.boundary[a] {
                 continue;
+            }
+            if let Some(axial) = axial {
+                // The same leapfrog for w, with no pressure term.
+                let half = particles.axial_velocity[a] - 0.5 * previous * particles.field(axial)[a];
+                let kicked = half + kick * rate.axial;
+                particles.axial_velocity[a] = kicked + 0.5 * dt * rate.axial;
+                particles.field_mut(axial)[a] = rate.axial;
             }
             let half_velocity =
                 particles.velocity[a] - particles.acceleration[a] * (0.5 * previous);

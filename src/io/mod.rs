@@ -89,6 +89,9 @@ pub struct DiagnosticsRow {
     /// -dE/dt over the step, measured, and 2ν × the step's mean enstrophy.
     pub dissipation: f64,
     pub viscous_dissipation: f64,
+    /// Largest |w| of the axial velocity, and the axial flux Σ mᵢwᵢ/ρ₀ (∫ w dA).
+    pub max_axial_velocity: f64,
+    pub axial_flux: f64,
     pub ksp_iterations: usize,
     pub ksp_residual: f64,
     /// ‖b - A p‖ / ‖b‖ of the solution, ‖A p‖ for b = 0
@@ -109,7 +112,7 @@ pub struct DiagnosticsCsv {
 }
 
 impl DiagnosticsCsv {
-    pub const HEADER: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,x_c,y_c,circulation,enstrophy,dissipation,viscous_dissipation,ksp_iterations,ksp_residual,true_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit,elapsed_seconds";
+    pub const HEADER: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,x_c,y_c,circulation,enstrophy,dissipation,viscous_dissipation,max_axial_velocity,axial_flux,ksp_iterations,ksp_residual,true_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit,elapsed_seconds";
     /// The layout before `true_residual` (2026-12-15), for the tests: a run written in an
     /// older layout is resumed with "nan" in the columns it lacks for its earlier steps.
     #[cfg(test)]
@@ -187,7 +190,7 @@ impl DiagnosticsCsv {
     pub fn write(&mut self, row: &DiagnosticsRow) -> std::io::Result<()> {
         writeln!(
             self.file,
-            "{},{:e},{:e},{:e},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e},{:.6e},{:.6e},{},{:.6e},{:.6e},{},{:.6e},{:.6e},{:.6e},{},{:.3}",
+            "{},{:e},{:e},{:e},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e},{:.6e},{:.6e},{:.12e},{:.12e},{},{:.6e},{:.6e},{},{:.6e},{:.6e},{:.6e},{},{:.3}",
             row.step,
             row.time,
             row.dt,
@@ -200,6 +203,8 @@ impl DiagnosticsCsv {
             row.enstrophy,
             row.dissipation,
             row.viscous_dissipation,
+            row.max_axial_velocity,
+            row.axial_flux,
             row.ksp_iterations,
             row.ksp_residual,
             row.true_residual,
@@ -284,6 +289,9 @@ pub struct Summary {
     pub scheme_summary: serde_json::Map<String, serde_json::Value>,
     /// Rebuilds of the halo and neighbour lists (fewer than `steps` with a skin).
     pub neighbor_list_builds: usize,
+    /// The first output interval over which the kinetic energy rose by more than
+    /// [`crate::diagnostics::ENERGY_GAIN_TOLERANCE`] (null if none did).
+    pub energy_gain: Option<crate::diagnostics::EnergyGain>,
     pub petsc_version: String,
     pub h: f64,
     pub spacing: f64,
@@ -369,7 +377,7 @@ mod tests {
             .collect();
         assert_eq!(true_residuals, ["nan", "nan", "5.000000e-14"]);
         assert!(lines[2].starts_with(
-            "1,1e-2,1e-2,1e0,0,0,nan,nan,nan,nan,nan,nan,12,1.0e-13,nan,CONVERGED_RTOL,"
+            "1,1e-2,1e-2,1e0,0,0,nan,nan,nan,nan,nan,nan,nan,nan,12,1.0e-13,nan,CONVERGED_RTOL,"
         ));
     }
 }

@@ -108,6 +108,8 @@ pub struct Isph<'a, const D: usize> {
     /// `solver.operator` and `solver.preconditioner_support`, for the summary.
     pub operator: crate::case::Operator,
     pub preconditioner_support: f64,
+    /// The flow has an axial velocity to diffuse (`flow.kind` a Batchelor flow).
+    pub axial: bool,
     totals: SolveTotals,
 }
 
@@ -134,6 +136,7 @@ impl<'a, const D: usize> Isph<'a, D> {
             lifetime: reuse_steps,
             operator: case.solver.operator,
             preconditioner_support: case.solver.preconditioner_support,
+            axial: case.flow_kind().has_axial_flow(),
             totals: SolveTotals::default(),
         }
     }
@@ -160,6 +163,15 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             intermediate[a] += acceleration * dt;
         }
         view.halo.update_vectors(comm, &mut intermediate);
+        // The axial velocity takes only the viscous step: no pressure gradient acts on it.
+        if self.axial {
+            let axial = self
+                .viscosity
+                .axial_acceleration(particles, view.neighbors, &self.params);
+            for (w, rate) in particles.axial_velocity.iter_mut().zip(&axial) {
+                *w += rate * dt;
+            }
+        }
 
         // 2. Pressure Poisson equation, eq. (9): A p = -(ρ/Δt) ∇·v*.
         let divergence = operators::divergence(particles, view.neighbors, &intermediate);

@@ -75,7 +75,7 @@ fn a_blown_up_run_keeps_its_last_finite_snapshot_and_resumes_from_it() {
 /// `--resume`d to 2 `half` after a simulated kill (a diagnostics line beyond the
 /// snapshot, a later snapshot cut short), both with the `extra` overrides; returns the
 /// relative velocity and pressure differences of the final states.
-fn whole_and_resumed_runs(
+pub(crate) fn whole_and_resumed_runs(
     case_file: &str,
     ranks: usize,
     rings: usize,
