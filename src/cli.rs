@@ -410,33 +410,47 @@ fn print_check<const D: usize>(
     initial_vmax: f64,
     threads: usize,
 ) {
+    use std::fmt::Write as _;
+    use std::io::Write as _;
     let ranks = setup.world.size() as usize;
+    let mut text = String::new();
     let (dt, limit) = limits.dt(initial_vmax, 0.0);
     let steps = (case.time.end / dt).ceil() as usize;
-    println!("case {} ({}): valid", case.name, setup.args.case.display());
-    println!(
+    let _ = writeln!(
+        text,
+        "case {} ({}): valid",
+        case.name,
+        setup.args.case.display()
+    );
+    let _ = writeln!(
+        text,
         "scheme = {:?}, flow = {}, viscosity = {:?}",
         case.scheme, case.flow.kind, case.sph.viscosity
     );
-    println!(
+    let _ = writeln!(
+        text,
         "particles = {} ({} fixed boundary), rings = {}, spacing = {:.6}, h = {:.6} (h/dx = {}), support = {:.6}",
         resolved.particles, resolved.boundary, case.domain.rings, resolved.spacing, resolved.h,
         case.sph.h_over_dx, kernel.support_radius()
     );
-    println!(
+    let _ = writeln!(
+        text,
         "Re = {}, nu = {:.6e}, initial vmax = {:.6}",
         case.flow.reynolds, resolved.nu, initial_vmax
     );
-    println!(
+    let _ = writeln!(
+        text,
         "estimated dt = {dt:.6e} ({limit:?}), steps to t = {} about {steps}",
         case.time.end
     );
-    match limits.sound_speed {
-        Some(c) => println!(
+    let _ = match limits.sound_speed {
+        Some(c) => writeln!(
+            text,
             "sound speed = {c:.6}, initial Mach number = {:.4}, Tait gamma = 7",
             initial_vmax / c
         ),
-        None => println!(
+        None => writeln!(
+            text,
             "solver: ksp = {}, pc = {:?} (PETSc type {}), rtol = {:e}, reference = {:?}",
             case.solver.ksp,
             case.solver.pc,
@@ -444,12 +458,15 @@ fn print_check<const D: usize>(
             case.solver.rtol,
             case.solver.pressure_reference
         ),
-    }
-    println!(
+    };
+    let _ = writeln!(
+        text,
         "ranks = {ranks}, threads per rank = {threads}, output = {}",
         case.output_dir().display()
     );
-    println!("{}", toml::to_string(case).unwrap_or_default());
+    let _ = writeln!(text, "{}", toml::to_string(case).unwrap_or_default());
+    // A closed pipe (`isph --check | head`) is no error of the case's.
+    let _ = std::io::stdout().write_all(text.as_bytes());
 }
 
 /// The case's scheme with its solver (ISPH) or equation of state (WCSPH).
