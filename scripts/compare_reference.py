@@ -2,15 +2,15 @@
 """Compares dipole runs with the converged free-space reference solution
 (../shared/reference/lamb_oseen_dipole_re100_x0_2.csv, Re = 100, x0 = 2): errors in vmax,
 the vorticity centroid (x_c, y_c) and circulation of the half plane x > 0, y_V, and the
-energy budget, at the reference's times up to each run's end.
+energy budget of the first steps, at the reference's times up to each run's end.
 
 usage: compare_reference.py RUN_DIR [RUN_DIR ...] [--reference CSV] [--times 1,7,14]
                             [--csv errors.csv] [--plot compare.png] [--label NAME ...]
 
 Prints one markdown table row per run: the largest relative vmax error over t, the
-errors at the listed times and at the run's end, and over the first 0.1 time units the
-measured kinetic-energy loss against 2ν∫enstrophy (the physical dissipation) and the
-reference's loss. Run values are interpolated linearly to the reference times (steps of
+errors at the listed times and at the run's end, and over the steps up to the first at
+or after t = 0.1 the measured kinetic-energy loss against 2ν∫enstrophy (the physical
+dissipation) and the reference's loss over the same time. Run values are interpolated linearly to the reference times (steps of
 Δt ≈ 0.01-0.05 against the reference's 0.1).
 """
 import argparse
@@ -89,13 +89,16 @@ def compare(run_dir, reference, at_times):
             result[f"{column}({tag})"] = value
             result[f"{column}_error({tag})"] = value / ref - 1.0 if column == "vmax" else value - ref
     # Energy budget over the first 0.1 time units.
-    steps = [k for k in range(1, len(t_run)) if t_run[k] <= 0.1 + 1e-9]
+    # The steps up to the first at or after t = 0.1.
+    first = next((k for k in range(1, len(t_run)) if t_run[k] >= 0.1 - 1e-9), None)
+    steps = list(range(1, first + 1)) if first is not None else []
     if "dissipation" in run and steps:
         loss = run["kinetic_energy"][0] - run["kinetic_energy"][steps[-1]]
         viscous = sum(run["viscous_dissipation"][k] * run["dt"][k] for k in steps)
         result["energy_loss_0.1"] = loss
+        result["energy_budget_time"] = t_run[steps[-1]]
         result["viscous_loss_0.1"] = viscous
-        result["reference_loss_0.1"] = reference["energy"][0] - interpolate(t_ref, reference["energy"], 0.1)
+        result["reference_loss_0.1"] = reference["energy"][0] - interpolate(t_ref, reference["energy"], t_run[first])
     return result, series
 
 
@@ -121,7 +124,7 @@ def main():
         results.append(result)
         all_series.append((result["run"], series))
     print("| run | t end | max vmax error (at t) | vmax err (end) | x_c - ref (end) | y_c - ref (end) "
-          "| Γ₊ - ref (end) | y_V - ref (end) | ΔE(0.1) run / 2ν∫Z / reference |")
+          "| Γ₊ - ref (end) | y_V - ref (end) | ΔE(≈0.1) run / 2ν∫Z / reference |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in results:
         budget = "-"

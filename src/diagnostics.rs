@@ -178,6 +178,37 @@ pub fn energy_gain(earlier: (f64, f64), now: (f64, f64)) -> Option<EnergyGain> {
     })
 }
 
+/// The first owned particle (by id) in a state no flow reaches, and why: a non-finite
+/// value in any field, a non-positive density or volume, or a fluid particle beyond
+/// `radius` (the lattice's outermost ring: outside the wall).
+pub fn impossible_particle<const D: usize>(
+    particles: &Particles<D>,
+    radius: f64,
+) -> Option<String> {
+    let why = |i: usize| -> Option<&'static str> {
+        if !particles.is_finite(i) {
+            Some("a non-finite value")
+        } else if particles.density[i] <= 0.0 || particles.mass[i] <= 0.0 {
+            Some("a non-positive density or volume")
+        } else if !particles.boundary[i] && particles.position[i].norm() > radius {
+            Some("it left the domain, beyond the wall")
+        } else {
+            None
+        }
+    };
+    (0..particles.owned())
+        .filter_map(|i| why(i).map(|reason| (particles.id[i], i, reason)))
+        .min_by_key(|&(id, _, _)| id)
+        .map(|(id, i, reason)| {
+            format!(
+                "particle {id} at {:?}: {reason} (density {:e}, velocity {:?})",
+                particles.position[i].as_slice(),
+                particles.density[i],
+                particles.velocity[i].as_slice()
+            )
+        })
+}
+
 /// Kinetic energy, as a multiple of the initial one, beyond which a run has blown up.
 /// The flows here are unforced, so viscosity only takes energy away (WCSPH trades a
 /// little with compression, ISPH none); growing tenfold, it has come from an instability
@@ -204,6 +235,33 @@ pub fn blow_up(flow: &FlowDiagnostics, initial_energy: f64) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn impossible_particles_are_named_by_id() {
+        let mut particles = Particles::from_particles((0..4).map(|k| {
+            crate::particles::Particle::at_rest(
+                10 + k,
+                nalgebra::SVector::<f64, 2>::new(k as f64, 0.0),
+                1.0,
+                1.0,
+            )
+        }));
+        assert_eq!(impossible_particle(&particles, 5.0), None);
+        particles.position[3][0] = 6.0;
+        let outside = impossible_particle(&particles, 5.0).expect("outside");
+        assert!(outside.starts_with("particle 13 ") && outside.contains("left the domain"));
+        particles.density[2] = 0.0;
+        particles.velocity[1][1] = f64::NAN;
+        let first = impossible_particle(&particles, 5.0).expect("several");
+        assert!(
+            first.starts_with("particle 11 ") && first.contains("non-finite"),
+            "{first}"
+        );
+        particles.boundary[3] = true;
+        particles.velocity[1][1] = 0.0;
+        let density = impossible_particle(&particles, 5.0).expect("density");
+        assert!(density.starts_with("particle 12 ") && density.contains("non-positive"));
+    }
 
     #[test]
     fn an_energy_rise_above_the_tolerance_is_a_gain() {

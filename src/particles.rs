@@ -285,14 +285,15 @@ macro_rules! particle_fields {
                 self.owned += 1;
             }
 
+            /// Every value of particle `i`'s fields is finite.
+            pub fn is_finite(&self, i: usize) -> bool {
+                true $( && self.$name[i].is_finite() )*
+                    && self.scheme_fields.iter().all(|(_, values)| values[i].is_finite())
+            }
+
             /// Every value of the owned particles' fields is finite.
             pub fn all_finite(&self) -> bool {
-                let owned = self.owned;
-                true $( && self.$name[..owned].iter().all(FieldValue::is_finite) )*
-                    && self
-                        .scheme_fields
-                        .iter()
-                        .all(|(_, values)| values[..owned].iter().all(|v| v.is_finite()))
+                (0..self.owned).all(|i| self.is_finite(i))
             }
         }
     };

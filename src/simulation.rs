@@ -4,8 +4,8 @@
 use crate::comm;
 use crate::decomp::Decomposition;
 use crate::diagnostics::{
-    blow_up, energy_gain, flow_diagnostics, vorticity_diagnostics, EnergyGain, FlowDiagnostics,
-    VorticityDiagnostics,
+    blow_up, energy_gain, flow_diagnostics, impossible_particle, vorticity_diagnostics, EnergyGain,
+    FlowDiagnostics, VorticityDiagnostics,
 };
 use crate::io::{DiagnosticsRow, OutputFiles, PhaseSeconds};
 use crate::neighborhood::{Lists, Neighborhood};
@@ -246,7 +246,14 @@ pub fn run<const D: usize>(
         let started = Instant::now();
         let snapshot_due = clock.advance(dt);
         let flow = flow_diagnostics(comm, particles);
-        if let Some(reason) = blow_up(&flow, initial_energy) {
+        let impossible = impossible_particle(particles, case.domain.radius)
+            .map_or(Ok(()), |message| Err(anyhow::anyhow!(message)));
+        let reason = blow_up(&flow, initial_energy).or_else(|| {
+            comm::agree(comm, impossible)
+                .err()
+                .map(|e| format!("{e:#}"))
+        });
+        if let Some(reason) = reason {
             // The particles' vorticity is still that of the step's start.
             let written = match output.blowup_snapshot(comm, particles, clock.time) {
                 Ok(file) => format!("the state is in {}", file.display()),
