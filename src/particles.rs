@@ -383,8 +383,8 @@ impl<const D: usize> Particles<D> {
 /// this many words. The case refuses larger lattices (`domain.rings`).
 pub const MAX_SNAPSHOT_PARTICLES: usize = i32::MAX as usize / MAX_SNAPSHOT_WORDS;
 
-/// Bound on a snapshot record's words: the shared fields' 17 (with the rank) and a few
-/// scheme fields.
+/// Bound on a snapshot record's words (the rank included): the shared fields' 16 and the
+/// rank's, and a few scheme fields ([`Particles::declare`] checks it).
 pub const MAX_SNAPSHOT_WORDS: usize = 22;
 
 impl<const D: usize> Particles<D> {
@@ -408,15 +408,17 @@ impl<const D: usize> Particles<D> {
     /// Adds a scheme's fields, zero for every particle present (a field already
     /// declared keeps its values). Snapshots, migration and halos carry them from here on.
     pub fn declare(&mut self, fields: &[SchemeField]) {
-        assert!(
-            fields.len() + 17 <= MAX_SNAPSHOT_WORDS,
-            "too many scheme fields for MAX_SNAPSHOT_WORDS"
-        );
         for field in fields {
             if self.field_id(field.name).is_none() {
                 self.scheme_fields.push((*field, vec![0.0; self.len()]));
             }
         }
+        // A snapshot record: the columns and the owning rank.
+        let words: usize = self.snapshot_columns().iter().map(|c| c.components).sum();
+        assert!(
+            words < MAX_SNAPSHOT_WORDS,
+            "a snapshot record of {words} words and the rank's exceeds MAX_SNAPSHOT_WORDS"
+        );
     }
 
     /// The handle of the scheme field named `name`, if declared.
