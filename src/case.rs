@@ -3,6 +3,7 @@
 //! Unknown keys and out-of-range values are errors that name the key, the value and what
 //! is allowed. Defaults are the paper's settings for the Lamb-Oseen dipole.
 use crate::lattice::RingLattice;
+use crate::shifting::ShiftingKind;
 use crate::viscosity::ViscosityModel;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -139,6 +140,12 @@ pub struct Sph {
     pub h_over_dx: f64,
     #[serde(default = "defaults::viscosity")]
     pub viscosity: ViscosityModel,
+    /// Particle shifting (none: the paper's schemes).
+    #[serde(default)]
+    pub shifting: ShiftingKind,
+    /// A of the Fickian shift δr = -A h |v| Δt ∇C.
+    #[serde(default = "defaults::shifting_coefficient")]
+    pub shifting_coefficient: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -340,6 +347,10 @@ mod defaults {
     pub fn viscosity() -> ViscosityModel {
         ViscosityModel::Morris
     }
+    /// Skillen et al. (2013) recommend 2 of their range 1 to 6.
+    pub fn shifting_coefficient() -> f64 {
+        2.0
+    }
     pub fn end() -> f64 {
         14.0
     }
@@ -400,6 +411,8 @@ mod defaults {
             kernel: kernel(),
             h_over_dx: h_over_dx(),
             viscosity: viscosity(),
+            shifting: ShiftingKind::None,
+            shifting_coefficient: shifting_coefficient(),
         }
     }
     pub fn time() -> Time {
@@ -457,6 +470,13 @@ const MAX_REUSE_STEPS: usize = 16;
 /// at CFL 1/8 (4.125h, see [`MAX_REUSE_STEPS`]).
 const MAX_LIST_SKIN_IN_H: f64 = 4.2;
 
+/// Largest magnitude of a flow or domain size: its square must stay finite.
+const MAX_MAGNITUDE: f64 = 1e100;
+
+/// Largest case file read: a case is a page of keys, and a larger file (a snapshot
+/// passed by mistake) is refused before it is parsed.
+const MAX_CASE_FILE_BYTES: u64 = 1 << 20;
+
 fn invalid(key: &str, value: impl std::fmt::Display, allowed: &str) -> CaseError {
     CaseError::Invalid {
         key: key.into(),
@@ -513,10 +533,17 @@ fn apply_override(table: &mut toml::Table, text: &str) -> Result<(), CaseError> 
 impl Case {
     /// Reads `path`, applies `overrides` ("a.b=value"), checks types and ranges.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Case, CaseError> {
-        let source = std::fs::read_to_string(path).map_err(|source| CaseError::Read {
+        let read_error = |source| CaseError::Read {
             path: path.into(),
             source,
-        })?;
+        };
+        let size = std::fs::metadata(path).map_err(read_error)?.len();
+        if size > MAX_CASE_FILE_BYTES {
+            return Err(read_error(std::io::Error::other(format!(
+                "{size} bytes, more than a case file's {MAX_CASE_FILE_BYTES}"
+            ))));
+        }
+        let source = std::fs::read_to_string(path).map_err(read_error)?;
         Case::from_toml(&source, path, overrides)
     }
 
@@ -629,6 +656,26 @@ impl Case {
         positive("domain.radius", self.domain.radius)?;
         positive("flow.reynolds", self.flow.reynolds)?;
         positive("flow.density", self.flow.density)?;
+        // Squares of these (energies, r²) must stay finite, and ν must be a number.
+        for (key, value) in [
+            ("flow.swirl", self.flow.swirl),
+            ("flow.half_separation", self.flow.half_separation),
+            ("flow.axial_velocity", self.flow.axial_velocity),
+            ("flow.density", self.flow.density),
+            ("domain.radius", self.domain.radius),
+        ] {
+            if value.abs() > MAX_MAGNITUDE {
+                return Err(invalid(key, value, "allowed magnitudes up to 1e100"));
+            }
+        }
+        let nu = self.kinematic_viscosity();
+        if !(nu.is_finite() && nu > 0.0) {
+            return Err(invalid(
+                "flow.reynolds",
+                self.flow.reynolds,
+                &format!("ν = 2π|swirl|/Re = {nu:e} must be a positive finite number"),
+            ));
+        }
         if self.domain.rings < 4 {
             return Err(invalid("domain.rings", self.domain.rings, "at least 4"));
         }
@@ -686,6 +733,14 @@ impl Case {
                 "sph.h_over_dx",
                 self.sph.h_over_dx,
                 "allowed 1.0 <= h_over_dx <= 4.0",
+            ));
+        }
+        let coefficient = self.sph.shifting_coefficient;
+        if !(coefficient.is_finite() && coefficient > 0.0 && coefficient <= 10.0) {
+            return Err(invalid(
+                "sph.shifting_coefficient",
+                coefficient,
+                "allowed 0 < shifting_coefficient <= 10 (Skillen et al. use 1 to 6)",
             ));
         }
         positive("time.end", self.time.end)?;

@@ -11,6 +11,7 @@ use crate::petsc::Petsc;
 use crate::progress::{self, Progress};
 use crate::resume::ResumePoint;
 use crate::scheme::{Context, Scheme};
+use crate::shifting::ParticleShifting;
 use crate::simulation::{self, Outcome, RunTotals};
 use crate::stop::StopRequest;
 use crate::timestep::StabilityLimits;
@@ -360,9 +361,24 @@ fn initial_state<const D: usize>(
         );
         return Ok((particles, Some(point)));
     }
-    let mut particles = init::initial_particles::<D>(case, rank, ranks);
+    // --check builds a sample of at most CHECK_SAMPLE sites for the initial vmax (every
+    // `stride`-th id), so that even the largest lattice is checked in a moment.
+    let stride = check_stride(setup.args.check, resolved.particles);
+    let mut particles = init::initial_particles::<D>(case, rank, ranks * stride);
     particles.declare(fields);
     Ok((particles, None))
+}
+
+/// Lattice sites `--check` samples for the initial vmax, at most.
+const CHECK_SAMPLE: usize = 200_000;
+
+/// Every how many lattice ids a run (1) or `--check` (1 in k) builds.
+fn check_stride(check: bool, particles: usize) -> usize {
+    if check {
+        particles.div_ceil(CHECK_SAMPLE).max(1)
+    } else {
+        1
+    }
 }
 
 /// The time-step criteria of the case; a fixed `time.dt` above the initial state's stable
@@ -433,9 +449,15 @@ fn print_check<const D: usize>(
         resolved.particles, resolved.boundary, case.domain.rings, resolved.spacing, resolved.h,
         case.sph.h_over_dx, kernel.support_radius()
     );
+    let stride = check_stride(true, resolved.particles);
+    let sampled = if stride > 1 {
+        format!(" (over 1 in {stride} lattice sites)")
+    } else {
+        String::new()
+    };
     let _ = writeln!(
         text,
-        "Re = {}, nu = {:.6e}, initial vmax = {:.6}",
+        "Re = {}, nu = {:.6e}, initial vmax = {:.6}{sampled}",
         case.flow.reynolds, resolved.nu, initial_vmax
     );
     let _ = writeln!(
@@ -497,6 +519,7 @@ fn build_scheme<'p, const D: usize>(
             case.sph.viscosity,
             viscosity,
             TaitEquationOfState::new(case.flow.density, sound_speed.expect("set for WCSPH")),
+            ParticleShifting::of_case(case, kernel),
         )),
     })
 }

@@ -93,8 +93,8 @@ pub fn initial_particles<const D: usize>(
     };
     Particles::from_particles(
         lattice
-            .sites()
-            .filter(|s| crate::decomp::initial_rank(s.id, ranks) == rank)
+            // The sites crate::decomp::initial_rank gives this rank.
+            .sites_of(rank, ranks)
             .map(|site| {
                 let x = site.position;
                 let (velocity, axial) = match kind {

@@ -52,6 +52,13 @@ impl RingLattice {
 
     /// Every site, ids in order: centre 0, then ring by ring counter-clockwise from +x.
     pub fn sites(&self) -> impl Iterator<Item = Site> + '_ {
+        self.sites_of(0, 1)
+    }
+
+    /// The sites with id ≡ `residue` (mod `modulus`), ids in order: one rank's share of
+    /// the initial lattice, or a sample of it. Only those sites are visited.
+    pub fn sites_of(&self, residue: usize, modulus: usize) -> impl Iterator<Item = Site> + '_ {
+        let (residue, modulus) = (residue as u64, modulus.max(1) as u64);
         let dp = self.spacing();
         let first_boundary_ring = self.rings + 1 - self.boundary_rows.min(self.rings);
         let centre = Site {
@@ -59,20 +66,31 @@ impl RingLattice {
             position: SVector::<f64, 2>::zeros(),
             boundary: self.boundary_rows > self.rings,
         };
-        let rings = (1..=self.rings).flat_map(move |k| {
-            let count = Self::ring_count(k);
-            let first_id = 1 + (1..k).map(Self::ring_count).sum::<usize>() as u64;
-            (0..count).map(move |j| {
-                let angle = 2.0 * PI * j as f64 / count as f64;
-                let r = k as f64 * dp;
-                Site {
-                    id: first_id + j as u64,
-                    position: SVector::<f64, 2>::new(r * angle.cos(), r * angle.sin()),
-                    boundary: k >= first_boundary_ring,
-                }
-            })
+        // (ring k, id of its first site), the ids counted ring by ring.
+        let firsts = (1..=self.rings).scan(1u64, |next, k| {
+            let first = *next;
+            *next += Self::ring_count(k) as u64;
+            Some((k, first))
         });
-        std::iter::once(centre).chain(rings)
+        let rings = firsts.flat_map(move |(k, first_id)| {
+            let count = Self::ring_count(k);
+            // The first j on this ring with first_id + j ≡ residue.
+            let start = (residue + modulus - first_id % modulus) % modulus;
+            (start as usize..count)
+                .step_by(modulus as usize)
+                .map(move |j| {
+                    let angle = 2.0 * PI * j as f64 / count as f64;
+                    let r = k as f64 * dp;
+                    Site {
+                        id: first_id + j as u64,
+                        position: SVector::<f64, 2>::new(r * angle.cos(), r * angle.sin()),
+                        boundary: k >= first_boundary_ring,
+                    }
+                })
+        });
+        std::iter::once(centre)
+            .filter(move |_| residue % modulus == 0)
+            .chain(rings)
     }
 }
 
@@ -101,5 +119,17 @@ mod tests {
         );
         assert_eq!(small.boundary_count(), RingLattice::ring_count(4));
         assert!(sites.iter().enumerate().all(|(i, s)| s.id == i as u64));
+        // Each residue class visits exactly its own ids.
+        for modulus in [1, 2, 3, 7, 200] {
+            let mut ids: Vec<u64> = (0..modulus)
+                .flat_map(|residue| small.sites_of(residue, modulus).map(|s| s.id))
+                .collect();
+            assert!(ids.iter().all(|&id| id < sites.len() as u64));
+            ids.sort();
+            assert_eq!(ids, (0..sites.len() as u64).collect::<Vec<_>>());
+            assert!(small
+                .sites_of(1, modulus)
+                .all(|s| s.id % modulus as u64 == 1 % modulus as u64));
+        }
     }
 }

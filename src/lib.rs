@@ -19,6 +19,7 @@ pub mod petsc;
 pub mod progress;
 pub mod resume;
 pub mod scheme;
+pub mod shifting;
 pub mod simulation;
 pub mod stop;
 pub mod timestep;

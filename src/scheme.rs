@@ -44,6 +44,9 @@ pub struct StepReport {
     pub solve_seconds: f64,
     /// Largest particle acceleration over all ranks (for the next step's Δt).
     pub max_acceleration: f64,
+    /// Largest particle shift of the step over all ranks, in units of h (0 without
+    /// `sph.shifting`).
+    pub max_shift: f64,
 }
 
 /// One SPH formulation.

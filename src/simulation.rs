@@ -79,6 +79,7 @@ fn row(
         viscous_dissipation: measures.viscous_dissipation,
         max_axial_velocity: flow.max_axial_velocity,
         axial_flux: flow.axial_momentum / rest_density,
+        max_shift: report.max_shift,
         ksp_iterations: solve.map_or(0, |s| s.iterations),
         ksp_residual: solve.map_or(0.0, |s| s.residual),
         true_residual: solve.map_or(0.0, |s| s.true_residual),

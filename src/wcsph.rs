@@ -11,7 +11,8 @@
 //!    v^{n-½} = vⁿ - ½Δt_prev a^{n-1} (at the start v^{-½} = v⁰);
 //! 4. drift: x^{n+1} = xⁿ + Δt v^{n+½};
 //! 5. the velocity and density kept on the particles (and written out) are the
-//!    synchronised predictions v^{n+1} = v^{n+½} + ½Δt aⁿ, ρ^{n+1} likewise.
+//!    synchronised predictions v^{n+1} = v^{n+½} + ½Δt aⁿ, ρ^{n+1} likewise;
+//! 6. with `sph.shifting`, the particle shift planned from xⁿ ([`crate::shifting`]).
 //!
 //! Dummy boundary particles evolve their density by continuity like fluid, but keep zero
 //! velocity and never move.
@@ -20,6 +21,7 @@ use crate::neighbors::PairSet;
 use crate::operators::{self, sum_over_pairs_once};
 use crate::particles::{Particles, SchemeField};
 use crate::scheme::{Context, Scheme, StepReport, StepView};
+use crate::shifting::ParticleShifting;
 use crate::viscosity::{self, ViscosityModel, ViscosityParams};
 use nalgebra::SVector;
 
@@ -93,6 +95,7 @@ pub struct Wcsph<const D: usize> {
     pub viscosity: ViscosityModel,
     pub params: ViscosityParams<D>,
     pub eos: TaitEquationOfState,
+    pub shifting: Option<ParticleShifting<D>>,
     previous_dt: f64,
 }
 
@@ -101,11 +104,13 @@ impl<const D: usize> Wcsph<D> {
         viscosity: ViscosityModel,
         params: ViscosityParams<D>,
         eos: TaitEquationOfState,
+        shifting: Option<ParticleShifting<D>>,
     ) -> Self {
         Wcsph {
             viscosity,
             params,
             eos,
+            shifting,
             previous_dt: 0.0,
         }
     }
@@ -119,6 +124,10 @@ impl<const D: usize> Scheme<D> for Wcsph<D> {
         view: &StepView,
         dt: f64,
     ) -> anyhow::Result<StepReport> {
+        let comm = context.comm;
+        let shift = self
+            .shifting
+            .map(|shifting| shifting.plan(particles, view.neighbors, dt));
         // 1. Equation of state for owned particles and ghosts alike.
         for (pressure, &density) in particles.pressure.iter_mut().zip(&particles.density) {
             *pressure = self.eos.pressure(density);
@@ -170,9 +179,12 @@ impl<const D: usize> Scheme<D> for Wcsph<D> {
             particles.acceleration[a] = rate.acceleration;
             max_acceleration = max_acceleration.max(rate.acceleration.norm());
         }
+        // 6. Particle shifting.
+        let max_shift = shift.map_or(0.0, |shift| shift.apply(particles));
         self.previous_dt = dt;
         Ok(StepReport {
-            max_acceleration: comm::max(context.comm, max_acceleration),
+            max_acceleration: comm::max(comm, max_acceleration),
+            max_shift: comm::max(comm, max_shift),
             ..StepReport::default()
         })
     }

@@ -7,7 +7,8 @@
 //!    assembled into a PETSc AIJ matrix and solved with KSP CG; p = 0 at the particle
 //!    initially at the centre (or a constant null space);
 //! 3. projection  vⁿ⁺¹ = v* - (Δt/ρ) ∇p;
-//! 4. positions  xⁿ⁺¹ = xⁿ + Δt (vⁿ + vⁿ⁺¹)/2  (trapezoidal, second order).
+//! 4. positions  xⁿ⁺¹ = xⁿ + Δt (vⁿ + vⁿ⁺¹)/2  (trapezoidal, second order);
+//! 5. with `sph.shifting`, the particle shift planned from xⁿ ([`crate::shifting`]).
 //!
 //! Dummy boundary particles take part in every sum and carry pressure unknowns, but keep
 //! zero velocity and never move. The homogeneous Neumann condition needs no extra term
@@ -28,6 +29,7 @@ use crate::operators;
 use crate::particles::{Particles, SchemeField};
 use crate::petsc;
 use crate::scheme::{Context, Scheme, StepReport, StepView};
+use crate::shifting::ParticleShifting;
 use crate::viscosity::{ViscosityModel, ViscosityParams};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
@@ -110,6 +112,7 @@ pub struct Isph<'a, const D: usize> {
     pub preconditioner_support: f64,
     /// The flow has an axial velocity to diffuse (`flow.kind` a Batchelor flow).
     pub axial: bool,
+    pub shifting: Option<ParticleShifting<D>>,
     totals: SolveTotals,
 }
 
@@ -137,6 +140,7 @@ impl<'a, const D: usize> Isph<'a, D> {
             operator: case.solver.operator,
             preconditioner_support: case.solver.preconditioner_support,
             axial: case.flow_kind().has_axial_flow(),
+            shifting: ParticleShifting::of_case(case, params.kernel),
             totals: SolveTotals::default(),
         }
     }
@@ -153,6 +157,9 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
         let comm = context.comm;
         let owned = particles.owned();
         let old_velocity: Vec<SVector<f64, D>> = particles.velocity[..owned].to_vec();
+        let shift = self
+            .shifting
+            .map(|shifting| shifting.plan(particles, view.neighbors, dt));
 
         // 1. Intermediate velocity from the viscous term.
         let viscous = self
@@ -211,12 +218,15 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             particles.position[a] += (old_velocity[a] + new_velocity) * (0.5 * dt);
             particles.velocity[a] = new_velocity;
         }
+        // 5. Particle shifting.
+        let max_shift = shift.map_or(0.0, |shift| shift.apply(particles));
         Ok(StepReport {
             solve: Some(solution.info),
             assembly_seconds: solution.assembly_seconds,
             setup_seconds: solution.setup_seconds,
             solve_seconds: solution.solve_seconds,
             max_acceleration: comm::max(comm, max_acceleration),
+            max_shift: comm::max(comm, max_shift),
         })
     }
 

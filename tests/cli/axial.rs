@@ -86,10 +86,17 @@ fn an_isolated_batchelor_vortex_keeps_the_exact_axial_decay_in_every_model_and_s
 
 #[test]
 fn axial_flow_leaves_the_in_plane_motion_unchanged_to_the_bit() {
-    for scheme in ["isph", "wcsph"] {
+    // Also with particle shifting, whose correction of w feeds nothing back.
+    for (scheme, shifting) in [
+        ("isph", "none"),
+        ("wcsph", "none"),
+        ("isph", "fickian"),
+        ("wcsph", "fickian"),
+    ] {
         let (plain, axial) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
         let base = [
             format!("scheme={scheme}"),
+            format!("sph.shifting={shifting}"),
             "domain.rings=32".into(),
             "time.end=0.8".into(),
             "output.interval=0.4".into(),

@@ -4,7 +4,9 @@ mod common;
 
 mod axial;
 mod bad_input;
+mod fuzz;
 mod output;
 mod physics;
 mod resume_and_stop;
+mod shifting;
 mod solver;

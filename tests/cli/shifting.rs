@@ -1,0 +1,91 @@
+//! Particle shifting (`sph.shifting`): what it must fix at Re = 5000, what it must keep at
+//! Re = 100, and that it is consistent over ranks and resume.
+use crate::common::*;
+use crate::resume_and_stop::whole_and_resumed_runs;
+
+/// The largest rise of vmax above its lowest value so far: an unforced dipole's vmax can
+/// only decay (and barely does at Re = 5000).
+fn largest_vmax_rise(dir: &std::path::Path) -> f64 {
+    let mut lowest = f64::INFINITY;
+    let mut rise = 0.0f64;
+    for v in diagnostics(dir, "vmax") {
+        lowest = lowest.min(v);
+        rise = rise.max(v / lowest - 1.0);
+    }
+    rise
+}
+
+#[test]
+fn shifting_keeps_the_re5000_dipole_from_gaining_speed() {
+    // The Batchelor dipole at Re = 5000, nr = 63, ISPH. Without shifting vmax climbs 2%
+    // above its low by t = 8.5 (9% by t = 14; at nr = 126 45%) as the sheared lattice's
+    // noise feeds the flow; with the Fickian shift it decays to t = 14, within the 1% that
+    // the largest particle speed of a coarse lattice jitters by.
+    let (unshifted, shifted) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let common = ["domain.rings=63", "solver.pc=icc", "output.interval=7"];
+    run_case(
+        2,
+        "batchelor_dipole_nr126.toml",
+        unshifted.path(),
+        &[&common[..], &["sph.shifting=none", "time.end=8.5"]].concat(),
+    );
+    run_case(
+        2,
+        "batchelor_dipole_nr126.toml",
+        shifted.path(),
+        &[&common[..], &["sph.shifting=fickian", "time.end=14"]].concat(),
+    );
+    let (rise_unshifted, rise_shifted) = (
+        largest_vmax_rise(unshifted.path()),
+        largest_vmax_rise(shifted.path()),
+    );
+    eprintln!("vmax rise: unshifted {rise_unshifted:.4}, shifted {rise_shifted:.4}");
+    assert!(
+        rise_unshifted > 0.015,
+        "the unshifted run must show the fault"
+    );
+    assert!(rise_shifted < 0.01, "shifted vmax rose by {rise_shifted}");
+    let energy = diagnostics(shifted.path(), "kinetic_energy");
+    assert!(energy
+        .windows(2)
+        .all(|pair| pair[1] <= pair[0] * (1.0 + 1e-4)));
+    assert!(summary(shifted.path())["energy_gain"].is_null());
+    // The dipole keeps its width (x_c stays near 2: viscosity barely spreads it at
+    // Re = 5000) and travels as at Re = 100 (y_c(14) ≈ -1.6).
+    let (x_c, y_c) = (
+        *diagnostics(shifted.path(), "x_c").last().unwrap(),
+        *diagnostics(shifted.path(), "y_c").last().unwrap(),
+    );
+    assert!((x_c - 2.03).abs() < 0.03, "x_c(14) = {x_c}");
+    assert!((y_c + 1.62).abs() < 0.05, "y_c(14) = {y_c}");
+}
+
+#[test]
+fn shifted_runs_agree_over_ranks_and_resume_to_the_bit_on_one_rank() {
+    // ISPH (lists of every pair) and WCSPH (each pair once) both plan the shift; the
+    // axial velocity and WCSPH's density take its Taylor correction.
+    let overrides = [
+        "sph.shifting=fickian",
+        "flow.kind=batchelor_dipole",
+        "domain.rings=32",
+        "time.end=0.8",
+        "output.interval=0.4",
+    ];
+    for (case_file, bound) in [
+        ("lamb_oseen_dipole.toml", 1e-8),
+        ("lamb_oseen_dipole_wcsph.toml", 1e-12),
+    ] {
+        let (_, differences) = compare_rank_counts(case_file, &overrides);
+        for (dv, _) in differences {
+            assert!(
+                dv < bound,
+                "{case_file}: velocity differs by {dv:e} (relative)"
+            );
+        }
+    }
+    let shifted = ["sph.shifting=fickian", "flow.kind=batchelor_dipole"];
+    let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole.toml", 1, 48, 1.0, &shifted);
+    assert!(dv == 0.0 && dp == 0.0, "ISPH, 1 rank: {dv:e}, {dp:e}");
+    let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole_wcsph.toml", 1, 32, 0.4, &shifted);
+    assert!(dv == 0.0 && dp == 0.0, "WCSPH, 1 rank: {dv:e}, {dp:e}");
+}
