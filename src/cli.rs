@@ -69,16 +69,38 @@ pub fn run() -> ExitCode {
     };
     let world = universe.world();
     progress::init_logging(world.rank());
+    abort_all_ranks_on_panic();
     let result = execute(&args, &universe, &world);
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
             if world.rank() == 0 {
-                eprintln!("error: {error:#}");
+                // One line, whatever a library put in its message (HDF5's have newlines).
+                let message = format!("{error:#}").replace('\n', " ");
+                eprintln!("error: {}", message.trim_end());
+            }
+            // A failed HDF5 write (a full disk) leaves dataset ids that HDF5's clean-up in
+            // MPI_Finalize crashes on; every rank has the error (agreed), so each ends
+            // here, without MPI_Finalize, rather than with a segmentation fault.
+            if error.chain().any(|cause| cause.is::<hdf5::Error>()) {
+                std::process::exit(1);
             }
             ExitCode::FAILURE
         }
     }
+}
+
+/// A panic on one rank ends every rank: after the usual message (which names the
+/// thread and place), MPI_Abort. Unwinding instead would reach MPI_Finalize while the
+/// other ranks wait in a collective, and the job would hang.
+fn abort_all_ranks_on_panic() {
+    let report = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let rank = SimpleCommunicator::world().rank();
+        eprintln!("error: rank {rank} panicked; aborting all ranks");
+        report(info);
+        SimpleCommunicator::world().abort(101);
+    }));
 }
 
 /// Resolved quantities of a case, as `--check` prints them.

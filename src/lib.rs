@@ -6,6 +6,7 @@ pub mod cli;
 pub mod comm;
 pub mod decomp;
 pub mod diagnostics;
+pub mod fault;
 pub mod init;
 pub mod io;
 pub mod isph;

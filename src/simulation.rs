@@ -204,6 +204,7 @@ pub fn run<const D: usize>(
             max_acceleration = comm::max(comm, local);
         }
     }
+    let fault = crate::fault::Fault::from_environment();
     while !clock.finished() {
         let step_started = Instant::now();
         let seconds_before = totals.seconds.clone();
@@ -246,6 +247,7 @@ pub fn run<const D: usize>(
 
         let started = Instant::now();
         let snapshot_due = clock.advance(dt);
+        crate::fault::Fault::strike(fault, comm.rank() as usize, clock.step);
         let flow = flow_diagnostics(comm, particles);
         let impossible = impossible_particle(particles, case.domain.radius)
             .map_or(Ok(()), |message| Err(anyhow::anyhow!(message)));

@@ -4,6 +4,7 @@ mod common;
 
 mod axial;
 mod bad_input;
+mod failures;
 mod fuzz;
 mod output;
 mod physics;
