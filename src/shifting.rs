@@ -41,10 +41,10 @@ pub enum ShiftingKind {
     Fickian,
 }
 
-/// Largest shift of one particle in one step, in units of h: far above what an ordered
-/// flow asks for (A h|∇C| ≈ 0.1 of the step's travel), it bounds the shift where ∇C is
-/// large (a particle pressed against another) to a fraction of the 0.3h between lattice
-/// neighbours' ideal spacing and the kernel's core.
+/// Largest shift of one particle in one step, in units of h: six times the largest the
+/// Re = 5000 dipole asks for (0.017h at nr = 186), it bounds the shift only where ∇C is
+/// large, a particle pressed against another, so that no step moves one across a
+/// neighbour's place (Δp = h/1.33).
 pub const MAX_SHIFT_IN_H: f64 = 0.1;
 
 /// The shifting of one run: its coefficient and kernel.
