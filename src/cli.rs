@@ -541,7 +541,7 @@ fn build_scheme<'p, const D: usize>(
             case.sph.viscosity,
             viscosity,
             TaitEquationOfState::new(case.flow.density, sound_speed.expect("set for WCSPH")),
-            ParticleShifting::of_case(case, kernel),
+            ParticleShifting::of_kind(case.sph.shifting, case.sph.shifting_coefficient, kernel),
         )),
     })
 }

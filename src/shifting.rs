@@ -87,12 +87,17 @@ pub struct Shift<const D: usize> {
 }
 
 impl<const D: usize> ParticleShifting<D> {
-    /// The case's shifting (`sph.shifting`, `sph.shifting_coefficient`), if any.
-    pub fn of_case(case: &crate::case::Case, kernel: GaussianKernel<D>) -> Option<Self> {
-        match case.sph.shifting {
+    /// The shifting of `kind` with coefficient A (`sph.shifting`,
+    /// `sph.shifting_coefficient`), if any.
+    pub fn of_kind(
+        kind: ShiftingKind,
+        coefficient: f64,
+        kernel: GaussianKernel<D>,
+    ) -> Option<Self> {
+        match kind {
             ShiftingKind::None => None,
             ShiftingKind::Fickian => Some(ParticleShifting {
-                coefficient: case.sph.shifting_coefficient,
+                coefficient,
                 kernel,
             }),
         }

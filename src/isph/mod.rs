@@ -140,7 +140,11 @@ impl<'a, const D: usize> Isph<'a, D> {
             operator: case.solver.operator,
             preconditioner_support: case.solver.preconditioner_support,
             axial: case.flow_kind().has_axial_flow(),
-            shifting: ParticleShifting::of_case(case, params.kernel),
+            shifting: ParticleShifting::of_kind(
+                case.sph.shifting,
+                case.sph.shifting_coefficient,
+                params.kernel,
+            ),
             totals: SolveTotals::default(),
         }
     }
