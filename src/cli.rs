@@ -38,7 +38,7 @@ pub struct Args {
     /// Case file (TOML), e.g. cases/lamb_oseen_dipole.toml.
     pub case: PathBuf,
     /// Override a case value by dotted key, e.g. --set domain.rings=60 (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    #[arg(long = "set", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     pub set: Vec<String>,
     /// Output directory (overrides output.dir).
     #[arg(short, long, value_name = "DIR")]
