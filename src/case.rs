@@ -285,6 +285,9 @@ pub struct WcsphConfig {
     /// Accept a Mach number above 0.3.
     #[serde(default)]
     pub force: bool,
+    /// δ of the δ-SPH density diffusion (0: off, as in the paper).
+    #[serde(default)]
+    pub density_diffusion: f64,
 }
 
 /// A whole case file.
@@ -454,6 +457,7 @@ mod defaults {
         WcsphConfig {
             sound_speed: None,
             force: false,
+            density_diffusion: 0.0,
         }
     }
 }
@@ -817,6 +821,14 @@ impl Case {
         }
         if let Some(c) = self.wcsph.sound_speed {
             positive("wcsph.sound_speed", c)?;
+        }
+        let delta = self.wcsph.density_diffusion;
+        if !(0.0..=1.0).contains(&delta) {
+            return Err(invalid(
+                "wcsph.density_diffusion",
+                delta,
+                "allowed 0 <= density_diffusion <= 1 (Molteni and Colagrossi use 0.1)",
+            ));
         }
         Ok(())
     }

@@ -542,6 +542,7 @@ fn build_scheme<'p, const D: usize>(
             viscosity,
             TaitEquationOfState::new(case.flow.density, sound_speed.expect("set for WCSPH")),
             ParticleShifting::of_kind(case.sph.shifting, case.sph.shifting_coefficient, kernel),
+            case.wcsph.density_diffusion,
         )),
     })
 }

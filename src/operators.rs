@@ -239,6 +239,22 @@ pub fn continuity_term<const D: usize>(particles: &Particles<D>, pair: &Pair<D>)
         * (particles.velocity[pair.a] - particles.velocity[pair.b]).dot(&pair.kernel_gradient())
 }
 
+/// One pair's term of the δ-SPH density diffusion added to the continuity equation
+/// (Molteni and Colagrossi 2009, Comput. Phys. Commun. 180, 861):
+/// Dₐ = δ h c₀ Σᵦ Vᵦ 2(ρₐ - ρᵦ) rₐᵦ·∇ₐWₐᵦ / |rₐᵦ|², a Laplacian of the density
+/// (`coefficient` = δ h c₀). For the Gaussian kernel rₐᵦ·∇ₐWₐᵦ / |rₐᵦ|² is the kernel's
+/// gradient factor, so the term has no singularity. It damps the particle-scale density,
+/// and so pressure, noise of WCSPH; Σₐ Vₐ Dₐ = 0 (the pair weight VₐVᵦ is symmetric and
+/// the difference antisymmetric), so it moves density between particles, creating none.
+pub fn density_diffusion_term<const D: usize>(
+    particles: &Particles<D>,
+    pair: &Pair<D>,
+    coefficient: f64,
+) -> f64 {
+    let (density_a, density_b) = (particles.density[pair.a], particles.density[pair.b]);
+    coefficient * volume(particles, pair.b) * 2.0 * (density_a - density_b) * pair.gradient_factor
+}
+
 /// Pressure gradient in difference form, ∇pₐ = Σᵦ Vᵦ (pᵦ - pₐ) ∇ₐWₐᵦ.
 ///
 /// Used by the ISPH projection: it is blind to a constant added to p, as the Neumann
@@ -405,5 +421,39 @@ mod tests {
         for (a, (x, y)) in omega.iter().zip(&from_once).enumerate() {
             assert!((x - y).abs() < 1e-12, "particle {a}: {x} vs {y}");
         }
+    }
+
+    #[test]
+    fn density_diffusion_is_the_laplacian_of_the_density() {
+        // ρ = 1 + ε(x² + y²): ∇²ρ = 4ε inside the lattice (away from its edge, where the
+        // sum misses neighbours), whatever the velocity; a uniform density gives 0.
+        let (mut particles, kernel, _, once) = lattice_with(|_| SVector::zeros());
+        let epsilon = 1e-3;
+        let interior = 5.0 - kernel.support_radius() - 0.2;
+        let diffusion = |particles: &Particles<2>| {
+            sum_over_pairs_once(particles, &once, &kernel, 0.0, |pair| {
+                density_diffusion_term(particles, pair, 1.0)
+            })
+        };
+        assert!(diffusion(&particles).iter().all(|d| d.abs() < 1e-14));
+        for a in 0..particles.len() {
+            particles.density[a] = 1.0 + epsilon * particles.position[a].norm_squared();
+            particles.mass[a] *= particles.density[a];
+        }
+        let worst = diffusion(&particles)
+            .iter()
+            .enumerate()
+            .filter(|(a, _)| particles.position[*a].norm() < interior)
+            .map(|(_, d)| (d / (4.0 * epsilon) - 1.0).abs())
+            .fold(0.0, f64::max);
+        // 3.4% on this ring lattice (h/Δp = 1.33): the Morris form's discretisation error.
+        assert!(worst < 0.05, "worst relative error {worst}");
+        // Σ Vₐ Dₐ = 0: density moves between particles.
+        let total: f64 = diffusion(&particles)
+            .iter()
+            .enumerate()
+            .map(|(a, d)| particles.mass[a] / particles.density[a] * d)
+            .sum();
+        assert!(total.abs() < 1e-12, "{total}");
     }
 }

@@ -9,6 +9,7 @@
 //! so far. Its lines after the snapshot are steps that will be done again: they are
 //! dropped when the file is reopened (`DiagnosticsCsv::resume`).
 use crate::case::Case;
+use crate::io::series::last_snapshot_file;
 use crate::io::vtkhdf::{read_last_snapshot, Snapshot};
 use crate::io::OutputPaths;
 use crate::particles::{Particles, SchemeField};
@@ -80,9 +81,14 @@ pub fn load<const D: usize>(
         );
     }
     let mut particles = Particles::<D>::with_fields(fields);
-    let snapshot = read_last_snapshot(&file, &particles.snapshot_columns())
+    // The last snapshot's own file, so that the state does not depend on how HDF5
+    // resolves the index's links.
+    let last = last_snapshot_file(&file)
         .map_err(|e| unreadable(&file, e.to_string()))?
         .ok_or_else(|| ResumeError::NoSnapshot(file.clone()))?;
+    let snapshot = read_last_snapshot(&last, &particles.snapshot_columns())
+        .map_err(|e| unreadable(&last, e.to_string()))?
+        .ok_or_else(|| ResumeError::NoSnapshot(last.clone()))?;
     if snapshot.len() != expected_particles {
         return Err(ResumeError::ParticleCount {
             found: snapshot.len(),

@@ -6,7 +6,8 @@
 //! kick of the next so that there is one force evaluation per step):
 //!
 //! 1. pressure pᵢ = p(ρᵢⁿ) for every particle, eq. (16);
-//! 2. rates at tⁿ from (xⁿ, vⁿ, ρⁿ): aₐ = -(1/ρₐ)∇pₐ + Πₐ and dρₐ/dt, eq. (3);
+//! 2. rates at tⁿ from (xⁿ, vⁿ, ρⁿ): aₐ = -(1/ρₐ)∇pₐ + Πₐ and dρₐ/dt, eq. (3), with
+//!    `wcsph.density_diffusion` δ > 0 plus the δ-SPH diffusion δ h c₀ ∇²ρ;
 //! 3. kick: v^{n+½} = v^{n-½} + ½(Δt_prev + Δt) aⁿ, ρ^{n+½} likewise with dρ/dt, where
 //!    v^{n-½} = vⁿ - ½Δt_prev a^{n-1} (at the start v^{-½} = v⁰);
 //! 4. drift: x^{n+1} = xⁿ + Δt v^{n+½};
@@ -96,6 +97,8 @@ pub struct Wcsph<const D: usize> {
     pub params: ViscosityParams<D>,
     pub eos: TaitEquationOfState,
     pub shifting: Option<ParticleShifting<D>>,
+    /// δ h c₀ of the δ-SPH density diffusion (0: none).
+    pub density_diffusion: f64,
     previous_dt: f64,
 }
 
@@ -105,12 +108,16 @@ impl<const D: usize> Wcsph<D> {
         params: ViscosityParams<D>,
         eos: TaitEquationOfState,
         shifting: Option<ParticleShifting<D>>,
+        density_diffusion: f64,
     ) -> Self {
+        // δ h c₀ from δ.
+        let density_diffusion = density_diffusion * params.kernel.h() * eos.sound_speed;
         Wcsph {
             viscosity,
             params,
             eos,
             shifting,
+            density_diffusion,
             previous_dt: 0.0,
         }
     }
@@ -143,7 +150,8 @@ impl<const D: usize> Scheme<D> for Wcsph<D> {
         let rates = sum_over_pairs_once(particles, view.neighbors, kernel, zero, |pair| Rates {
             acceleration: operators::pressure_acceleration_term(particles, pair)
                 + self.viscosity.pair_term(particles, pair, params),
-            density_rate: operators::continuity_term(particles, pair),
+            density_rate: operators::continuity_term(particles, pair)
+                + operators::density_diffusion_term(particles, pair, self.density_diffusion),
             axial: match axial {
                 Some(_) => viscosity::axial_pair_term(self.viscosity, particles, pair, params),
                 None => 0.0,

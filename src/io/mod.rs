@@ -1,8 +1,9 @@
 //! Output: VTKHDF particle snapshots, the per-step diagnostics CSV and summary.json.
 //!
 //! Snapshots are gathered to rank 0 (MPI_Gatherv) and written there with serial HDF5;
-//! this keeps the file identical whatever the number of ranks (particles sorted by id).
+//! this keeps the files identical whatever the number of ranks (particles sorted by id).
 mod output;
+pub mod series;
 pub mod vtkhdf;
 
 use crate::particles::Particles;
@@ -12,9 +13,10 @@ use mpi::traits::*;
 use mpi::Count;
 pub use output::OutputFiles;
 use serde::Serialize;
+pub use series::SnapshotSeries;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-pub use vtkhdf::{Snapshot, VtkHdfWriter};
+pub use vtkhdf::Snapshot;
 
 /// Gathers the owned particles of all ranks onto rank 0, sorted by global id, with the
 /// columns [`Particles::snapshot_columns`] lists and the owning rank (collective; `None`
@@ -320,8 +322,13 @@ pub struct OutputPaths {
 }
 
 impl OutputPaths {
+    /// The index of the snapshots (one file each in [`OutputPaths::snapshots`]).
     pub fn particles(&self) -> PathBuf {
         self.dir.join("particles.vtkhdf")
+    }
+    /// The directory of the snapshot files.
+    pub fn snapshots(&self) -> PathBuf {
+        series::snapshot_directory(&self.particles())
     }
     pub fn diagnostics(&self) -> PathBuf {
         self.dir.join("diagnostics.csv")

@@ -1,7 +1,8 @@
 //! The output files of a run on rank 0: creating them for a new run or reopening them to
 //! resume, appending snapshots and diagnostics lines, and the blow-up file. Every call is
 //! collective, so all ranks learn of a failed write.
-use super::{gather_snapshot, DiagnosticsCsv, DiagnosticsRow, OutputPaths, VtkHdfWriter};
+use super::series::{write_atomically, SeriesError};
+use super::{gather_snapshot, vtkhdf, DiagnosticsCsv, DiagnosticsRow, OutputPaths, SnapshotSeries};
 use crate::comm;
 use crate::particles::Particles;
 use anyhow::Context as _;
@@ -19,7 +20,7 @@ enum Opening<'a> {
 /// Rank 0's output files; other ranks hold `None` and only take part in gathers.
 pub struct OutputFiles {
     pub paths: OutputPaths,
-    writer: Option<VtkHdfWriter>,
+    writer: Option<SnapshotSeries>,
     csv: Option<DiagnosticsCsv>,
     /// Time of the last snapshot in `particles.vtkhdf` (known on every rank).
     last_snapshot_time: Option<f64>,
@@ -71,18 +72,17 @@ impl OutputFiles {
                         }
                         (
                             DiagnosticsCsv::create(&paths.diagnostics()),
-                            VtkHdfWriter::create(&paths.particles()),
+                            SnapshotSeries::create(&paths.particles()),
                         )
                     }
                     Opening::ResumeAfter(step) => (
                         DiagnosticsCsv::resume(&paths.diagnostics(), step),
-                        VtkHdfWriter::open(&paths.particles()),
+                        SnapshotSeries::open(&paths.particles()),
                     ),
                 };
                 let csv =
                     csv.with_context(|| format!("cannot write {}", paths.diagnostics().display()))?;
-                let writer = writer
-                    .with_context(|| format!("cannot write {}", paths.particles().display()))?;
+                let writer = writer?;
                 Ok((Some(writer), Some(csv)))
             })()
         } else {
@@ -106,9 +106,7 @@ impl OutputFiles {
     ) -> anyhow::Result<()> {
         let snapshot = gather_snapshot(comm, particles, time);
         let local = match (&mut self.writer, snapshot) {
-            (Some(writer), Some(snapshot)) => {
-                writer.append(&snapshot).context("cannot append snapshot")
-            }
+            (Some(writer), Some(snapshot)) => writer.append(&snapshot).map_err(anyhow::Error::from),
             _ => Ok(()),
         };
         comm::agree(comm, local)?;
@@ -142,9 +140,15 @@ impl OutputFiles {
         let path = self.paths.blowup();
         let snapshot = gather_snapshot(comm, particles, time);
         let local = match snapshot {
-            Some(snapshot) => VtkHdfWriter::create(&path)
-                .and_then(|mut writer| writer.append(&snapshot))
-                .with_context(|| format!("cannot write {}", path.display())),
+            Some(snapshot) => write_atomically(&path, |temporary| {
+                vtkhdf::write_snapshot_file(temporary, &snapshot, &|_| {}).map_err(|cause| {
+                    SeriesError::Hdf5 {
+                        path: path.clone(),
+                        cause,
+                    }
+                })
+            })
+            .map_err(anyhow::Error::from),
             None => Ok(()),
         };
         comm::agree(comm, local)?;

@@ -1,22 +1,22 @@
-//! Particle snapshots as one VTKHDF file (VTK's HDF5 format), an UnstructuredGrid of
-//! vertex cells with one time step per snapshot, as `pyvista.read()` and ParaView read it
-//! (layout: `shared/notes/vtkhdf.md`).
+//! Particle snapshots in VTK's HDF5 format (VTKHDF: an UnstructuredGrid of vertex cells
+//! with time steps, as `pyvista` and ParaView read it; layout: `shared/notes/vtkhdf.md`).
 //!
-//! Written by rank 0 from gathered particles: every dataset is chunked and resizable, a
-//! snapshot appends to each, and the file is flushed after it, so a crash loses no
-//! finished snapshot. `Steps/NSteps` is written last: a snapshot cut short by a crash is
-//! not counted, and [`VtkHdfWriter::open`] trims its rows before appending again.
+//! Two kinds of file. A *snapshot file* holds one snapshot as a time series of one step,
+//! complete on its own. An *index* holds a run's time series: its per-step arrays (times,
+//! counts, offsets) are its own, and its point arrays are HDF5 virtual datasets that
+//! concatenate the snapshot files' arrays, named relative to the index (HDF5 looks for
+//! them beside it), so a reader sees one time series while the bulk data, written once,
+//! is never rewritten. [`crate::io::series`] writes both so that no kill can tear a
+//! finished snapshot.
+//!
 //! A snapshot holds every particle field declared with a snapshot column (the whole
 //! state a step needs, in f64), so a run can be resumed from it exactly
 //! (`isph --resume`).
 use crate::particles::{ColumnKind, ColumnSpec};
 use hdf5::types::FixedAscii;
-use hdf5::{Dataset, File, Group, H5Type, SimpleExtents};
+use hdf5::{Dataset, File, Group, H5Type};
 use ndarray::{s, ArrayView1, ArrayView2};
 use std::path::Path;
-
-/// Rows per chunk of the appended datasets.
-const CHUNK_ROWS: usize = 8192;
 
 /// One snapshot, particles sorted by global id: one column per written particle field
 /// (see [`crate::particles::Particles::snapshot_columns`]) and the owning rank, each as
@@ -55,58 +55,283 @@ impl Snapshot {
             .find(|(spec, _)| spec.name == name)
             .map(|(_, values)| values.as_slice())
     }
-}
 
-/// Appends [`Snapshot`]s to a VTKHDF file.
-pub struct VtkHdfWriter {
-    file: File,
-    root: Group,
-    steps: Group,
-    snapshots: usize,
-    points_before: i64,
-}
-
-fn appendable<T: H5Type>(group: &Group, name: &str, width: usize) -> hdf5::Result<Dataset> {
-    let builder = group.new_dataset::<T>();
-    if width == 1 {
-        builder
-            .chunk(CHUNK_ROWS)
-            .shape(SimpleExtents::resizable([0]))
-            .create(name)
-    } else {
-        builder
-            .chunk((CHUNK_ROWS, width))
-            .shape(SimpleExtents::resizable([0, width]))
-            .create(name)
+    /// The point arrays (every column but `points`).
+    fn point_data(&self) -> impl Iterator<Item = &(ColumnSpec, Vec<f64>)> {
+        self.columns
+            .iter()
+            .filter(|(spec, _)| spec.name != "points")
     }
 }
 
-fn append<T: H5Type>(group: &Group, name: &str, values: &[T]) -> hdf5::Result<()> {
-    let dataset = group.dataset(name)?;
-    let old = dataset.shape()[0];
-    let new = old + values.len();
-    dataset.resize([new])?;
-    dataset.write_slice(ArrayView1::from(values), s![old..new])
+/// One time step of an index: its time and particle count.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    pub time: f64,
+    pub points: usize,
 }
 
-/// Per-snapshot datasets of the `Steps` group (one entry per snapshot).
-const STEP_ARRAYS: [&str; 6] = [
-    "Values",
-    "PartOffsets",
-    "NumberOfParts",
+/// The bulk arrays of the VTKHDF layout besides the point data: (path under `/VTKHDF`,
+/// components, rows beyond the particle count, type).
+const TOPOLOGY: [(&str, usize, usize, ColumnKind); 4] = [
+    ("Points", 3, 0, ColumnKind::F64),
+    ("Types", 1, 0, ColumnKind::U8),
+    ("Connectivity", 1, 0, ColumnKind::I64),
+    ("Offsets", 1, 1, ColumnKind::I64),
+];
+
+/// The `Steps` datasets (one entry per time step) besides `Values` and
+/// `PointDataOffsets`.
+const STEP_OFFSETS: [&str; 4] = [
     "PointOffsets",
     "CellOffsets",
     "ConnectivityIdOffsets",
+    "PartOffsets",
 ];
 
-/// Shrinks a dataset to `rows` rows if it is longer (rows of a snapshot cut short).
-fn truncate(dataset: &Dataset, rows: usize) -> hdf5::Result<()> {
-    let mut shape = dataset.shape();
-    if shape[0] > rows {
-        shape[0] = rows;
-        dataset.resize(shape)?;
+fn write_1d<T: H5Type>(group: &Group, name: &str, values: &[T]) -> hdf5::Result<Dataset> {
+    group
+        .new_dataset_builder()
+        .with_data(ArrayView1::from(values))
+        .create(name)
+}
+
+/// The `/VTKHDF` group with the attributes that make it an UnstructuredGrid.
+fn create_root(file: &File) -> hdf5::Result<Group> {
+    let root = file.create_group("VTKHDF")?;
+    root.new_attr::<i64>()
+        .shape(2)
+        .create("Version")?
+        .write(&[2i64, 2])?;
+    let kind = FixedAscii::<16>::from_ascii(b"UnstructuredGrid").expect("ASCII");
+    root.new_attr::<FixedAscii<16>>()
+        .create("Type")?
+        .write_scalar(&kind)?;
+    Ok(root)
+}
+
+/// The per-step arrays of a time series of `steps` (counts, time values, offsets; every
+/// step one part) with the point arrays `names`.
+fn write_steps<'a>(
+    root: &Group,
+    steps: &[Step],
+    names: impl Iterator<Item = &'a str>,
+) -> hdf5::Result<()> {
+    let counts: Vec<i64> = steps.iter().map(|s| s.points as i64).collect();
+    for name in ["NumberOfPoints", "NumberOfCells", "NumberOfConnectivityIds"] {
+        write_1d(root, name, &counts)?;
+    }
+    let group = root.create_group("Steps")?;
+    group
+        .new_attr::<i64>()
+        .create("NSteps")?
+        .write_scalar(&(steps.len() as i64))?;
+    let times: Vec<f64> = steps.iter().map(|s| s.time).collect();
+    write_1d(&group, "Values", &times)?;
+    let offsets: Vec<i64> = steps
+        .iter()
+        .scan(0, |before, s| {
+            let at = *before;
+            *before += s.points as i64;
+            Some(at)
+        })
+        .collect();
+    for name in &STEP_OFFSETS[..3] {
+        write_1d(&group, name, &offsets)?;
+    }
+    let parts: Vec<i64> = (0..steps.len() as i64).collect();
+    write_1d(&group, STEP_OFFSETS[3], &parts)?;
+    write_1d(&group, "NumberOfParts", &vec![1i64; steps.len()])?;
+    let data_offsets = group.create_group("PointDataOffsets")?;
+    for name in names {
+        write_1d(&data_offsets, name, &offsets)?;
     }
     Ok(())
+}
+
+/// Writes `values` (f64 words, `spec.components` per row) as the dataset `spec.name` of
+/// `group`, in the column's own type.
+fn write_column(group: &Group, spec: &ColumnSpec, values: &[f64]) -> hdf5::Result<()> {
+    fn write<T: H5Type>(
+        group: &Group,
+        name: &str,
+        width: usize,
+        values: Vec<T>,
+    ) -> hdf5::Result<()> {
+        let builder = group.new_dataset_builder();
+        if width == 1 {
+            builder.with_data(ArrayView1::from(&values)).create(name)?;
+        } else {
+            let view =
+                ArrayView2::from_shape((values.len() / width, width), &values).expect("whole rows");
+            builder.with_data(view).create(name)?;
+        }
+        Ok(())
+    }
+    let (name, width) = (spec.name, spec.components);
+    match spec.kind {
+        ColumnKind::F64 => write(group, name, width, values.to_vec()),
+        ColumnKind::I64 => write(
+            group,
+            name,
+            width,
+            values.iter().map(|&v| v as i64).collect(),
+        ),
+        ColumnKind::I32 => write(
+            group,
+            name,
+            width,
+            values.iter().map(|&v| v as i32).collect(),
+        ),
+        ColumnKind::U8 => write(
+            group,
+            name,
+            width,
+            values.iter().map(|&v| v as u8).collect(),
+        ),
+    }
+}
+
+/// Writes `snapshot` to a new file at `path` (truncating it): one time step, readable on
+/// its own. `point` is called between the HDF5 calls, with what was just written (the
+/// test hook that kills the writer there: [`crate::fault::write_point`]).
+pub fn write_snapshot_file(
+    path: &Path,
+    snapshot: &Snapshot,
+    point: &dyn Fn(&str),
+) -> hdf5::Result<()> {
+    let n = snapshot.len();
+    let file = File::create(path)?;
+    point("snapshot file created");
+    let root = create_root(&file)?;
+    let points = snapshot
+        .column("points")
+        .ok_or_else(|| hdf5::Error::from("a snapshot without points"))?;
+    // The topology of TOPOLOGY: one vertex cell per point.
+    let spec = ColumnSpec {
+        name: "Points",
+        components: 3,
+        kind: ColumnKind::F64,
+        restored: true,
+    };
+    write_column(&root, &spec, points)?;
+    point("Points");
+    write_1d(&root, "Types", &vec![1u8; n])?;
+    point("Types");
+    write_1d(&root, "Connectivity", &(0..n as i64).collect::<Vec<_>>())?;
+    point("Connectivity");
+    write_1d(&root, "Offsets", &(0..=n as i64).collect::<Vec<_>>())?;
+    point("Offsets");
+    let data = root.create_group("PointData")?;
+    for (spec, values) in snapshot.point_data() {
+        write_column(&data, spec, values)?;
+        point(spec.name);
+    }
+    let step = Step {
+        time: snapshot.time,
+        points: n,
+    };
+    write_steps(
+        &root,
+        &[step],
+        snapshot.point_data().map(|(spec, _)| spec.name),
+    )?;
+    point("snapshot steps");
+    file.close()?;
+    point("snapshot file closed");
+    Ok(())
+}
+
+/// Writes the index of a time series to a new file at `path` (truncating it): `steps`,
+/// the k-th of them held by the snapshot file `files[k]` (a path relative to the index's
+/// directory), with the point arrays `columns`. `point` as for [`write_snapshot_file`].
+pub fn write_index(
+    path: &Path,
+    steps: &[Step],
+    files: &[String],
+    columns: &[ColumnSpec],
+    point: &dyn Fn(&str),
+) -> hdf5::Result<()> {
+    assert_eq!(steps.len(), files.len(), "one file per step");
+    let file = File::create(path)?;
+    point("index created");
+    let root = create_root(&file)?;
+    let data = root.create_group("PointData")?;
+    let topology = TOPOLOGY.iter().map(|&(name, components, extra, kind)| {
+        let spec = ColumnSpec {
+            name,
+            components,
+            kind,
+            restored: true,
+        };
+        (&root, spec, extra, name.to_string())
+    });
+    let point_data = columns
+        .iter()
+        .map(|&spec| (&data, spec, 0, format!("PointData/{}", spec.name)));
+    for (group, spec, extra, source) in topology.chain(point_data) {
+        virtual_concatenation(group, &spec, extra, &source, steps, files)?;
+        point(spec.name);
+    }
+    write_steps(&root, steps, columns.iter().map(|spec| spec.name))?;
+    point("index steps");
+    file.close()?;
+    point("index closed");
+    Ok(())
+}
+
+/// The dataset `spec.name` of `group` as the concatenation of the dataset
+/// `/VTKHDF/{source}` of every snapshot file, each `steps[k].points + extra` rows.
+fn virtual_concatenation(
+    group: &Group,
+    spec: &ColumnSpec,
+    extra: usize,
+    source: &str,
+    steps: &[Step],
+    files: &[String],
+) -> hdf5::Result<()> {
+    fn build<T: H5Type>(
+        group: &Group,
+        spec: &ColumnSpec,
+        extra: usize,
+        source: &str,
+        steps: &[Step],
+        files: &[String],
+    ) -> hdf5::Result<()> {
+        let width = spec.components;
+        let total: usize = steps.iter().map(|s| s.points + extra).sum();
+        let mut builder = group.new_dataset::<T>();
+        let source = format!("VTKHDF/{source}");
+        let mut at = 0;
+        for (step, file) in steps.iter().zip(files) {
+            let rows = step.points + extra;
+            if width == 1 {
+                builder = builder.virtual_map(file, &source, rows, .., total, at..at + rows);
+            } else {
+                builder = builder.virtual_map(
+                    file,
+                    &source,
+                    (rows, width),
+                    (.., ..),
+                    (total, width),
+                    (at..at + rows, ..),
+                );
+            }
+            at += rows;
+        }
+        if width == 1 {
+            builder.shape(total).create(spec.name)?;
+        } else {
+            builder.shape((total, width)).create(spec.name)?;
+        }
+        Ok(())
+    }
+    match spec.kind {
+        ColumnKind::F64 => build::<f64>(group, spec, extra, source, steps, files),
+        ColumnKind::I64 => build::<i64>(group, spec, extra, source, steps, files),
+        ColumnKind::I32 => build::<i32>(group, spec, extra, source, steps, files),
+        ColumnKind::U8 => build::<u8>(group, spec, extra, source, steps, files),
+    }
 }
 
 fn read_range<T: H5Type + Clone>(
@@ -120,8 +345,31 @@ fn read_range<T: H5Type + Clone>(
         .to_vec())
 }
 
-/// Reads the columns `columns` (and `points`) of the last complete snapshot of a file
-/// written by [`VtkHdfWriter`] (`None` if it holds none).
+/// The time steps of a time series (an index or a snapshot file).
+pub fn read_steps(path: &Path) -> hdf5::Result<Vec<Step>> {
+    let file = File::open(path)?;
+    let root = file.group("VTKHDF")?;
+    let steps = root.group("Steps")?;
+    let count = steps.attr("NSteps")?.read_scalar::<i64>()? as usize;
+    let times = read_range::<f64>(&steps, "Values", 0..count)?;
+    let points = read_range::<i64>(&root, "NumberOfPoints", 0..count)?;
+    Ok(times
+        .into_iter()
+        .zip(points)
+        .map(|(time, points)| Step {
+            time,
+            points: points as usize,
+        })
+        .collect())
+}
+
+/// The names of the point arrays of a time series.
+pub fn read_point_array_names(path: &Path) -> hdf5::Result<Vec<String>> {
+    File::open(path)?.group("VTKHDF/PointData")?.member_names()
+}
+
+/// Reads the columns `columns` (and `points`) of the last snapshot of a time series (an
+/// index, a snapshot file or `blowup.vtkhdf`; `None` if it holds none).
 pub fn read_last_snapshot(path: &Path, columns: &[ColumnSpec]) -> hdf5::Result<Option<Snapshot>> {
     let file = File::open(path)?;
     let root = file.group("VTKHDF")?;
@@ -187,225 +435,5 @@ fn read_column(
         ColumnKind::I64 => read::<i64>(dataset, spec.components, range, |v| v as f64),
         ColumnKind::I32 => read::<i32>(dataset, spec.components, range, |v| v as f64),
         ColumnKind::U8 => read::<u8>(dataset, spec.components, range, |v| v as f64),
-    }
-}
-
-/// Appends a column's values to its dataset in its own type.
-fn append_column(group: &Group, spec: &ColumnSpec, values: &[f64]) -> hdf5::Result<()> {
-    fn write<T: H5Type + Copy>(
-        group: &Group,
-        name: &str,
-        width: usize,
-        values: Vec<T>,
-    ) -> hdf5::Result<()> {
-        if width == 1 {
-            return append(group, name, &values);
-        }
-        let dataset = group.dataset(name)?;
-        let rows = values.len() / width;
-        let old = dataset.shape()[0];
-        dataset.resize([old + rows, width])?;
-        let view = ArrayView2::from_shape((rows, width), &values).expect("whole rows");
-        dataset.write_slice(view, s![old..old + rows, ..])
-    }
-    let (name, width) = (spec.name, spec.components);
-    match spec.kind {
-        ColumnKind::F64 => write(group, name, width, values.to_vec()),
-        ColumnKind::I64 => write(
-            group,
-            name,
-            width,
-            values.iter().map(|&v| v as i64).collect(),
-        ),
-        ColumnKind::I32 => write(
-            group,
-            name,
-            width,
-            values.iter().map(|&v| v as i32).collect(),
-        ),
-        ColumnKind::U8 => write(
-            group,
-            name,
-            width,
-            values.iter().map(|&v| v as u8).collect(),
-        ),
-    }
-}
-
-/// Creates the appendable dataset of a column.
-fn create_column(group: &Group, spec: &ColumnSpec) -> hdf5::Result<Dataset> {
-    let width = spec.components;
-    match spec.kind {
-        ColumnKind::F64 => appendable::<f64>(group, spec.name, width),
-        ColumnKind::I64 => appendable::<i64>(group, spec.name, width),
-        ColumnKind::I32 => appendable::<i32>(group, spec.name, width),
-        ColumnKind::U8 => appendable::<u8>(group, spec.name, width),
-    }
-}
-
-impl VtkHdfWriter {
-    /// Creates (truncates) the file and writes the empty time-series layout.
-    pub fn create(path: &Path) -> hdf5::Result<Self> {
-        let file = File::create(path)?;
-        let root = file.create_group("VTKHDF")?;
-        root.new_attr::<i64>()
-            .shape(2)
-            .create("Version")?
-            .write(&[2i64, 2])?;
-        let kind = FixedAscii::<16>::from_ascii(b"UnstructuredGrid").expect("ASCII");
-        root.new_attr::<FixedAscii<16>>()
-            .create("Type")?
-            .write_scalar(&kind)?;
-        for name in [
-            "NumberOfPoints",
-            "NumberOfCells",
-            "NumberOfConnectivityIds",
-            "Connectivity",
-            "Offsets",
-        ] {
-            appendable::<i64>(&root, name, 1)?;
-        }
-        appendable::<u8>(&root, "Types", 1)?;
-        appendable::<f64>(&root, "Points", 3)?;
-        // Its datasets are made by the first snapshot, from its columns.
-        root.create_group("PointData")?;
-        let steps = root.create_group("Steps")?;
-        steps
-            .new_attr::<i64>()
-            .create("NSteps")?
-            .write_scalar(&0i64)?;
-        appendable::<f64>(&steps, STEP_ARRAYS[0], 1)?;
-        for name in &STEP_ARRAYS[1..] {
-            appendable::<i64>(&steps, name, 1)?;
-        }
-        steps.create_group("PointDataOffsets")?;
-        file.flush()?;
-        Ok(VtkHdfWriter {
-            file,
-            root,
-            steps,
-            snapshots: 0,
-            points_before: 0,
-        })
-    }
-
-    /// Opens a file written by [`VtkHdfWriter::create`] to append further snapshots,
-    /// first trimming the rows of a snapshot a crash cut short.
-    pub fn open(path: &Path) -> hdf5::Result<Self> {
-        let file = File::open_rw(path)?;
-        let root = file.group("VTKHDF")?;
-        let steps = root.group("Steps")?;
-        let snapshots = steps.attr("NSteps")?.read_scalar::<i64>()? as usize;
-        let sizes = read_range::<i64>(&root, "NumberOfPoints", 0..snapshots)?;
-        let points: i64 = sizes.iter().sum();
-        let rows = points as usize;
-        for name in ["NumberOfPoints", "NumberOfCells", "NumberOfConnectivityIds"] {
-            truncate(&root.dataset(name)?, snapshots)?;
-        }
-        for name in ["Points", "Types", "Connectivity"] {
-            truncate(&root.dataset(name)?, rows)?;
-        }
-        truncate(&root.dataset("Offsets")?, rows + snapshots)?;
-        let data = root.group("PointData")?;
-        let offsets = steps.group("PointDataOffsets")?;
-        for name in data.member_names()? {
-            truncate(&data.dataset(&name)?, rows)?;
-            truncate(&offsets.dataset(&name)?, snapshots)?;
-        }
-        for name in STEP_ARRAYS {
-            truncate(&steps.dataset(name)?, snapshots)?;
-        }
-        file.flush()?;
-        Ok(VtkHdfWriter {
-            file,
-            root,
-            steps,
-            snapshots,
-            points_before: points,
-        })
-    }
-
-    /// Appends one snapshot as a new time step and flushes the file.
-    /// The first snapshot makes the file's point arrays from its columns; a later one
-    /// must have the same columns.
-    pub fn append(&mut self, snapshot: &Snapshot) -> hdf5::Result<()> {
-        let n = snapshot.len();
-        let n_i64 = n as i64;
-        let root = &self.root;
-        let before = self.points_before;
-        // Topology: one vertex cell per point; offsets restart for every part.
-        append(root, "NumberOfPoints", &[n_i64])?;
-        append(root, "NumberOfCells", &[n_i64])?;
-        append(root, "NumberOfConnectivityIds", &[n_i64])?;
-        let points = snapshot
-            .column("points")
-            .ok_or_else(|| hdf5::Error::from("a snapshot without points"))?;
-        append_column(
-            root,
-            &ColumnSpec {
-                name: "Points",
-                components: 3,
-                kind: ColumnKind::F64,
-                restored: true,
-            },
-            points,
-        )?;
-        append(root, "Types", &vec![1u8; n])?;
-        let connectivity: Vec<i64> = (0..n_i64).collect();
-        append(root, "Connectivity", &connectivity)?;
-        let offsets: Vec<i64> = (0..=n_i64).collect();
-        append(root, "Offsets", &offsets)?;
-        let data = root.group("PointData")?;
-        let offsets = self.steps.group("PointDataOffsets")?;
-        let arrays: Vec<&(ColumnSpec, Vec<f64>)> = snapshot
-            .columns
-            .iter()
-            .filter(|(spec, _)| spec.name != "points")
-            .collect();
-        let mut names = data.member_names()?;
-        names.sort();
-        let mut expected: Vec<String> = arrays.iter().map(|(s, _)| s.name.to_string()).collect();
-        expected.sort();
-        if self.snapshots == 0 && names.is_empty() {
-            for (spec, _) in &arrays {
-                create_column(&data, spec)?;
-                appendable::<i64>(&offsets, spec.name, 1)?;
-            }
-        } else if names != expected {
-            return Err(hdf5::Error::from(
-                format!(
-                    "the file's point arrays ({}) are not this run's ({})",
-                    names.join(", "),
-                    expected.join(", ")
-                )
-                .as_str(),
-            ));
-        }
-        for (spec, values) in &arrays {
-            append_column(&data, spec, values)?;
-        }
-        // Time-step bookkeeping.
-        let steps = &self.steps;
-        let index = self.snapshots as i64;
-        append(steps, "Values", &[snapshot.time])?;
-        append(steps, "PartOffsets", &[index])?;
-        append(steps, "NumberOfParts", &[1i64])?;
-        append(steps, "PointOffsets", &[before])?;
-        append(steps, "CellOffsets", &[before])?;
-        append(steps, "ConnectivityIdOffsets", &[before])?;
-        for (spec, _) in &arrays {
-            append(&offsets, spec.name, &[before])?;
-        }
-        self.snapshots += 1;
-        self.points_before += n_i64;
-        steps
-            .attr("NSteps")?
-            .write_scalar(&(self.snapshots as i64))?;
-        self.file.flush()
-    }
-
-    /// Number of snapshots written.
-    pub fn snapshots(&self) -> usize {
-        self.snapshots
     }
 }

@@ -209,3 +209,30 @@ pub(crate) fn compare_rank_counts(
         .collect();
     (dirs, differences)
 }
+
+/// The snapshots each run directory holds, as h5py and pyvista read them
+/// (`scripts/check_snapshots.py`, with the venv `scripts/setup` makes); panics with the
+/// script's reason if any directory's snapshots cannot be read whole.
+pub(crate) fn snapshots_listed(dirs: &[&Path]) -> Vec<usize> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let python = root.join(".venv/bin/python");
+    assert!(
+        python.exists(),
+        "{} is missing: run scripts/setup",
+        python.display()
+    );
+    let output = Command::new(python)
+        .arg(root.join("scripts/check_snapshots.py"))
+        .args(dirs)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "check_snapshots.py: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    String::from_utf8_lossy(&output.stdout)
+        .lines()
+        .map(|line| line.rsplit(' ').next().unwrap().parse().unwrap())
+        .collect()
+}

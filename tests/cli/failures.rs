@@ -60,10 +60,12 @@ fn a_rank_killed_by_a_signal_ends_every_rank() {
 }
 
 #[test]
-fn a_full_disk_on_the_writing_rank_is_a_one_line_error_on_every_rank() {
-    // Rank 0 (the writer) alone gets a 4 MB file-size limit, with SIGXFSZ ignored so that
-    // the write fails with EFBIG instead of killing it: the first snapshots fit, a later
-    // one does not. Every rank ends with the error, none hangs or crashes.
+fn a_full_disk_on_the_writing_rank_is_a_one_line_error_that_keeps_the_earlier_snapshots() {
+    // After step 3, rank 0 (the writer) may write files of at most 64 KiB (the hook
+    // lowers its file-size limit; SIGXFSZ is ignored, so the write fails with EFBIG as
+    // on a full disk) while rank 1 computes: the snapshot of t = 0.5 cannot be written.
+    // Every rank ends with one error line, none hangs or crashes; the snapshots of t = 0
+    // and 0.25 stay readable, and once the space is back the run resumes to its end.
     let dir = tempfile::tempdir().unwrap();
     let run_dir = dir.path().join("run");
     let args = [
@@ -75,14 +77,12 @@ fn a_full_disk_on_the_writing_rank_is_a_one_line_error_on_every_rank() {
         "--set".into(),
         "time.end=1".into(),
         "--set".into(),
-        "output.interval=0.1".into(),
+        "output.interval=0.25".into(),
     ];
-    let limited = format!(
-        "trap '' XFSZ; ulimit -f 8000; exec {BINARY} {}",
-        args.join(" ")
-    );
+    let writer = format!("trap '' XFSZ; exec {BINARY} {}", args.join(" "));
     let started = Instant::now();
     let output = mpi_command("timeout")
+        .env("ISPH_TEST_FAULT", "disk-full:0:3")
         .args([
             "300",
             "mpirun",
@@ -91,7 +91,7 @@ fn a_full_disk_on_the_writing_rank_is_a_one_line_error_on_every_rank() {
             "1",
             "sh",
             "-c",
-            &limited,
+            &writer,
             ":",
             "-n",
             "1",
@@ -110,5 +110,22 @@ fn a_full_disk_on_the_writing_rank_is_a_one_line_error_on_every_rank() {
     assert!(elapsed < PROMPT);
     let errors: Vec<&str> = text.lines().filter(|l| l.starts_with("error:")).collect();
     assert_eq!(errors.len(), 1, "{text}");
-    assert!(errors[0].contains("File too large"), "{}", errors[0]);
+    assert!(
+        errors[0].contains("000002.vtkhdf") && errors[0].contains("File too large"),
+        "{}",
+        errors[0]
+    );
+    let times: Vec<f64> = read_dataset(&run_dir, "Steps/Values");
+    assert_eq!(times, [0.0, 0.25]);
+    let ids: Vec<i64> = read_dataset(&run_dir, "PointData/id");
+    assert_eq!(ids.len(), 2 * 3319);
+    assert_eq!(snapshots_listed(&[&run_dir]), [2]);
+    let resumed: Vec<&str> = args
+        .iter()
+        .map(String::as_str)
+        .chain(["--resume"])
+        .collect();
+    assert_success(&isph(2, &resumed));
+    let times: Vec<f64> = read_dataset(&run_dir, "Steps/Values");
+    assert_eq!(times, [0.0, 0.25, 0.5, 0.75, 1.0]);
 }

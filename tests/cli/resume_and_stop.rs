@@ -113,12 +113,16 @@ pub(crate) fn whole_and_resumed_runs(
     let time: f64 = fields[1].parse().unwrap();
     let extra = format!("{},{},{}\n", step + 1, time + 0.1, fields[2..].join(","));
     std::fs::write(&csv, text + &extra).unwrap();
-    {
-        let file = hdf5::File::open_rw(part.path().join("particles.vtkhdf")).unwrap();
-        let points = file.dataset("VTKHDF/Points").unwrap();
-        let rows = points.shape()[0];
-        points.resize([rows + 100, 3]).unwrap();
-    }
+    // A kill inside the next snapshot's write leaves its temporary file (or, after its
+    // rename, the file itself) and a temporary index.
+    let snapshots = part.path().join("particles");
+    std::fs::copy(
+        snapshots.join("000001.vtkhdf"),
+        snapshots.join("000002.vtkhdf"),
+    )
+    .unwrap();
+    std::fs::write(snapshots.join("000003.vtkhdf.tmp"), b"torn").unwrap();
+    std::fs::write(part.path().join("particles.vtkhdf.tmp"), b"torn").unwrap();
     let overrides = [&base[..], &[end.as_str()]].concat();
     let output = isph_args(
         ranks,
