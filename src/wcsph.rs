@@ -188,11 +188,12 @@ impl<const D: usize> Scheme<D> for Wcsph<D> {
             max_acceleration = max_acceleration.max(rate.acceleration.norm());
         }
         // 6. Particle shifting.
-        let max_shift = shift.map_or(0.0, |shift| shift.apply(particles));
+        // Collective only with shifting (the same on every rank: it is the case's).
+        let max_shift = shift.map_or(0.0, |shift| comm::max(comm, shift.apply(particles)));
         self.previous_dt = dt;
         Ok(StepReport {
             max_acceleration: comm::max(comm, max_acceleration),
-            max_shift: comm::max(comm, max_shift),
+            max_shift,
             ..StepReport::default()
         })
     }

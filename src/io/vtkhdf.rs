@@ -270,7 +270,13 @@ pub fn write_index(
         .iter()
         .map(|&spec| (&data, spec, 0, format!("PointData/{}", spec.name)));
     for (group, spec, extra, source) in topology.chain(point_data) {
-        virtual_concatenation(group, &spec, extra, &source, steps, files)?;
+        let concatenation = Concatenation {
+            source: format!("VTKHDF/{source}"),
+            extra,
+            steps,
+            files,
+        };
+        virtual_concatenation(group, &spec, &concatenation)?;
         point(spec.name);
     }
     write_steps(&root, steps, columns.iter().map(|spec| spec.name))?;
@@ -280,37 +286,34 @@ pub fn write_index(
     Ok(())
 }
 
-/// The dataset `spec.name` of `group` as the concatenation of the dataset
-/// `/VTKHDF/{source}` of every snapshot file, each `steps[k].points + extra` rows.
+/// What a virtual dataset of the index concatenates: the dataset `source` of every
+/// snapshot file `files[k]`, `steps[k].points + extra` rows each.
+struct Concatenation<'a> {
+    source: String,
+    extra: usize,
+    steps: &'a [Step],
+    files: &'a [String],
+}
+
+/// The dataset `spec.name` of `group` as the virtual `concatenation`.
 fn virtual_concatenation(
     group: &Group,
     spec: &ColumnSpec,
-    extra: usize,
-    source: &str,
-    steps: &[Step],
-    files: &[String],
+    concatenation: &Concatenation,
 ) -> hdf5::Result<()> {
-    fn build<T: H5Type>(
-        group: &Group,
-        spec: &ColumnSpec,
-        extra: usize,
-        source: &str,
-        steps: &[Step],
-        files: &[String],
-    ) -> hdf5::Result<()> {
+    fn build<T: H5Type>(group: &Group, spec: &ColumnSpec, c: &Concatenation) -> hdf5::Result<()> {
         let width = spec.components;
-        let total: usize = steps.iter().map(|s| s.points + extra).sum();
+        let total: usize = c.steps.iter().map(|s| s.points + c.extra).sum();
         let mut builder = group.new_dataset::<T>();
-        let source = format!("VTKHDF/{source}");
         let mut at = 0;
-        for (step, file) in steps.iter().zip(files) {
-            let rows = step.points + extra;
+        for (step, file) in c.steps.iter().zip(c.files) {
+            let rows = step.points + c.extra;
             if width == 1 {
-                builder = builder.virtual_map(file, &source, rows, .., total, at..at + rows);
+                builder = builder.virtual_map(file, &c.source, rows, .., total, at..at + rows);
             } else {
                 builder = builder.virtual_map(
                     file,
-                    &source,
+                    &c.source,
                     (rows, width),
                     (.., ..),
                     (total, width),
@@ -327,10 +330,10 @@ fn virtual_concatenation(
         Ok(())
     }
     match spec.kind {
-        ColumnKind::F64 => build::<f64>(group, spec, extra, source, steps, files),
-        ColumnKind::I64 => build::<i64>(group, spec, extra, source, steps, files),
-        ColumnKind::I32 => build::<i32>(group, spec, extra, source, steps, files),
-        ColumnKind::U8 => build::<u8>(group, spec, extra, source, steps, files),
+        ColumnKind::F64 => build::<f64>(group, spec, concatenation),
+        ColumnKind::I64 => build::<i64>(group, spec, concatenation),
+        ColumnKind::I32 => build::<i32>(group, spec, concatenation),
+        ColumnKind::U8 => build::<u8>(group, spec, concatenation),
     }
 }
 

@@ -223,14 +223,15 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             particles.velocity[a] = new_velocity;
         }
         // 5. Particle shifting.
-        let max_shift = shift.map_or(0.0, |shift| shift.apply(particles));
+        // Collective only with shifting (the same on every rank: it is the case's).
+        let max_shift = shift.map_or(0.0, |shift| comm::max(comm, shift.apply(particles)));
         Ok(StepReport {
             solve: Some(solution.info),
             assembly_seconds: solution.assembly_seconds,
             setup_seconds: solution.setup_seconds,
             solve_seconds: solution.solve_seconds,
             max_acceleration: comm::max(comm, max_acceleration),
-            max_shift: comm::max(comm, max_shift),
+            max_shift,
         })
     }
 
