@@ -170,6 +170,23 @@ pub fn divergence<const D: usize>(
     })
 }
 
+/// One pair's term of the gradient-correction matrix M = Σᵦ Vᵦ (xᵦ - xₐ) ⊗ ∇ₐWₐᵦ
+/// (Bonet and Lok, 1999): a difference-form gradient times M⁻¹ is exact for every linear
+/// field, whatever the lattice and near the wall.
+pub fn correction_term<const D: usize>(
+    particles: &Particles<D>,
+    pair: &Pair<D>,
+) -> SMatrix<f64, D, D> {
+    let x = &particles.position;
+    (x[pair.b] - x[pair.a]) * pair.kernel_gradient().transpose() * volume(particles, pair.b)
+}
+
+/// M⁻¹ of a particle's summed [`correction_term`]s, or the identity where M cannot be
+/// inverted (the plain difference form there).
+pub fn correction_inverse<const D: usize>(m: &SMatrix<f64, D, D>) -> SMatrix<f64, D, D> {
+    m.try_inverse().unwrap_or_else(SMatrix::identity)
+}
+
 /// Sums of [`velocity_gradient`] for one particle: Σᵦ Vᵦ (vᵦ - vₐ) ⊗ ∇ₐWₐᵦ and the
 /// same of the positions, Σᵦ Vᵦ (xᵦ - xₐ) ⊗ ∇ₐWₐᵦ (≈ I for a full, uniform support).
 #[derive(Debug, Clone, Copy)]
@@ -187,9 +204,8 @@ impl<const D: usize> std::ops::AddAssign for GradientSums<D> {
 
 /// The velocity gradient (∇v)ᵢⱼ = ∂vᵢ/∂xⱼ at every owned particle, kernel-gradient
 /// corrected: the difference form G = Σᵦ Vᵦ (vᵦ - vₐ) ⊗ ∇ₐWₐᵦ times the inverse of the
-/// same sum of the positions, M = Σᵦ Vᵦ (xᵦ - xₐ) ⊗ ∇ₐWₐᵦ (Bonet and Lok, 1999), so
-/// that every linear field has its exact gradient whatever the lattice and near the
-/// wall. On a uniform lattice with a full support M ≈ I, and the plain difference form
+/// same sum of the positions, M ([`correction_term`]), so that every linear field has
+/// its exact gradient whatever the lattice and near the wall. On a uniform lattice with a full support M ≈ I, and the plain difference form
 /// (that of [`divergence`]) is off by the few per cent by which M differs from I on the
 /// ring lattice. Where M cannot be inverted the plain form is returned.
 pub fn velocity_gradient<const D: usize>(
@@ -197,7 +213,7 @@ pub fn velocity_gradient<const D: usize>(
     neighbors: &NeighborList,
     kernel: &GaussianKernel<D>,
 ) -> Vec<SMatrix<f64, D, D>> {
-    let (x, v) = (&particles.position, &particles.velocity);
+    let v = &particles.velocity;
     let zero = GradientSums {
         velocity: SMatrix::zeros(),
         position: SMatrix::zeros(),
@@ -206,14 +222,11 @@ pub fn velocity_gradient<const D: usize>(
         let (gradient, volume) = (pair.kernel_gradient(), volume(particles, pair.b));
         GradientSums {
             velocity: (v[pair.b] - v[pair.a]) * gradient.transpose() * volume,
-            position: (x[pair.b] - x[pair.a]) * gradient.transpose() * volume,
+            position: correction_term(particles, pair),
         }
     });
     sums.into_iter()
-        .map(|sum| match sum.position.try_inverse() {
-            Some(inverse) => sum.velocity * inverse,
-            None => sum.velocity,
-        })
+        .map(|sum| sum.velocity * correction_inverse(&sum.position))
         .collect()
 }
 

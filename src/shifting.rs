@@ -25,7 +25,7 @@
 //! change, but take part in ∇C, which keeps fluid particles off the wall.
 use crate::kernel::GaussianKernel;
 use crate::neighbors::NeighborList;
-use crate::operators::{sum_over_neighbors, volume};
+use crate::operators::{correction_inverse, correction_term, sum_over_neighbors, volume};
 use crate::particles::Particles;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
@@ -106,8 +106,7 @@ impl<const D: usize> ParticleShifting<D> {
     /// Plans the shift of every owned fluid particle over a step of `dt` from the current
     /// positions and fields (ghosts included) and the lists valid for them.
     pub fn plan(&self, particles: &Particles<D>, neighbors: &NeighborList, dt: f64) -> Shift<D> {
-        let (x, v, w, rho) = (
-            &particles.position,
+        let (v, w, rho) = (
             &particles.velocity,
             &particles.axial_velocity,
             &particles.density,
@@ -124,7 +123,7 @@ impl<const D: usize> ParticleShifting<D> {
             let gradient = pair.kernel_gradient() * volume(particles, b);
             ShiftSums {
                 concentration: gradient,
-                position: (x[b] - x[a]) * gradient.transpose(),
+                position: correction_term(particles, pair),
                 velocity: (v[b] - v[a]) * gradient.transpose(),
                 axial: gradient * (w[b] - w[a]),
                 density: gradient * (rho[b] - rho[a]),
@@ -149,8 +148,7 @@ impl<const D: usize> ParticleShifting<D> {
                 displacement *= MAX_SHIFT_IN_H * h / length;
             }
             // Corrected gradients: (Σ Vᵦ (φᵦ - φₐ) ⊗ ∇ₐWₐᵦ) M⁻¹, exact for linear fields.
-            let inverse = sum.position.try_inverse().unwrap_or_else(SMatrix::identity);
-            let moved = inverse * displacement;
+            let moved = correction_inverse(&sum.position) * displacement;
             shift.displacement[a] = displacement;
             shift.velocity[a] = sum.velocity * moved;
             shift.axial[a] = sum.axial.dot(&moved);
