@@ -387,4 +387,30 @@ mod tests {
         let error = SnapshotSeries::open(&index).err().unwrap();
         assert!(matches!(error, SeriesError::OneFileLayout(_)), "{error}");
     }
+
+    #[test]
+    fn a_failed_write_leaves_the_old_file_and_no_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("particles.vtkhdf");
+        std::fs::write(&path, b"old").unwrap();
+        let failed = write_atomically(&path, |temporary| {
+            std::fs::write(temporary, b"half").unwrap();
+            Err(SeriesError::Io {
+                path: temporary.to_path_buf(),
+                cause: std::io::Error::other("disk full"),
+            })
+        });
+        assert!(failed.is_err());
+        assert_eq!(std::fs::read(&path).unwrap(), b"old");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+        write_atomically(&path, |temporary| {
+            std::fs::write(temporary, b"new").map_err(|cause| SeriesError::Io {
+                path: temporary.to_path_buf(),
+                cause,
+            })
+        })
+        .unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"new");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
 }
