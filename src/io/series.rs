@@ -125,7 +125,7 @@ impl SnapshotSeries {
             columns: None,
         };
         series.remove_files_from(0)?;
-        series.write_index(&[])?;
+        series.write_index(&[], &[])?;
         Ok(series)
     }
 
@@ -216,17 +216,13 @@ impl SnapshotSeries {
             time: snapshot.time,
             points: snapshot.len(),
         });
-        self.write_index_with(&steps, &columns)?;
+        self.write_index(&steps, &columns)?;
         self.steps = steps;
         self.columns = Some(names);
         Ok(())
     }
 
-    fn write_index(&self, steps: &[Step]) -> Result<(), SeriesError> {
-        self.write_index_with(steps, &[])
-    }
-
-    fn write_index_with(&self, steps: &[Step], columns: &[ColumnSpec]) -> Result<(), SeriesError> {
+    fn write_index(&self, steps: &[Step], columns: &[ColumnSpec]) -> Result<(), SeriesError> {
         let files: Vec<String> = (0..steps.len())
             .map(|k| snapshot_name(&self.index, k))
             .collect();

@@ -68,17 +68,12 @@ fn a_full_disk_on_the_writing_rank_is_a_one_line_error_that_keeps_the_earlier_sn
     // and 0.25 stay readable, and once the space is back the run resumes to its end.
     let dir = tempfile::tempdir().unwrap();
     let run_dir = dir.path().join("run");
-    let args = [
-        case("lamb_oseen_dipole.toml").to_str().unwrap().to_string(),
-        "-o".into(),
-        run_dir.to_str().unwrap().into(),
-        "--set".into(),
-        "domain.rings=32".into(),
-        "--set".into(),
-        "time.end=1".into(),
-        "--set".into(),
-        "output.interval=0.25".into(),
-    ];
+    let args = case_args(
+        "lamb_oseen_dipole.toml",
+        &run_dir,
+        &[],
+        &["domain.rings=32", "time.end=1", "output.interval=0.25"],
+    );
     let writer = format!("trap '' XFSZ; exec {BINARY} {}", args.join(" "));
     let started = Instant::now();
     let output = mpi_command("timeout")
