@@ -159,6 +159,45 @@ pub struct Time {
     pub dt: Option<f64>,
     /// Stop after this many steps even if `end` is not reached (benchmarks).
     pub max_steps: Option<usize>,
+    /// How ISPH takes the viscous term: explicitly (the paper's, and the default) or
+    /// implicitly, which lifts the viscous time-step criterion.
+    #[serde(default)]
+    pub viscosity: ViscousStep,
+}
+
+/// `time.viscosity`: how the ISPH intermediate velocity takes the viscous term.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ViscousStep {
+    /// v* = vⁿ + Δt Π(vⁿ), under the viscous criterion Δt ≤ CFL h²/ν.
+    #[default]
+    Explicit,
+    /// (I - Δt Π) v* = vⁿ (backward Euler), solved with its own PETSc KSP (options
+    /// prefix `viscous_`); no viscous criterion.
+    Implicit,
+    /// (I - Δt Π/2) v* = vⁿ + Δt Π(vⁿ)/2 (Crank-Nicolson, second order in Δt), with the
+    /// same solver; no viscous criterion.
+    CrankNicolson,
+}
+
+impl ViscousStep {
+    /// The name the case file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            ViscousStep::Explicit => "explicit",
+            ViscousStep::Implicit => "implicit",
+            ViscousStep::CrankNicolson => "crank_nicolson",
+        }
+    }
+
+    /// θ of the θ-scheme (1 backward Euler, ½ Crank-Nicolson); None for the explicit step.
+    pub fn implicit_weight(self) -> Option<f64> {
+        match self {
+            ViscousStep::Explicit => None,
+            ViscousStep::Implicit => Some(1.0),
+            ViscousStep::CrankNicolson => Some(0.5),
+        }
+    }
 }
 
 /// Preconditioner choice (`solver.pc`).
@@ -424,6 +463,7 @@ mod defaults {
             cfl: cfl(),
             dt: None,
             max_steps: None,
+            viscosity: ViscousStep::Explicit,
         }
     }
     pub fn solver() -> SolverConfig {
@@ -821,6 +861,15 @@ impl Case {
         }
         if let Some(c) = self.wcsph.sound_speed {
             positive("wcsph.sound_speed", c)?;
+        }
+        if self.time.viscosity != ViscousStep::Explicit && self.scheme == SchemeKind::Wcsph {
+            return Err(invalid(
+                "time.viscosity",
+                format!("\"{}\"", self.time.viscosity.name()),
+                "\"explicit\" for WCSPH: its sound-speed criterion h/(c_s + v) is far below \
+                 the viscous one, so an implicit viscous step would not lengthen its steps \
+                 (the implicit step is ISPH's)",
+            ));
         }
         let delta = self.wcsph.density_diffusion;
         if !(0.0..=1.0).contains(&delta) {

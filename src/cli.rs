@@ -1,9 +1,9 @@
 //! Command line: `isph [OPTIONS] <CASE.toml> [-- <PETSc options>]`, run under `mpirun`.
-use crate::case::{Case, CaseError, SchemeKind};
+use crate::case::{Case, CaseError, SchemeKind, ViscousStep};
 use crate::decomp::Decomposition;
 use crate::init;
 use crate::io::{OutputFiles, OutputPaths, Summary};
-use crate::isph::{preconditioner_cutoff, Isph, PressureSolver};
+use crate::isph::{preconditioner_cutoff, Isph, PressureSolver, ViscousSolver};
 use crate::kernel::GaussianKernel;
 use crate::neighbors::CellGrid;
 use crate::particles::{Particles, SchemeField};
@@ -415,6 +415,7 @@ fn stability_limits(
     let limits = StabilityLimits {
         h: resolved.h,
         nu: resolved.nu,
+        viscous_criterion: case.time.viscosity == ViscousStep::Explicit,
         cfl: case.time.cfl,
         sound_speed,
         fixed: case.time.dt,
@@ -535,7 +536,11 @@ fn build_scheme<'p, const D: usize>(
                 world.size() as usize,
                 preconditioner_cutoff(&kernel, case.solver.preconditioner_support),
             )?;
-            Box::new(Isph::new(case, viscosity, solver))
+            let viscous = match case.time.viscosity.implicit_weight() {
+                None => None,
+                Some(theta) => Some(ViscousSolver::new(petsc, world, theta)?),
+            };
+            Box::new(Isph::new(case, viscosity, solver, viscous))
         }
         SchemeKind::Wcsph => Box::new(Wcsph::new(
             case.sph.viscosity,

@@ -42,6 +42,9 @@ pub struct StepReport {
     pub assembly_seconds: f64,
     pub setup_seconds: f64,
     pub solve_seconds: f64,
+    /// The implicit viscous step's assembly and solves (ISPH, `time.viscosity =
+    /// "implicit"`).
+    pub viscous_seconds: f64,
     /// Largest particle acceleration over all ranks (for the next step's Δt).
     pub max_acceleration: f64,
     /// Largest particle shift of the step over all ranks, in units of h (0 without

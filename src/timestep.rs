@@ -1,7 +1,7 @@
 //! Time-step selection (section II: CFL 1/8 on h) and the simulation clock.
 //!
 //! dt = CFL · min( h / v_max,                convective
-//!                 h² / ν,                   viscous diffusion
+//!                 h² / ν,                   viscous diffusion (explicit viscous step only)
 //!                 √(h / a_max),             acceleration
 //!                 h / (c_s + v_max) )       sound (WCSPH only)
 //! with v_max, a_max the largest particle speed and acceleration over all ranks.
@@ -20,7 +20,11 @@ pub enum Limit {
 #[derive(Debug, Clone, Copy)]
 pub struct StabilityLimits {
     pub h: f64,
+    /// The kinematic viscosity ν.
     pub nu: f64,
+    /// Whether h²/ν limits the step: not when the viscous term is implicit
+    /// (`time.viscosity = "implicit"`).
+    pub viscous_criterion: bool,
     pub cfl: f64,
     pub sound_speed: Option<f64>,
     pub fixed: Option<f64>,
@@ -32,12 +36,15 @@ impl StabilityLimits {
         if let Some(dt) = self.fixed {
             return (dt, Limit::Fixed);
         }
-        let mut best = (self.h * self.h / self.nu, Limit::Viscous);
+        let mut best = (f64::INFINITY, Limit::Convective);
         let mut consider = |dt: f64, limit: Limit| {
             if dt.is_finite() && dt > 0.0 && dt < best.0 {
                 best = (dt, limit);
             }
         };
+        if self.viscous_criterion {
+            consider(self.h * self.h / self.nu, Limit::Viscous);
+        }
         if vmax > 0.0 {
             consider(self.h / vmax, Limit::Convective);
         }
@@ -145,6 +152,7 @@ mod tests {
         let limits = StabilityLimits {
             h: 0.2,
             nu: 0.01,
+            viscous_criterion: true,
             cfl: 0.125,
             sound_speed: None,
             fixed: None,
@@ -159,6 +167,15 @@ mod tests {
             ..limits
         };
         assert_eq!(sound.dt(0.5, 0.0).1, Limit::Sound);
+        // Slow flow: viscosity sets the step, unless it is implicit.
+        assert_eq!(limits.dt(0.01, 0.0).1, Limit::Viscous);
+        let implicit = StabilityLimits {
+            viscous_criterion: false,
+            ..limits
+        };
+        let (dt, limit) = implicit.dt(0.01, 0.0);
+        assert_eq!(limit, Limit::Convective);
+        assert!((dt - 0.125 * 0.2 / 0.01).abs() < 1e-12);
     }
 
     #[test]

@@ -9,7 +9,7 @@ use crate::kernel::GaussianKernel;
 use crate::neighbors::NeighborList;
 use crate::operators::{sum_over_pairs, Pair};
 use crate::particles::Particles;
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 /// Which viscous term to use (`sph.viscosity` in the case file).
@@ -41,8 +41,40 @@ fn inverse_square(r2: f64) -> f64 {
     }
 }
 
+/// One pair's viscous term as a linear map of the velocity difference: every model's
+/// pair term is Cₐᵦ vₐᵦ with Cₐᵦ = `isotropic` I + `radial` rₐᵦ rₐᵦᵀ. The explicit step
+/// applies it ([`PairCoupling::apply`]); the implicit one assembles Cₐᵦ into its matrix
+/// ([`PairCoupling::matrix`]), so both use the same formula.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairCoupling {
+    pub isotropic: f64,
+    pub radial: f64,
+}
+
+impl PairCoupling {
+    /// Cₐᵦ vₐᵦ.
+    pub fn apply<const D: usize>(
+        &self,
+        r_ab: &SVector<f64, D>,
+        v_ab: &SVector<f64, D>,
+    ) -> SVector<f64, D> {
+        let isotropic = v_ab * self.isotropic;
+        if self.radial == 0.0 {
+            isotropic
+        } else {
+            isotropic + r_ab * (self.radial * r_ab.dot(v_ab))
+        }
+    }
+
+    /// Cₐᵦ as a D × D matrix.
+    pub fn matrix<const D: usize>(&self, r_ab: &SVector<f64, D>) -> SMatrix<f64, D, D> {
+        SMatrix::<f64, D, D>::identity() * self.isotropic + r_ab * r_ab.transpose() * self.radial
+    }
+}
+
 /// Eq. (10), Monaghan-Cleary-Gingold:
-/// Πₐ = 2(d+2) (μ/ρₐ) Σᵦ (mᵦ/ρᵦ) (vₐᵦ·rₐᵦ)/rₐᵦ² ∇ₐWₐᵦ; 2(d+2) = 8 in 2D.
+/// Πₐ = 2(d+2) (μ/ρₐ) Σᵦ (mᵦ/ρᵦ) (vₐᵦ·rₐᵦ)/rₐᵦ² ∇ₐWₐᵦ; 2(d+2) = 8 in 2D. With
+/// ∇ₐWₐᵦ = G rₐᵦ its coupling is radial: 2(d+2) ν (mᵦ/ρᵦ) G/rₐᵦ².
 ///
 /// The paper prints a leading minus sign; with its own definitions rₐᵦ = rₐ - rᵦ and
 /// ∇ₐWₐᵦ that sign would make the term anti-diffusive, so the dissipative sign of
@@ -51,57 +83,65 @@ pub fn monaghan_cleary_gingold<const D: usize>(
     particles: &Particles<D>,
     pair: &Pair<D>,
     params: &ViscosityParams<D>,
-) -> SVector<f64, D> {
-    let (a, b) = (pair.a, pair.b);
-    let mu = particles.density[a] * params.nu;
-    let v_ab = particles.velocity[a] - particles.velocity[b];
-    let factor = 2.0 * (D as f64 + 2.0) * mu / particles.density[a] * particles.mass[b]
-        / particles.density[b]
-        * v_ab.dot(&pair.r_ab)
+) -> PairCoupling {
+    let b = pair.b;
+    // μ/ρₐ = ν.
+    let radial = 2.0 * (D as f64 + 2.0) * params.nu * particles.mass[b] / particles.density[b]
+        * pair.gradient_factor
         * inverse_square(pair.r_ab.norm_squared());
-    pair.kernel_gradient() * factor
+    PairCoupling {
+        isotropic: 0.0,
+        radial,
+    }
 }
 
 /// Eq. (11), Morris et al. (1997):
-/// Πₐ = Σᵦ mᵦ (μₐ + μᵦ)/(ρₐρᵦ) vₐᵦ (rₐᵦ·∇ₐWₐᵦ)/rₐᵦ².
+/// Πₐ = Σᵦ mᵦ (μₐ + μᵦ)/(ρₐρᵦ) vₐᵦ (rₐᵦ·∇ₐWₐᵦ)/rₐᵦ²; (rₐᵦ·∇ₐWₐᵦ)/rₐᵦ² = G(rₐᵦ), so the
+/// coupling is isotropic: each velocity component is diffused alone.
 pub fn morris<const D: usize>(
     particles: &Particles<D>,
     pair: &Pair<D>,
     params: &ViscosityParams<D>,
-) -> SVector<f64, D> {
+) -> PairCoupling {
     let (a, b) = (pair.a, pair.b);
     let (rho_a, rho_b) = (particles.density[a], particles.density[b]);
     let mu_sum = (rho_a + rho_b) * params.nu;
-    let v_ab = particles.velocity[a] - particles.velocity[b];
-    // (rₐᵦ·∇ₐWₐᵦ)/rₐᵦ² = G(rₐᵦ).
-    v_ab * (particles.mass[b] * mu_sum / (rho_a * rho_b) * pair.gradient_factor)
+    PairCoupling {
+        isotropic: particles.mass[b] * mu_sum / (rho_a * rho_b) * pair.gradient_factor,
+        radial: 0.0,
+    }
 }
 
 /// Eq. (13), Takeda et al. (1994), with G = W'/r:
 /// Πₐ = -(μ/ρₐ) Σᵦ (mᵦ/ρᵦ) { (r G' + d G) vₐᵦ + ⅓ [G vₐᵦ + G' (rₐᵦ·vₐᵦ/r) rₐᵦ] },
-/// where r G' + d G = ∇²W (the paper's "2" is d for its 2D case).
+/// where r G' + d G = ∇²W (the paper's "2" is d for its 2D case): isotropic
+/// -ν (mᵦ/ρᵦ) (r G' + d G + G/3), radial -ν (mᵦ/ρᵦ) G'/(3r).
 pub fn takeda<const D: usize>(
     particles: &Particles<D>,
     pair: &Pair<D>,
     params: &ViscosityParams<D>,
-) -> SVector<f64, D> {
-    let (a, b) = (pair.a, pair.b);
+) -> PairCoupling {
+    let b = pair.b;
     let r = pair.r_ab.norm();
     if r == 0.0 {
-        return SVector::zeros();
+        return PairCoupling {
+            isotropic: 0.0,
+            radial: 0.0,
+        };
     }
     let g = pair.gradient_factor;
     let dg = params.kernel.gradient_factor_derivative_from(r, g);
-    let v_ab = particles.velocity[a] - particles.velocity[b];
-    let mu = particles.density[a] * params.nu;
-    let shear = v_ab * (r * dg + D as f64 * g);
-    let compressible = (v_ab * g + pair.r_ab * (dg * pair.r_ab.dot(&v_ab) / r)) / 3.0;
-    (shear + compressible) * (-mu / particles.density[a] * particles.mass[b] / particles.density[b])
+    // μ/ρₐ = ν.
+    let scale = -params.nu * particles.mass[b] / particles.density[b];
+    PairCoupling {
+        isotropic: scale * (r * dg + D as f64 * g + g / 3.0),
+        radial: scale * dg / (3.0 * r),
+    }
 }
 
 /// The axial (normal to the plane) component of each model's term, for a flow that does
-/// not depend on z: the pair's contribution to ν∇²w, w the `axial_velocity`
-/// (docs/method.md derives each form).
+/// not depend on z, as the coefficient cₐᵦ of the pair's contribution cₐᵦ wₐᵦ to ν∇²w, w
+/// the `axial_velocity` (docs/method.md derives each form).
 ///
 /// - Morris, eq. (11): the same as in the plane, its pair term being a multiple of vₐᵦ:
 ///   Σᵦ mᵦ (μₐ + μᵦ)/(ρₐρᵦ) wₐᵦ G.
@@ -113,7 +153,7 @@ pub fn takeda<const D: usize>(
 /// - Takeda, eq. (13): its bracket is ∇²W vₐᵦ plus ⅓ ∂ᵢ∂ⱼW vⱼ,ₐᵦ (the compressible part);
 ///   the kernel does not depend on z, so ∂_z∂ⱼW = 0 and w keeps the first part only:
 ///   -(μ/ρₐ) Σᵦ (mᵦ/ρᵦ) (r G' + d G) wₐᵦ.
-pub fn axial_pair_term<const D: usize>(
+pub fn axial_coupling<const D: usize>(
     model: ViscosityModel,
     particles: &Particles<D>,
     pair: &Pair<D>,
@@ -121,37 +161,66 @@ pub fn axial_pair_term<const D: usize>(
 ) -> f64 {
     let (a, b) = (pair.a, pair.b);
     let (rho_a, rho_b) = (particles.density[a], particles.density[b]);
-    let w_ab = particles.axial_velocity[a] - particles.axial_velocity[b];
     let g = pair.gradient_factor;
     match model {
         ViscosityModel::Morris => {
-            w_ab * (particles.mass[b] * (rho_a + rho_b) * params.nu / (rho_a * rho_b) * g)
+            particles.mass[b] * (rho_a + rho_b) * params.nu / (rho_a * rho_b) * g
         }
-        ViscosityModel::MonaghanCleary => 2.0 * params.nu * particles.mass[b] / rho_b * w_ab * g,
+        ViscosityModel::MonaghanCleary => 2.0 * params.nu * particles.mass[b] / rho_b * g,
         ViscosityModel::Takeda => {
             let r = pair.r_ab.norm();
             if r == 0.0 {
                 return 0.0;
             }
             let dg = params.kernel.gradient_factor_derivative_from(r, g);
-            -params.nu * particles.mass[b] / rho_b * (r * dg + D as f64 * g) * w_ab
+            -params.nu * particles.mass[b] / rho_b * (r * dg + D as f64 * g)
         }
     }
 }
 
+/// The pair's contribution to the axial viscous acceleration ν∇²w ([`axial_coupling`]).
+pub fn axial_pair_term<const D: usize>(
+    model: ViscosityModel,
+    particles: &Particles<D>,
+    pair: &Pair<D>,
+    params: &ViscosityParams<D>,
+) -> f64 {
+    let w_ab = particles.axial_velocity[pair.a] - particles.axial_velocity[pair.b];
+    axial_coupling(model, particles, pair, params) * w_ab
+}
+
 impl ViscosityModel {
-    /// The pair term of this model.
+    /// The pair coupling Cₐᵦ of this model ([`PairCoupling`]).
+    pub fn pair_coupling<const D: usize>(
+        self,
+        particles: &Particles<D>,
+        pair: &Pair<D>,
+        params: &ViscosityParams<D>,
+    ) -> PairCoupling {
+        match self {
+            ViscosityModel::MonaghanCleary => monaghan_cleary_gingold(particles, pair, params),
+            ViscosityModel::Morris => morris(particles, pair, params),
+            ViscosityModel::Takeda => takeda(particles, pair, params),
+        }
+    }
+
+    /// The pair term Cₐᵦ vₐᵦ of this model.
     pub fn pair_term<const D: usize>(
         self,
         particles: &Particles<D>,
         pair: &Pair<D>,
         params: &ViscosityParams<D>,
     ) -> SVector<f64, D> {
-        match self {
-            ViscosityModel::MonaghanCleary => monaghan_cleary_gingold(particles, pair, params),
-            ViscosityModel::Morris => morris(particles, pair, params),
-            ViscosityModel::Takeda => takeda(particles, pair, params),
-        }
+        let v_ab = particles.velocity[pair.a] - particles.velocity[pair.b];
+        self.pair_coupling(particles, pair, params)
+            .apply(&pair.r_ab, &v_ab)
+    }
+
+    /// Whether the model's coupling mixes the velocity components (a radial part), so
+    /// that an implicit viscous step is one block system rather than one system per
+    /// component.
+    pub fn couples_components(self) -> bool {
+        !matches!(self, ViscosityModel::Morris)
     }
 
     /// Πₐ for every owned particle (zero for fixed boundary particles).

@@ -236,6 +236,9 @@ pub struct PhaseSeconds {
     pub preconditioner_setup: f64,
     /// KSP iterations (ISPH).
     pub ksp_solve: f64,
+    /// The implicit viscous step: its assembly and KSP solves (ISPH with
+    /// `time.viscosity = "implicit"`).
+    pub viscous_solve: f64,
     /// Output and diagnostics.
     pub output: f64,
     /// Everything else: SPH sums, integration.
@@ -255,6 +258,7 @@ impl PhaseSeconds {
                 self.preconditioner_setup - earlier.preconditioner_setup,
             ),
             ("ksp_solve", self.ksp_solve - earlier.ksp_solve),
+            ("viscous_solve", self.viscous_solve - earlier.viscous_solve),
             ("output", self.output - earlier.output),
             ("rest", self.rest - earlier.rest),
         ];

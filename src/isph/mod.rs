@@ -2,7 +2,9 @@
 //! (sections II and VI). One step, from tⁿ to tⁿ⁺¹ with all SPH sums on the particle
 //! positions xⁿ:
 //!
-//! 1. intermediate velocity  v* = vⁿ + Δt Πₐ(vⁿ)   (viscosity, eq. (10), (11) or (13));
+//! 1. intermediate velocity  v* = vⁿ + Δt Πₐ(vⁿ)   (viscosity, eq. (10), (11) or (13)),
+//!    or with `time.viscosity = "implicit"` from (I − Δt Π) v* = vⁿ
+//!    ([`implicit_viscosity`]);
 //! 2. pressure Poisson equation  ∇²p = (ρ/Δt) ∇·v*, with the Laplacian of eq. (9),
 //!    assembled into a PETSc AIJ matrix and solved with KSP CG; p = 0 at the particle
 //!    initially at the centre (or a constant null space);
@@ -13,9 +15,11 @@
 //! Dummy boundary particles take part in every sum and carry pressure unknowns, but keep
 //! zero velocity and never move. The homogeneous Neumann condition needs no extra term
 //! (eqs. (5)-(8)).
+pub mod implicit_viscosity;
 mod poisson;
 mod pressure_solver;
 
+pub use implicit_viscosity::ViscousSolver;
 pub use poisson::{
     assemble_poisson_rows, number_rows, preconditioner_cutoff, PoissonRows, RowEntries,
     PINNED_PARTICLE, ROW,
@@ -113,6 +117,9 @@ pub struct Isph<'a, const D: usize> {
     /// The flow has an axial velocity to diffuse (`flow.kind` a Batchelor flow).
     pub axial: bool,
     pub shifting: Option<ParticleShifting<D>>,
+    /// The implicit viscous step's solver (`time.viscosity = "implicit"`), or None for
+    /// the explicit step.
+    pub viscous: Option<ViscousSolver<'a>>,
     totals: SolveTotals,
 }
 
@@ -128,6 +135,7 @@ impl<'a, const D: usize> Isph<'a, D> {
         case: &crate::case::Case,
         params: ViscosityParams<D>,
         solver: PressureSolver<'a>,
+        viscous: Option<ViscousSolver<'a>>,
     ) -> Self {
         let reuse_steps = case.solver.reuse_preconditioner_steps;
         let skin = list_skin_in_h(reuse_steps, case.time.cfl) * params.kernel.h();
@@ -145,7 +153,83 @@ impl<'a, const D: usize> Isph<'a, D> {
                 case.sph.shifting_coefficient,
                 params.kernel,
             ),
+            viscous,
             totals: SolveTotals::default(),
+        }
+    }
+}
+
+/// Stage 1's result: v* of every particle slot and the owned particles' new axial
+/// velocity (for an axial flow).
+type ViscousStepResult<const D: usize> = (Vec<SVector<f64, D>>, Option<Vec<f64>>);
+
+impl<const D: usize> Isph<'_, D> {
+    /// Stage 1: the intermediate velocity v* (owned particles and their ghosts' slots,
+    /// ghosts still to refresh) and, for an axial flow, the owned particles' new axial
+    /// velocity, explicit or implicit.
+    fn viscous_step(
+        &mut self,
+        comm: &SimpleCommunicator,
+        particles: &Particles<D>,
+        view: &StepView,
+        dt: f64,
+    ) -> anyhow::Result<ViscousStepResult<D>> {
+        let owned = particles.owned();
+        let mut intermediate = particles.velocity.clone();
+        let Some(solver) = &mut self.viscous else {
+            let viscous = self
+                .viscosity
+                .acceleration(particles, view.neighbors, &self.params);
+            for (a, acceleration) in viscous.iter().enumerate() {
+                intermediate[a] += acceleration * dt;
+            }
+            let axial = self.axial.then(|| {
+                let rates =
+                    self.viscosity
+                        .axial_acceleration(particles, view.neighbors, &self.params);
+                (0..owned)
+                    .map(|a| particles.axial_velocity[a] + rates[a] * dt)
+                    .collect()
+            });
+            return Ok((intermediate, axial));
+        };
+        let theta = solver.theta;
+        let solved = implicit_viscosity::implicit_velocity(
+            solver,
+            comm,
+            particles,
+            view.neighbors,
+            self.viscosity,
+            &self.params,
+            dt,
+            theta,
+        )
+        .and_then(|velocity| {
+            intermediate[..owned].copy_from_slice(&velocity);
+            self.axial
+                .then(|| {
+                    implicit_viscosity::implicit_axial_velocity(
+                        solver,
+                        comm,
+                        particles,
+                        view.neighbors,
+                        self.viscosity,
+                        &self.params,
+                        dt,
+                        theta,
+                    )
+                })
+                .transpose()
+        });
+        match solved {
+            Ok(axial) => Ok((intermediate, axial)),
+            // Non-convergence is seen alike by every rank: stop cleanly.
+            Err(petsc::PetscError::NotConverged(reason)) => Err(anyhow::Error::new(reason)
+                .context("the implicit viscous solve (options -viscous_ksp_*) did not converge")),
+            Err(error) => {
+                log::error!("viscous solve failed: {error}; aborting all ranks");
+                comm.abort(3)
+            }
         }
     }
 }
@@ -166,22 +250,13 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             .map(|shifting| shifting.plan(particles, view.neighbors, dt));
 
         // 1. Intermediate velocity from the viscous term.
-        let viscous = self
-            .viscosity
-            .acceleration(particles, view.neighbors, &self.params);
-        let mut intermediate = particles.velocity.clone();
-        for (a, acceleration) in viscous.iter().enumerate() {
-            intermediate[a] += acceleration * dt;
-        }
+        let started = std::time::Instant::now();
+        let (mut intermediate, axial) = self.viscous_step(comm, particles, view, dt)?;
+        let viscous_seconds = started.elapsed().as_secs_f64();
         view.halo.update_vectors(comm, &mut intermediate);
         // The axial velocity takes only the viscous step: no pressure gradient acts on it.
-        if self.axial {
-            let axial = self
-                .viscosity
-                .axial_acceleration(particles, view.neighbors, &self.params);
-            for (w, rate) in particles.axial_velocity.iter_mut().zip(&axial) {
-                *w += rate * dt;
-            }
+        if let Some(axial) = axial {
+            particles.axial_velocity[..owned].copy_from_slice(&axial);
         }
 
         // 2. Pressure Poisson equation, eq. (9): A p = -(ρ/Δt) ∇·v*.
@@ -230,6 +305,7 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             assembly_seconds: solution.assembly_seconds,
             setup_seconds: solution.setup_seconds,
             solve_seconds: solution.solve_seconds,
+            viscous_seconds,
             max_acceleration: comm::max(comm, max_acceleration),
             max_shift,
         })
@@ -267,18 +343,40 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             preconditioner_matrix_nonzeros: totals.preconditioner_nonzeros,
             preconditioner_setups: totals.preconditioner_setups,
         };
-        match serde_json::to_value(summary) {
+        let mut map = match serde_json::to_value(summary) {
             Ok(serde_json::Value::Object(map)) => map,
             _ => unreachable!("a struct serialises to an object"),
+        };
+        if let Some(viscous) = &self.viscous {
+            let totals = &viscous.totals;
+            map.insert(
+                "viscous_mean_ksp_iterations".into(),
+                totals.mean_iterations().into(),
+            );
+            map.insert(
+                "viscous_max_ksp_iterations".into(),
+                totals.max_iterations.into(),
+            );
+            map.insert(
+                "viscous_max_true_residual".into(),
+                totals.max_true_residual.into(),
+            );
         }
+        map
     }
 
     fn closing_note(&self) -> String {
         if self.totals.solves == 0 {
             return String::new();
         }
+        let viscous = self.viscous.as_ref().map_or(String::new(), |viscous| {
+            format!(
+                "; implicit viscous step: mean KSP iterations {:.1}",
+                viscous.totals.mean_iterations()
+            )
+        });
         format!(
-            "; mean KSP iterations {:.1} ({})",
+            "; mean KSP iterations {:.1} ({}){viscous}",
             self.totals.mean_iterations(),
             self.solver.preconditioner_description()
         )

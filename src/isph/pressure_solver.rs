@@ -113,7 +113,11 @@ pub fn petsc_preconditioner(
 /// unknown one) thus fail before the run, as an error the ranks agree on; in a step's
 /// KSPSetUp a failed call aborts all ranks, since another rank may be waiting in a
 /// collective call.
-fn try_set_up(comm: petsc::Comm, rank: usize, params: &SolveParams) -> petsc::Result<()> {
+pub(super) fn try_set_up(
+    comm: petsc::Comm,
+    rank: usize,
+    params: &SolveParams,
+) -> petsc::Result<()> {
     const ROWS_PER_RANK: usize = 4;
     let global = ROWS_PER_RANK * comm.size();
     let first = rank * ROWS_PER_RANK;
@@ -166,6 +170,7 @@ impl<'a> PressureSolver<'a> {
             max_iterations: solver.max_iterations,
             initial_guess_nonzero: solver.initial_guess == InitialGuess::Previous,
             unpreconditioned_norm: solver.residual_norm == ResidualNorm::Unpreconditioned,
+            options_prefix: None,
         };
         // Fail early, on every rank alike, if the options are unusable.
         let ksp = Ksp::new(petsc_comm, &params)?;

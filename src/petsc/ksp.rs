@@ -20,6 +20,9 @@ pub struct SolveParams {
     /// Measure `rtol` on the unpreconditioned residual ‖b - A x‖ instead of the KSP's
     /// default norm (the preconditioned one for CG).
     pub unpreconditioned_norm: bool,
+    /// Prefix of this solver's PETSc options (KSPSetOptionsPrefix), e.g. "viscous_" for
+    /// `-viscous_ksp_type`; None reads the unprefixed `-ksp_*` and `-pc_*`.
+    pub options_prefix: Option<String>,
 }
 
 /// Outcome of a converged solve.
@@ -176,6 +179,14 @@ impl<'a> Ksp<'a> {
             let mut pc: ffi::PC = std::ptr::null_mut();
             check("KSPGetPC", ffi::KSPGetPC(ksp.raw, &mut pc))?;
             check("PCSetType", ffi::PCSetType(pc, pc_type.as_ptr()))?;
+            if let Some(prefix) = &params.options_prefix {
+                let prefix = c_string(prefix)?;
+                // PETSc copies the prefix; the KSP passes it on to its PC.
+                check(
+                    "KSPSetOptionsPrefix",
+                    ffi::KSPSetOptionsPrefix(ksp.raw, prefix.as_ptr()),
+                )?;
+            }
             check("KSPSetFromOptions", ffi::KSPSetFromOptions(ksp.raw))?;
         }
         Ok(ksp)

@@ -454,6 +454,7 @@ mod tests {
             max_iterations: 100,
             initial_guess_nonzero: false,
             unpreconditioned_norm: false,
+            options_prefix: None,
         };
         // A failed call names PETSc's own message, not only its error class.
         let misspelt = SolveParams {

@@ -7,6 +7,7 @@ mod bad_input;
 mod crash_safety;
 mod failures;
 mod fuzz;
+mod implicit_viscosity;
 mod output;
 mod physics;
 mod resume_and_stop;

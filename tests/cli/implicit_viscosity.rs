@@ -1,0 +1,182 @@
+//! The implicit viscous step (`time.viscosity = "implicit" | "crank_nicolson"`): the
+//! exact vortex decay at steps past the viscous limit, every model; rank counts; the
+//! `-viscous_` options prefix of its solver; refusal for WCSPH.
+use crate::common::*;
+
+/// Steps, limits met and vmax at t = 2 relative to the exact decay, of the isolated
+/// Lamb-Oseen vortex at Re = 5 (R = 10, nr = 40, 2 ranks), where the explicit step is
+/// limited by viscosity.
+fn low_reynolds_vortex(model: &str, viscosity: &str) -> (usize, Vec<String>, f64) {
+    let dir = tempfile::tempdir().unwrap();
+    let (model, viscosity) = (
+        format!("sph.viscosity={model}"),
+        format!("time.viscosity={viscosity}"),
+    );
+    let overrides = [
+        "domain.radius=10",
+        "domain.rings=40",
+        "flow.reynolds=5",
+        "time.end=2",
+        &model,
+        &viscosity,
+    ];
+    run_case(2, "lamb_oseen_vortex.toml", dir.path(), &overrides);
+    let vmax = *diagnostics(dir.path(), "vmax").last().unwrap();
+    let nu = 2.0 * std::f64::consts::PI * 0.5 / 5.0;
+    let exact = isph::init::lamb_oseen_exact_vmax(0.5, nu, 2.0);
+    let text = std::fs::read_to_string(dir.path().join("diagnostics.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let column = header.iter().position(|c| *c == "dt_limit").unwrap();
+    let limits: Vec<String> = lines
+        .skip(1)
+        .map(|line| line.split(',').nth(column).unwrap().to_string())
+        .collect();
+    (limits.len(), limits, vmax / exact - 1.0)
+}
+
+#[test]
+fn implicit_steps_past_the_viscous_limit_follow_the_exact_vortex_decay() {
+    for model in ["morris", "monaghan_cleary", "takeda"] {
+        let (explicit_steps, explicit_limits, explicit) = low_reynolds_vortex(model, "explicit");
+        assert!(explicit_limits.iter().all(|l| l == "viscous"), "{model}");
+        for (viscosity, bound) in [("crank_nicolson", 0.003), ("implicit", 0.015)] {
+            let (steps, limits, error) = low_reynolds_vortex(model, viscosity);
+            eprintln!(
+                "{model} {viscosity}: {steps} steps (explicit {explicit_steps}), vmax error \
+                 {:.3}% (explicit {:.3}%)",
+                100.0 * error,
+                100.0 * explicit
+            );
+            assert!(
+                limits.iter().all(|l| l != "viscous"),
+                "{model} {viscosity}: {limits:?}"
+            );
+            // Measured: 13 steps against 92.
+            assert!(
+                4 * steps <= explicit_steps,
+                "{model} {viscosity}: {steps} steps"
+            );
+            // Measured: Crank-Nicolson within 0.12 points of the explicit run's error
+            // (0.09%, 2.11%, 0.94%), backward Euler 1.06-1.09 points above it (it damps
+            // less than the exact exponential over a long step).
+            assert!(
+                (error - explicit).abs() < bound,
+                "{model} {viscosity}: vmax error {error} against the explicit {explicit}"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_block_system_gives_the_same_particles_on_one_two_and_three_ranks() {
+    // Monaghan-Cleary-Gingold couples the components: one block system per step.
+    let overrides = [
+        "domain.rings=32",
+        "time.end=0.8",
+        "output.interval=0.4",
+        "sph.viscosity=monaghan_cleary",
+        "time.viscosity=crank_nicolson",
+    ];
+    let (dirs, differences) = compare_rank_counts("lamb_oseen_dipole.toml", &overrides);
+    for (dv, dp) in differences {
+        // Two CG solves a step, each to its tolerance on a differently split matrix.
+        assert!(dv < 1e-8, "velocity differs by {dv:e} (relative)");
+        assert!(dp < 1e-7, "pressure differs by {dp:e} (relative)");
+    }
+    let summary = summary(dirs[1].path());
+    let iterations = summary["viscous_mean_ksp_iterations"].as_f64().unwrap();
+    assert!(iterations > 0.0 && iterations < 50.0, "{iterations}");
+    assert!(summary["viscous_max_true_residual"].as_f64().unwrap() < 1e-9);
+    assert!(summary["seconds"]["viscous_solve"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn the_viscous_solver_reads_its_own_prefixed_options() {
+    let dir = tempfile::tempdir().unwrap();
+    // One iteration to an unreachable tolerance: the viscous solve, not the pressure's,
+    // fails, with the reason and the prefix named.
+    let output = small_dipole(
+        2,
+        dir.path(),
+        &[
+            "--set",
+            "time.viscosity=implicit",
+            "--",
+            "-viscous_ksp_max_it",
+            "1",
+            "-viscous_ksp_rtol",
+            "1e-14",
+        ],
+    );
+    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
+    let text = stderr(&output);
+    assert!(
+        text.contains("implicit viscous solve") && text.contains("DIVERGED_ITS"),
+        "{text}"
+    );
+    // An unusable viscous option fails before the first step.
+    let dir = tempfile::tempdir().unwrap();
+    let output = small_dipole(
+        2,
+        dir.path(),
+        &[
+            "--set",
+            "time.viscosity=implicit",
+            "--",
+            "-viscous_pc_type",
+            "no_such_pc",
+        ],
+    );
+    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
+    let text = stderr(&output);
+    assert!(
+        text.contains("-viscous_") && text.contains("no_such_pc"),
+        "{text}"
+    );
+    // The pressure's options do not reach the viscous solver: the pressure solve alone
+    // is limited, and the run finishes with the viscous solves converged.
+    let dir = tempfile::tempdir().unwrap();
+    let output = small_dipole(
+        2,
+        dir.path(),
+        &[
+            "--set",
+            "time.viscosity=implicit",
+            "--",
+            "-ksp_rtol",
+            "1e-6",
+        ],
+    );
+    assert_success(&output);
+    assert!(
+        summary(dir.path())["viscous_max_true_residual"]
+            .as_f64()
+            .unwrap()
+            < 1e-9
+    );
+}
+
+#[test]
+fn wcsph_refuses_an_implicit_viscous_step_with_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = small_dipole(
+        1,
+        dir.path(),
+        &[
+            "--set",
+            "scheme=wcsph",
+            "--set",
+            "time.viscosity=crank_nicolson",
+        ],
+    );
+    assert_eq!(output.status.code(), Some(1));
+    let text = stderr(&output);
+    let errors: Vec<&str> = text.lines().filter(|l| l.starts_with("error:")).collect();
+    assert!(
+        errors.len() == 1
+            && errors[0].contains("time.viscosity")
+            && errors[0].contains("sound-speed"),
+        "{text}"
+    );
+}
