@@ -163,6 +163,22 @@ pub struct Time {
     /// implicitly, which lifts the viscous time-step criterion.
     #[serde(default)]
     pub viscosity: ViscousStep,
+    /// The ISPH pressure projection: the paper's (standard) or incremental.
+    #[serde(default)]
+    pub projection: Projection,
+}
+
+/// `time.projection`: what the ISPH pressure Poisson equation solves for.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Projection {
+    /// The pressure itself, from the intermediate velocity of the viscous term alone
+    /// (the paper's scheme).
+    #[default]
+    Standard,
+    /// The pressure's change over the step, from an intermediate velocity that already
+    /// carries the previous pressure's gradient (Goda 1979; van Kan 1986).
+    Incremental,
 }
 
 /// `time.viscosity`: how the ISPH intermediate velocity takes the viscous term.
@@ -464,6 +480,7 @@ mod defaults {
             dt: None,
             max_steps: None,
             viscosity: ViscousStep::Explicit,
+            projection: Projection::Standard,
         }
     }
     pub fn solver() -> SolverConfig {
@@ -869,6 +886,14 @@ impl Case {
                 "\"explicit\" for WCSPH: its sound-speed criterion h/(c_s + v) is far below \
                  the viscous one, so an implicit viscous step would not lengthen its steps \
                  (the implicit step is ISPH's)",
+            ));
+        }
+        if self.time.projection != Projection::Standard && self.scheme == SchemeKind::Wcsph {
+            return Err(invalid(
+                "time.projection",
+                "\"incremental\"",
+                "\"standard\" for WCSPH, which has no pressure projection (its pressure comes \
+                 from the equation of state)",
             ));
         }
         let delta = self.wcsph.density_diffusion;

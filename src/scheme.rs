@@ -42,8 +42,8 @@ pub struct StepReport {
     pub assembly_seconds: f64,
     pub setup_seconds: f64,
     pub solve_seconds: f64,
-    /// The implicit viscous step's assembly and solves (ISPH, `time.viscosity =
-    /// "implicit"`).
+    /// The viscous stage (ISPH): the explicit sum, or the implicit step's assembly and
+    /// solves.
     pub viscous_seconds: f64,
     /// Largest particle acceleration over all ranks (for the next step's Δt).
     pub max_acceleration: f64,

@@ -240,7 +240,7 @@ pub fn run<const D: usize>(
         totals.seconds.assembly += report.assembly_seconds;
         totals.seconds.preconditioner_setup += report.setup_seconds;
         totals.seconds.ksp_solve += report.solve_seconds;
-        totals.seconds.viscous_solve += report.viscous_seconds;
+        totals.seconds.viscous += report.viscous_seconds;
         totals.seconds.rest += scheme_seconds
             - report.assembly_seconds
             - report.setup_seconds

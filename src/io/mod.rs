@@ -236,9 +236,9 @@ pub struct PhaseSeconds {
     pub preconditioner_setup: f64,
     /// KSP iterations (ISPH).
     pub ksp_solve: f64,
-    /// The implicit viscous step: its assembly and KSP solves (ISPH with
-    /// `time.viscosity = "implicit"`).
-    pub viscous_solve: f64,
+    /// The ISPH viscous stage: the explicit sum, or the implicit step's assembly and
+    /// KSP solves (`time.viscosity`).
+    pub viscous: f64,
     /// Output and diagnostics.
     pub output: f64,
     /// Everything else: SPH sums, integration.
@@ -258,7 +258,7 @@ impl PhaseSeconds {
                 self.preconditioner_setup - earlier.preconditioner_setup,
             ),
             ("ksp_solve", self.ksp_solve - earlier.ksp_solve),
-            ("viscous_solve", self.viscous_solve - earlier.viscous_solve),
+            ("viscous", self.viscous - earlier.viscous),
             ("output", self.output - earlier.output),
             ("rest", self.rest - earlier.rest),
         ];

@@ -8,7 +8,11 @@
 //! 2. pressure Poisson equation  ∇²p = (ρ/Δt) ∇·v*, with the Laplacian of eq. (9),
 //!    assembled into a PETSc AIJ matrix and solved with KSP CG; p = 0 at the particle
 //!    initially at the centre (or a constant null space);
-//! 3. projection  vⁿ⁺¹ = v* - (Δt/ρ) ∇p;
+//! 3. projection  vⁿ⁺¹ = v* - (Δt/ρ) ∇p.
+//!    With `time.projection = "incremental"`, v* also carries -(Δt/ρ)∇pⁿ, the equation is
+//!    solved for the increment φ = pⁿ⁺¹ - pⁿ, and vⁿ⁺¹ = v* - (Δt/ρ)∇φ. Since the SPH
+//!    Laplacian of eq. (9) is not the divergence of the SPH gradient, the two differ:
+//!    the discrete divergence left in vⁿ⁺¹ is that of the increment, not of the pressure;
 //! 4. positions  xⁿ⁺¹ = xⁿ + Δt (vⁿ + vⁿ⁺¹)/2  (trapezoidal, second order);
 //! 5. with `sph.shifting`, the particle shift planned from xⁿ ([`crate::shifting`]).
 //!
@@ -26,6 +30,7 @@ pub use poisson::{
 };
 pub use pressure_solver::{petsc_preconditioner, PressureSolution, PressureSolver};
 
+use crate::case::Projection;
 use crate::comm;
 use crate::decomp::ParticleOrder;
 use crate::neighbors::list_skin_in_h;
@@ -120,6 +125,8 @@ pub struct Isph<'a, const D: usize> {
     /// The implicit viscous step's solver (`time.viscosity = "implicit"`), or None for
     /// the explicit step.
     pub viscous: Option<ViscousSolver<'a>>,
+    /// `time.projection`.
+    pub projection: Projection,
     totals: SolveTotals,
 }
 
@@ -154,6 +161,7 @@ impl<'a, const D: usize> Isph<'a, D> {
                 params.kernel,
             ),
             viscous,
+            projection: case.time.projection,
             totals: SolveTotals::default(),
         }
     }
@@ -249,47 +257,76 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             .shifting
             .map(|shifting| shifting.plan(particles, view.neighbors, dt));
 
-        // 1. Intermediate velocity from the viscous term.
+        // 1. Intermediate velocity from the viscous term (and, for the incremental
+        //    projection, the previous pressure's gradient).
         let started = std::time::Instant::now();
         let (mut intermediate, axial) = self.viscous_step(comm, particles, view, dt)?;
         let viscous_seconds = started.elapsed().as_secs_f64();
-        view.halo.update_vectors(comm, &mut intermediate);
         // The axial velocity takes only the viscous step: no pressure gradient acts on it.
         if let Some(axial) = axial {
             particles.axial_velocity[..owned].copy_from_slice(&axial);
         }
+        let previous_gradient = (self.projection == Projection::Incremental).then(|| {
+            let gradient = operators::pressure_gradient_difference(particles, view.neighbors);
+            for a in (0..owned).filter(|&a| !particles.boundary[a]) {
+                intermediate[a] -= gradient[a] * (dt / particles.density[a]);
+            }
+            gradient
+        });
+        view.halo.update_vectors(comm, &mut intermediate);
 
-        // 2. Pressure Poisson equation, eq. (9): A p = -(ρ/Δt) ∇·v*.
+        // 2. Pressure Poisson equation, eq. (9): A p = -(ρ/Δt) ∇·v*, for the pressure
+        //    itself or (incremental) its change over the step.
         let divergence = operators::divergence(particles, view.neighbors, &intermediate);
         let rhs: Vec<f64> = (0..owned)
             .map(|a| -particles.density[a] / dt * divergence[a])
             .collect();
-        let solution =
-            match self
-                .solver
-                .solve(comm, particles, view.neighbors, view.generation, &rhs)
-            {
-                Ok(solution) => solution,
-                // Non-convergence is seen alike by every rank: stop cleanly.
-                Err(petsc::PetscError::NotConverged(reason)) => return Err(reason.into()),
-                // A failed PETSc call may leave other ranks inside a collective: abort them all.
-                Err(error) => {
-                    log::error!("pressure solve failed: {error}; aborting all ranks");
-                    comm.abort(3)
-                }
-            };
+        // The increment's guess is 0; the pressure's the previous pressure.
+        let guess = match previous_gradient {
+            Some(_) => vec![0.0; owned],
+            None => particles.pressure[..owned].to_vec(),
+        };
+        let solution = match self.solver.solve(
+            comm,
+            particles,
+            view.neighbors,
+            view.generation,
+            &rhs,
+            &guess,
+        ) {
+            Ok(solution) => solution,
+            // Non-convergence is seen alike by every rank: stop cleanly.
+            Err(petsc::PetscError::NotConverged(reason)) => return Err(reason.into()),
+            // A failed PETSc call may leave other ranks inside a collective: abort them all.
+            Err(error) => {
+                log::error!("pressure solve failed: {error}; aborting all ranks");
+                comm.abort(3)
+            }
+        };
         self.totals.add(&solution);
-        particles.pressure[..owned].copy_from_slice(&solution.pressure);
+        match previous_gradient {
+            Some(_) => {
+                for (p, increment) in particles.pressure.iter_mut().zip(&solution.pressure) {
+                    *p += increment;
+                }
+            }
+            None => particles.pressure[..owned].copy_from_slice(&solution.pressure),
+        }
         view.halo.update_scalars(comm, &mut particles.pressure);
 
-        // 3. Projection onto (discretely) divergence-free velocities.
+        // 3. Projection onto (discretely) divergence-free velocities: by the new pressure's
+        //    gradient, less the previous one's already in v* (incremental).
         let gradient = operators::pressure_gradient_difference(particles, view.neighbors);
         let mut max_acceleration = 0.0f64;
         for a in 0..owned {
             if particles.boundary[a] {
                 continue;
             }
-            let new_velocity = intermediate[a] - gradient[a] * (dt / particles.density[a]);
+            let mut change = gradient[a];
+            if let Some(previous) = &previous_gradient {
+                change -= previous[a];
+            }
+            let new_velocity = intermediate[a] - change * (dt / particles.density[a]);
             // Kept (and written) for the next step's acceleration criterion.
             particles.acceleration[a] = (new_velocity - old_velocity[a]) / dt;
             max_acceleration = max_acceleration.max(particles.acceleration[a].norm());

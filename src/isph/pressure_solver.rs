@@ -239,7 +239,8 @@ impl<'a> PressureSolver<'a> {
             .unwrap_or_else(|e| format!("unknown ({e})"))
     }
 
-    /// Solves A p = rhs for the owned particles (collective). `generation` identifies the
+    /// Solves A p = rhs for the owned particles (collective), from `guess` with
+    /// `solver.initial_guess = "previous"` (else from 0). `generation` identifies the
     /// particle-to-row numbering (see [`StepView::generation`]): the preconditioner of an
     /// earlier step is reused only within the same numbering.
     pub fn solve<const D: usize>(
@@ -249,6 +250,7 @@ impl<'a> PressureSolver<'a> {
         neighbors: &NeighborList,
         generation: usize,
         rhs: &[f64],
+        guess: &[f64],
     ) -> petsc::Result<PressureSolution> {
         let raw = self.comm;
         let owned = particles.owned();
@@ -354,7 +356,7 @@ impl<'a> PressureSolver<'a> {
         b.set_local(&rhs)?;
         let mut x = Vector::new(raw, owned, global)?;
         if self.initial_guess == InitialGuess::Previous {
-            x.set_local(&particles.pressure[..owned])?;
+            x.set_local(guess)?;
         }
         let assembly_seconds = started.elapsed().as_secs_f64();
         let started = Instant::now();

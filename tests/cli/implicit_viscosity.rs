@@ -88,7 +88,7 @@ fn the_block_system_gives_the_same_particles_on_one_two_and_three_ranks() {
     let iterations = summary["viscous_mean_ksp_iterations"].as_f64().unwrap();
     assert!(iterations > 0.0 && iterations < 50.0, "{iterations}");
     assert!(summary["viscous_max_true_residual"].as_f64().unwrap() < 1e-9);
-    assert!(summary["seconds"]["viscous_solve"].as_f64().unwrap() > 0.0);
+    assert!(summary["seconds"]["viscous"].as_f64().unwrap() > 0.0);
 }
 
 #[test]

@@ -10,6 +10,7 @@ mod fuzz;
 mod implicit_viscosity;
 mod output;
 mod physics;
+mod projection;
 mod resume_and_stop;
 mod shifting;
 mod solver;

@@ -1,0 +1,79 @@
+//! The incremental pressure projection (`time.projection = "incremental"`): the same
+//! isolated-vortex decay, rank counts, and resume to the bit (the previous pressure is
+//! state it carries over the step).
+use crate::common::*;
+use crate::resume_and_stop::whole_and_resumed_runs;
+
+#[test]
+fn incremental_runs_agree_over_ranks_and_resume_to_the_bit_on_one_rank() {
+    let overrides = [
+        "time.projection=incremental",
+        "domain.rings=32",
+        "time.end=0.8",
+        "output.interval=0.4",
+    ];
+    let (_, differences) = compare_rank_counts("lamb_oseen_dipole.toml", &overrides);
+    for (dv, dp) in differences {
+        assert!(dv < 1e-8, "velocity differs by {dv:e} (relative)");
+        assert!(dp < 1e-7, "pressure differs by {dp:e} (relative)");
+    }
+    // With the implicit viscous step too, whose solver starts from vⁿ.
+    let extra = [
+        "time.projection=incremental",
+        "time.viscosity=crank_nicolson",
+    ];
+    let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole.toml", 1, 48, 1.0, &extra);
+    assert!(dv == 0.0 && dp == 0.0, "1 rank: {dv:e}, {dp:e}");
+}
+
+#[test]
+fn the_incremental_projection_keeps_the_exact_vortex_decay() {
+    // R = 10, nr = 60, t = 2, Morris, 2 ranks (as the standard projection's test).
+    let vmax_error = |projection: &str| {
+        let dir = tempfile::tempdir().unwrap();
+        let projection = format!("time.projection={projection}");
+        let overrides = [
+            "domain.radius=10",
+            "domain.rings=60",
+            "time.end=2",
+            &projection,
+        ];
+        run_case(2, "lamb_oseen_vortex.toml", dir.path(), &overrides);
+        let vmax = *diagnostics(dir.path(), "vmax").last().unwrap();
+        let exact = isph::init::lamb_oseen_exact_vmax(0.5, std::f64::consts::PI / 100.0, 2.0);
+        vmax / exact - 1.0
+    };
+    let (standard, incremental) = (vmax_error("standard"), vmax_error("incremental"));
+    eprintln!(
+        "vmax error: standard {:.3}%, incremental {:.3}%",
+        100.0 * standard,
+        100.0 * incremental
+    );
+    assert!(incremental.abs() < 0.02, "incremental: {incremental}");
+    assert!(
+        (incremental - standard).abs() < 0.005,
+        "{incremental} against {standard}"
+    );
+}
+
+#[test]
+fn wcsph_refuses_the_incremental_projection() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = small_dipole(
+        1,
+        dir.path(),
+        &[
+            "--set",
+            "scheme=wcsph",
+            "--set",
+            "time.projection=incremental",
+        ],
+    );
+    assert_eq!(output.status.code(), Some(1));
+    let text = stderr(&output);
+    let errors: Vec<&str> = text.lines().filter(|l| l.starts_with("error:")).collect();
+    assert!(
+        errors.len() == 1 && errors[0].contains("time.projection"),
+        "{text}"
+    );
+}
