@@ -225,13 +225,16 @@ impl<'a> ViscousSolver<'a> {
         })
     }
 
-    /// Solves `rows` x = b for each (b, initial guess) of `systems`, all with the same
-    /// matrix and one KSP (collective). Returns the solutions in the same order.
+    /// Solves `rows` x = b for each (v, initial guess) of `systems`, all with the same
+    /// matrix A = V(I − θΔt Π) and one KSP (collective), where b is the θ-scheme's
+    /// right-hand side V(I + (1 − θ)Δt Π) v = (V v − (1 − θ) A v)/θ: the explicit half
+    /// of Crank-Nicolson is one product with the assembled matrix instead of another SPH
+    /// sum. `volume_times` is V v (0 on the boundary). Returns the solutions in order.
     pub fn solve(
         &mut self,
         comm: &SimpleCommunicator,
         rows: &ViscousRows,
-        systems: &[(Vec<f64>, Vec<f64>)],
+        systems: &[ThetaSystem],
     ) -> petsc::Result<Vec<Vec<f64>>> {
         let local = rows.offsets.len() - 1;
         let global = comm::sum(comm, local as f64) as usize;
@@ -245,12 +248,23 @@ impl<'a> ViscousSolver<'a> {
         let matrix = Matrix::from_rows(self.comm, petsc_rows)?;
         let mut ksp = Ksp::new(self.comm, &self.params)?;
         ksp.set_operator(&matrix)?;
+        let theta = self.theta;
         let mut solutions = Vec::with_capacity(systems.len());
-        for (rhs, guess) in systems {
+        for system in systems {
             let mut b = Vector::new(self.comm, local, global)?;
-            b.set_local(rhs)?;
             let mut x = Vector::new(self.comm, local, global)?;
-            x.set_local(guess)?;
+            x.set_local(&system.current)?;
+            if theta < 1.0 {
+                // b = (V v − (1 − θ) A v)/θ, with x = v for the product.
+                matrix.multiply(&x, &mut b)?;
+                b.with_local_mut(|b| {
+                    for (b, volume_times) in b.iter_mut().zip(&system.volume_times) {
+                        *b = (volume_times - (1.0 - theta) * *b) / theta;
+                    }
+                })?;
+            } else {
+                b.set_local(&system.volume_times)?;
+            }
             let info = ksp.solve(&b, &mut x)?;
             self.totals.add(&info);
             solutions.push(x.to_local_vec()?);
@@ -259,9 +273,15 @@ impl<'a> ViscousSolver<'a> {
     }
 }
 
+/// One right-hand side of [`ViscousSolver::solve`]: the current field v (also the first
+/// guess) and V v.
+pub struct ThetaSystem {
+    pub current: Vec<f64>,
+    pub volume_times: Vec<f64>,
+}
+
 /// The intermediate velocity v* of the owned particles, from
 /// (I − θΔt Π) v* = vⁿ + (1 − θ)Δt Π(vⁿ) with the model's coupling (collective).
-#[allow(clippy::too_many_arguments)]
 pub fn implicit_velocity<const D: usize>(
     solver: &mut ViscousSolver,
     comm: &SimpleCommunicator,
@@ -270,26 +290,17 @@ pub fn implicit_velocity<const D: usize>(
     model: ViscosityModel,
     params: &ViscosityParams<D>,
     dt: f64,
-    theta: f64,
 ) -> petsc::Result<Vec<SVector<f64, D>>> {
     let owned = particles.owned();
-    // The explicit part vⁿ + (1 − θ)Δt Π(vⁿ), and vⁿ as the first guess.
-    let mut explicit = particles.velocity[..owned].to_vec();
-    if theta < 1.0 {
-        let rate = model.acceleration(particles, neighbors, params);
-        for (v, rate) in explicit.iter_mut().zip(&rate) {
-            *v += rate * ((1.0 - theta) * dt);
-        }
-    }
-    // Vₐ times it (0 on the boundary, whose rows say vₐ = 0).
-    let rhs_of = |a: usize, i: usize| {
+    let dt = solver.theta * dt;
+    // Vₐ vₐⁿ (0 on the boundary, whose rows say vₐ = 0).
+    let volume_times = |a: usize, i: usize| {
         if particles.boundary[a] {
             0.0
         } else {
-            operators::volume(particles, a) * explicit[a][i]
+            operators::volume(particles, a) * particles.velocity[a][i]
         }
     };
-    let dt = theta * dt;
     let mut velocity = vec![SVector::<f64, D>::zeros(); owned];
     if model.couples_components() {
         let rows = assemble_viscous_rows::<D, D, _>(particles, neighbors, dt, |pair| {
@@ -303,10 +314,10 @@ pub fn implicit_velocity<const D: usize>(
                 .map(|(a, i)| value(a, i))
                 .collect()
         };
-        let system = (
-            interleaved(&rhs_of),
-            interleaved(&|a, i| particles.velocity[a][i]),
-        );
+        let system = ThetaSystem {
+            current: interleaved(&|a, i| particles.velocity[a][i]),
+            volume_times: interleaved(&volume_times),
+        };
         let solution = solver.solve(comm, &rows, &[system])?;
         for (a, v) in velocity.iter_mut().enumerate() {
             for i in 0..D {
@@ -317,12 +328,10 @@ pub fn implicit_velocity<const D: usize>(
         let rows = assemble_viscous_rows::<D, 1, _>(particles, neighbors, dt, |pair| {
             SMatrix::<f64, 1, 1>::new(model.pair_coupling(particles, pair, params).isotropic)
         });
-        let systems: Vec<(Vec<f64>, Vec<f64>)> = (0..D)
-            .map(|i| {
-                (
-                    (0..owned).map(|a| rhs_of(a, i)).collect(),
-                    (0..owned).map(|a| particles.velocity[a][i]).collect(),
-                )
+        let systems: Vec<ThetaSystem> = (0..D)
+            .map(|i| ThetaSystem {
+                current: (0..owned).map(|a| particles.velocity[a][i]).collect(),
+                volume_times: (0..owned).map(|a| volume_times(a, i)).collect(),
             })
             .collect();
         let solutions = solver.solve(comm, &rows, &systems)?;
@@ -337,7 +346,6 @@ pub fn implicit_velocity<const D: usize>(
 
 /// The axial velocity w* of the owned particles after the implicit viscous step,
 /// (I − θΔt ν∇²) w* = wⁿ + (1 − θ)Δt ν∇²wⁿ with the model's axial coupling (collective).
-#[allow(clippy::too_many_arguments)]
 pub fn implicit_axial_velocity<const D: usize>(
     solver: &mut ViscousSolver,
     comm: &SimpleCommunicator,
@@ -346,30 +354,24 @@ pub fn implicit_axial_velocity<const D: usize>(
     model: ViscosityModel,
     params: &ViscosityParams<D>,
     dt: f64,
-    theta: f64,
 ) -> petsc::Result<Vec<f64>> {
     let owned = particles.owned();
-    let mut explicit = particles.axial_velocity[..owned].to_vec();
-    if theta < 1.0 {
-        let rate = model.axial_acceleration(particles, neighbors, params);
-        for (w, rate) in explicit.iter_mut().zip(&rate) {
-            *w += rate * ((1.0 - theta) * dt);
-        }
-    }
-    let rows = assemble_viscous_rows::<D, 1, _>(particles, neighbors, theta * dt, |pair| {
+    let rows = assemble_viscous_rows::<D, 1, _>(particles, neighbors, solver.theta * dt, |pair| {
         SMatrix::<f64, 1, 1>::new(axial_coupling(model, particles, pair, params))
     });
-    let rhs = (0..owned)
-        .map(|a| {
-            if particles.boundary[a] {
-                0.0
-            } else {
-                operators::volume(particles, a) * explicit[a]
-            }
-        })
-        .collect();
-    let guess = particles.axial_velocity[..owned].to_vec();
-    let mut solutions = solver.solve(comm, &rows, &[(rhs, guess)])?;
+    let system = ThetaSystem {
+        current: particles.axial_velocity[..owned].to_vec(),
+        volume_times: (0..owned)
+            .map(|a| {
+                if particles.boundary[a] {
+                    0.0
+                } else {
+                    operators::volume(particles, a) * particles.axial_velocity[a]
+                }
+            })
+            .collect(),
+    };
+    let mut solutions = solver.solve(comm, &rows, &[system])?;
     Ok(solutions.remove(0))
 }
 

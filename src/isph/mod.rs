@@ -201,7 +201,6 @@ impl<const D: usize> Isph<'_, D> {
             });
             return Ok((intermediate, axial));
         };
-        let theta = solver.theta;
         let solved = implicit_viscosity::implicit_velocity(
             solver,
             comm,
@@ -210,7 +209,6 @@ impl<const D: usize> Isph<'_, D> {
             self.viscosity,
             &self.params,
             dt,
-            theta,
         )
         .and_then(|velocity| {
             intermediate[..owned].copy_from_slice(&velocity);
@@ -224,7 +222,6 @@ impl<const D: usize> Isph<'_, D> {
                         self.viscosity,
                         &self.params,
                         dt,
-                        theta,
                     )
                 })
                 .transpose()

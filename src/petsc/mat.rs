@@ -159,6 +159,13 @@ impl<'a> Matrix<'a> {
     pub fn set_constant_null_space(&mut self, comm: super::Comm) -> Result<()> {
         attach_constant_null_space(self.raw, comm)
     }
+
+    /// y = A x (MatMult, collective); `x` and `y` have the matrix's row layout.
+    pub fn multiply(&self, x: &super::Vector, y: &mut super::Vector) -> Result<()> {
+        // SAFETY: all three objects are valid and alive; x and y are distinct vectors
+        // (one borrowed shared, one exclusive), whose sizes PETSc checks against A's.
+        check("MatMult", unsafe { ffi::MatMult(self.raw, x.raw, y.raw) })
+    }
 }
 
 impl Drop for Matrix<'_> {

@@ -57,8 +57,8 @@ fn implicit_steps_past_the_viscous_limit_follow_the_exact_vortex_decay() {
                 4 * steps <= explicit_steps,
                 "{model} {viscosity}: {steps} steps"
             );
-            // Measured: Crank-Nicolson within 0.12 points of the explicit run's error
-            // (0.09%, 2.11%, 0.94%), backward Euler 1.06-1.09 points above it (it damps
+            // Measured: Crank-Nicolson within 0.13 points of the explicit run's error
+            // (0.06%, 2.09%, 0.92%), backward Euler 0.98-1.09 points above it (it damps
             // less than the exact exponential over a long step).
             assert!(
                 (error - explicit).abs() < bound,
