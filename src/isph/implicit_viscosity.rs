@@ -23,7 +23,7 @@
 //!
 //! The solver is its own PETSc KSP with the options prefix `viscous_` (`-viscous_ksp_type`,
 //! `-viscous_pc_type`, ...), so the pressure's `-ksp_*` options do not reach it.
-use super::pressure_solver::try_set_up;
+use super::pressure_solver::check_on_test_matrix;
 use crate::comm;
 use crate::neighbors::NeighborList;
 use crate::operators::{self, Pair};
@@ -207,16 +207,12 @@ impl<'a> ViscousSolver<'a> {
             unpreconditioned_norm: true,
             options_prefix: Some(OPTIONS_PREFIX.into()),
         };
-        let tried = try_set_up(petsc_comm, comm.rank() as usize, &params);
-        if !petsc::all_ranks_agree(petsc_comm, tried.is_ok())? {
-            let error = tried
-                .err()
-                .map_or("on another rank".to_string(), |e| e.to_string());
-            return Err(petsc::PetscError::Invalid(format!(
-                "the viscous solver's options (-{OPTIONS_PREFIX}*) fail on a small test \
-                 matrix, before the first step: {error}"
-            )));
-        }
+        check_on_test_matrix(
+            petsc_comm,
+            comm.rank() as usize,
+            &params,
+            &format!("the viscous solver's options (-{OPTIONS_PREFIX}*)"),
+        )?;
         Ok(ViscousSolver {
             theta,
             comm: petsc_comm,
@@ -280,99 +276,102 @@ pub struct ThetaSystem {
     pub volume_times: Vec<f64>,
 }
 
-/// The intermediate velocity v* of the owned particles, from
-/// (I − θΔt Π) v* = vⁿ + (1 − θ)Δt Π(vⁿ) with the model's coupling (collective).
-pub fn implicit_velocity<const D: usize>(
-    solver: &mut ViscousSolver,
-    comm: &SimpleCommunicator,
-    particles: &Particles<D>,
-    neighbors: &NeighborList,
-    model: ViscosityModel,
-    params: &ViscosityParams<D>,
-    dt: f64,
-) -> petsc::Result<Vec<SVector<f64, D>>> {
-    let owned = particles.owned();
-    let dt = solver.theta * dt;
-    // Vₐ vₐⁿ (0 on the boundary, whose rows say vₐ = 0).
-    let volume_times = |a: usize, i: usize| {
-        if particles.boundary[a] {
-            0.0
-        } else {
-            operators::volume(particles, a) * particles.velocity[a][i]
-        }
-    };
-    let mut velocity = vec![SVector::<f64, D>::zeros(); owned];
-    if model.couples_components() {
-        let rows = assemble_viscous_rows::<D, D, _>(particles, neighbors, dt, |pair| {
-            model
-                .pair_coupling(particles, pair, params)
-                .matrix(&pair.r_ab)
-        });
-        let interleaved = |value: &dyn Fn(usize, usize) -> f64| -> Vec<f64> {
-            (0..owned)
-                .flat_map(|a| (0..D).map(move |i| (a, i)))
-                .map(|(a, i)| value(a, i))
-                .collect()
-        };
-        let system = ThetaSystem {
-            current: interleaved(&|a, i| particles.velocity[a][i]),
-            volume_times: interleaved(&volume_times),
-        };
-        let solution = solver.solve(comm, &rows, &[system])?;
-        for (a, v) in velocity.iter_mut().enumerate() {
-            for i in 0..D {
-                v[i] = solution[0][D * a + i];
-            }
-        }
-    } else {
-        let rows = assemble_viscous_rows::<D, 1, _>(particles, neighbors, dt, |pair| {
-            SMatrix::<f64, 1, 1>::new(model.pair_coupling(particles, pair, params).isotropic)
-        });
-        let systems: Vec<ThetaSystem> = (0..D)
-            .map(|i| ThetaSystem {
-                current: (0..owned).map(|a| particles.velocity[a][i]).collect(),
-                volume_times: (0..owned).map(|a| volume_times(a, i)).collect(),
-            })
-            .collect();
-        let solutions = solver.solve(comm, &rows, &systems)?;
-        for (i, solution) in solutions.iter().enumerate() {
-            for (v, value) in velocity.iter_mut().zip(solution) {
-                v[i] = *value;
-            }
-        }
-    }
-    Ok(velocity)
+/// One step's implicit viscous stage: the particles and lists at the step's start, the
+/// model and Δt.
+pub struct ImplicitStep<'s, const D: usize> {
+    pub comm: &'s SimpleCommunicator,
+    pub particles: &'s Particles<D>,
+    pub neighbors: &'s NeighborList,
+    pub model: ViscosityModel,
+    pub params: &'s ViscosityParams<D>,
+    pub dt: f64,
 }
 
-/// The axial velocity w* of the owned particles after the implicit viscous step,
-/// (I − θΔt ν∇²) w* = wⁿ + (1 − θ)Δt ν∇²wⁿ with the model's axial coupling (collective).
-pub fn implicit_axial_velocity<const D: usize>(
-    solver: &mut ViscousSolver,
-    comm: &SimpleCommunicator,
-    particles: &Particles<D>,
-    neighbors: &NeighborList,
-    model: ViscosityModel,
-    params: &ViscosityParams<D>,
-    dt: f64,
-) -> petsc::Result<Vec<f64>> {
-    let owned = particles.owned();
-    let rows = assemble_viscous_rows::<D, 1, _>(particles, neighbors, solver.theta * dt, |pair| {
-        SMatrix::<f64, 1, 1>::new(axial_coupling(model, particles, pair, params))
-    });
-    let system = ThetaSystem {
-        current: particles.axial_velocity[..owned].to_vec(),
-        volume_times: (0..owned)
-            .map(|a| {
-                if particles.boundary[a] {
-                    0.0
-                } else {
-                    operators::volume(particles, a) * particles.axial_velocity[a]
+impl<const D: usize> ImplicitStep<'_, D> {
+    /// The intermediate velocity v* of the owned particles, from
+    /// (I − θΔt Π) v* = vⁿ + (1 − θ)Δt Π(vⁿ) with the model's coupling (collective).
+    pub fn velocity(&self, solver: &mut ViscousSolver) -> petsc::Result<Vec<SVector<f64, D>>> {
+        let (particles, model, params) = (self.particles, self.model, self.params);
+        let owned = particles.owned();
+        let dt = solver.theta * self.dt;
+        // Vₐ vₐⁿ (0 on the boundary, whose rows say vₐ = 0).
+        let volume_times = |a: usize, i: usize| {
+            if particles.boundary[a] {
+                0.0
+            } else {
+                operators::volume(particles, a) * particles.velocity[a][i]
+            }
+        };
+        let mut velocity = vec![SVector::<f64, D>::zeros(); owned];
+        if model.couples_components() {
+            let rows = assemble_viscous_rows::<D, D, _>(particles, self.neighbors, dt, |pair| {
+                model
+                    .pair_coupling(particles, pair, params)
+                    .matrix(&pair.r_ab)
+            });
+            let interleaved = |value: &dyn Fn(usize, usize) -> f64| -> Vec<f64> {
+                (0..owned)
+                    .flat_map(|a| (0..D).map(move |i| (a, i)))
+                    .map(|(a, i)| value(a, i))
+                    .collect()
+            };
+            let system = ThetaSystem {
+                current: interleaved(&|a, i| particles.velocity[a][i]),
+                volume_times: interleaved(&volume_times),
+            };
+            let solution = solver.solve(self.comm, &rows, &[system])?;
+            for (a, v) in velocity.iter_mut().enumerate() {
+                for i in 0..D {
+                    v[i] = solution[0][D * a + i];
                 }
-            })
-            .collect(),
-    };
-    let mut solutions = solver.solve(comm, &rows, &[system])?;
-    Ok(solutions.remove(0))
+            }
+        } else {
+            let rows = assemble_viscous_rows::<D, 1, _>(particles, self.neighbors, dt, |pair| {
+                SMatrix::<f64, 1, 1>::new(model.pair_coupling(particles, pair, params).isotropic)
+            });
+            let systems: Vec<ThetaSystem> = (0..D)
+                .map(|i| ThetaSystem {
+                    current: (0..owned).map(|a| particles.velocity[a][i]).collect(),
+                    volume_times: (0..owned).map(|a| volume_times(a, i)).collect(),
+                })
+                .collect();
+            let solutions = solver.solve(self.comm, &rows, &systems)?;
+            for (i, solution) in solutions.iter().enumerate() {
+                for (v, value) in velocity.iter_mut().zip(solution) {
+                    v[i] = *value;
+                }
+            }
+        }
+        Ok(velocity)
+    }
+
+    /// The axial velocity w* of the owned particles after the implicit viscous step,
+    /// (I − θΔt ν∇²) w* = wⁿ + (1 − θ)Δt ν∇²wⁿ with the model's axial coupling
+    /// (collective).
+    pub fn axial_velocity(&self, solver: &mut ViscousSolver) -> petsc::Result<Vec<f64>> {
+        let (particles, model, params) = (self.particles, self.model, self.params);
+        let owned = particles.owned();
+        let rows = assemble_viscous_rows::<D, 1, _>(
+            particles,
+            self.neighbors,
+            solver.theta * self.dt,
+            |pair| SMatrix::<f64, 1, 1>::new(axial_coupling(model, particles, pair, params)),
+        );
+        let system = ThetaSystem {
+            current: particles.axial_velocity[..owned].to_vec(),
+            volume_times: (0..owned)
+                .map(|a| {
+                    if particles.boundary[a] {
+                        0.0
+                    } else {
+                        operators::volume(particles, a) * particles.axial_velocity[a]
+                    }
+                })
+                .collect(),
+        };
+        let mut solutions = solver.solve(self.comm, &rows, &[system])?;
+        Ok(solutions.remove(0))
+    }
 }
 
 #[cfg(test)]

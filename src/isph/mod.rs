@@ -201,30 +201,18 @@ impl<const D: usize> Isph<'_, D> {
             });
             return Ok((intermediate, axial));
         };
-        let solved = implicit_viscosity::implicit_velocity(
-            solver,
+        let step = implicit_viscosity::ImplicitStep {
             comm,
             particles,
-            view.neighbors,
-            self.viscosity,
-            &self.params,
+            neighbors: view.neighbors,
+            model: self.viscosity,
+            params: &self.params,
             dt,
-        )
-        .and_then(|velocity| {
+        };
+        let axial = self.axial;
+        let solved = step.velocity(solver).and_then(|velocity| {
             intermediate[..owned].copy_from_slice(&velocity);
-            self.axial
-                .then(|| {
-                    implicit_viscosity::implicit_axial_velocity(
-                        solver,
-                        comm,
-                        particles,
-                        view.neighbors,
-                        self.viscosity,
-                        &self.params,
-                        dt,
-                    )
-                })
-                .transpose()
+            axial.then(|| step.axial_velocity(solver)).transpose()
         });
         match solved {
             Ok(axial) => Ok((intermediate, axial)),

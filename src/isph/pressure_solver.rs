@@ -113,11 +113,7 @@ pub fn petsc_preconditioner(
 /// unknown one) thus fail before the run, as an error the ranks agree on; in a step's
 /// KSPSetUp a failed call aborts all ranks, since another rank may be waiting in a
 /// collective call.
-pub(super) fn try_set_up(
-    comm: petsc::Comm,
-    rank: usize,
-    params: &SolveParams,
-) -> petsc::Result<()> {
+fn try_set_up(comm: petsc::Comm, rank: usize, params: &SolveParams) -> petsc::Result<()> {
     const ROWS_PER_RANK: usize = 4;
     let global = ROWS_PER_RANK * comm.size();
     let first = rank * ROWS_PER_RANK;
@@ -139,6 +135,26 @@ pub(super) fn try_set_up(
     let mut ksp = Ksp::new(comm, params)?;
     ksp.set_operator(&matrix)?;
     ksp.set_up()
+}
+
+/// [`try_set_up`] on every rank, and one error all ranks agree on if it fails anywhere:
+/// "`what` fail on a small test matrix, before the first step: ..." (collective).
+pub(super) fn check_on_test_matrix(
+    comm: petsc::Comm,
+    rank: usize,
+    params: &SolveParams,
+    what: &str,
+) -> petsc::Result<()> {
+    let tried = try_set_up(comm, rank, params);
+    if petsc::all_ranks_agree(comm, tried.is_ok())? {
+        return Ok(());
+    }
+    let error = tried
+        .err()
+        .map_or("on another rank".to_string(), |e| e.to_string());
+    Err(petsc::PetscError::Invalid(format!(
+        "{what} fail on a small test matrix, before the first step: {error}"
+    )))
 }
 
 impl<'a> PressureSolver<'a> {
@@ -187,15 +203,12 @@ impl<'a> PressureSolver<'a> {
                  or -pc_type bjacobi -sub_pc_type {pc_type}"
             )));
         }
-        let tried = try_set_up(petsc_comm, comm.rank() as usize, &params);
-        if !petsc::all_ranks_agree(petsc_comm, tried.is_ok())? {
-            let error = tried
-                .err()
-                .map_or("on another rank".to_string(), |e| e.to_string());
-            return Err(petsc::PetscError::Invalid(format!(
-                "the solver options fail on a small test matrix, before the first step: {error}"
-            )));
-        }
+        check_on_test_matrix(
+            petsc_comm,
+            comm.rank() as usize,
+            &params,
+            "the solver options",
+        )?;
         if solver.pc == Preconditioner::Icc && ranks > 1 && pc_type == "bjacobi" {
             log::info!(
                 "pc = \"icc\" on {ranks} ranks: block Jacobi with ICC(0) on each rank's block"

@@ -121,3 +121,23 @@ fn wcsph_refuses_a_sound_speed_with_mach_above_0_3() {
         stderr(&output)
     );
 }
+
+#[test]
+fn wcsph_refuses_the_isph_time_options_with_the_reason() {
+    for (option, reason) in [
+        ("time.viscosity=crank_nicolson", "sound-speed"),
+        ("time.viscosity=implicit", "sound-speed"),
+        ("time.projection=incremental", "no pressure projection"),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let output = small_dipole(1, dir.path(), &["--set", "scheme=wcsph", "--set", option]);
+        assert_eq!(output.status.code(), Some(1), "{option}");
+        let text = stderr(&output);
+        let errors: Vec<&str> = text.lines().filter(|l| l.starts_with("error:")).collect();
+        let key = option.split('=').next().unwrap();
+        assert!(
+            errors.len() == 1 && errors[0].contains(key) && errors[0].contains(reason),
+            "{option}: {text}"
+        );
+    }
+}

@@ -1,6 +1,6 @@
 //! The implicit viscous step (`time.viscosity = "implicit" | "crank_nicolson"`): the
 //! exact vortex decay at steps past the viscous limit, every model; rank counts; the
-//! `-viscous_` options prefix of its solver; refusal for WCSPH.
+//! `-viscous_` options prefix of its solver (WCSPH's refusal is in `bad_input`).
 use crate::common::*;
 
 /// Steps, limits met and vmax at t = 2 relative to the exact decay, of the isolated
@@ -91,24 +91,21 @@ fn the_block_system_gives_the_same_particles_on_one_two_and_three_ranks() {
     assert!(summary["seconds"]["viscous"].as_f64().unwrap() > 0.0);
 }
 
+/// The small dipole with the implicit viscous step and `petsc` options, in a fresh
+/// directory (returned with the output).
+fn implicit_dipole(petsc: &[&str]) -> (tempfile::TempDir, std::process::Output) {
+    let dir = tempfile::tempdir().unwrap();
+    let args = [&["--set", "time.viscosity=implicit", "--"][..], petsc].concat();
+    let output = small_dipole(2, dir.path(), &args);
+    (dir, output)
+}
+
 #[test]
 fn the_viscous_solver_reads_its_own_prefixed_options() {
-    let dir = tempfile::tempdir().unwrap();
     // One iteration to an unreachable tolerance: the viscous solve, not the pressure's,
     // fails, with the reason and the prefix named.
-    let output = small_dipole(
-        2,
-        dir.path(),
-        &[
-            "--set",
-            "time.viscosity=implicit",
-            "--",
-            "-viscous_ksp_max_it",
-            "1",
-            "-viscous_ksp_rtol",
-            "1e-14",
-        ],
-    );
+    let (_dir, output) =
+        implicit_dipole(&["-viscous_ksp_max_it", "1", "-viscous_ksp_rtol", "1e-14"]);
     assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
     let text = stderr(&output);
     assert!(
@@ -116,18 +113,7 @@ fn the_viscous_solver_reads_its_own_prefixed_options() {
         "{text}"
     );
     // An unusable viscous option fails before the first step.
-    let dir = tempfile::tempdir().unwrap();
-    let output = small_dipole(
-        2,
-        dir.path(),
-        &[
-            "--set",
-            "time.viscosity=implicit",
-            "--",
-            "-viscous_pc_type",
-            "no_such_pc",
-        ],
-    );
+    let (_dir, output) = implicit_dipole(&["-viscous_pc_type", "no_such_pc"]);
     assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
     let text = stderr(&output);
     assert!(
@@ -135,48 +121,13 @@ fn the_viscous_solver_reads_its_own_prefixed_options() {
         "{text}"
     );
     // The pressure's options do not reach the viscous solver: the pressure solve alone
-    // is limited, and the run finishes with the viscous solves converged.
-    let dir = tempfile::tempdir().unwrap();
-    let output = small_dipole(
-        2,
-        dir.path(),
-        &[
-            "--set",
-            "time.viscosity=implicit",
-            "--",
-            "-ksp_rtol",
-            "1e-6",
-        ],
-    );
+    // is loosened, and the run finishes with the viscous solves at their tolerance.
+    let (dir, output) = implicit_dipole(&["-ksp_rtol", "1e-6"]);
     assert_success(&output);
     assert!(
         summary(dir.path())["viscous_max_true_residual"]
             .as_f64()
             .unwrap()
             < 1e-9
-    );
-}
-
-#[test]
-fn wcsph_refuses_an_implicit_viscous_step_with_the_reason() {
-    let dir = tempfile::tempdir().unwrap();
-    let output = small_dipole(
-        1,
-        dir.path(),
-        &[
-            "--set",
-            "scheme=wcsph",
-            "--set",
-            "time.viscosity=crank_nicolson",
-        ],
-    );
-    assert_eq!(output.status.code(), Some(1));
-    let text = stderr(&output);
-    let errors: Vec<&str> = text.lines().filter(|l| l.starts_with("error:")).collect();
-    assert!(
-        errors.len() == 1
-            && errors[0].contains("time.viscosity")
-            && errors[0].contains("sound-speed"),
-        "{text}"
     );
 }

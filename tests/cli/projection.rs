@@ -1,6 +1,6 @@
 //! The incremental pressure projection (`time.projection = "incremental"`): the same
 //! isolated-vortex decay, rank counts, and resume to the bit (the previous pressure is
-//! state it carries over the step).
+//! state it carries over the step). WCSPH's refusal is in `bad_input`.
 use crate::common::*;
 use crate::resume_and_stop::whole_and_resumed_runs;
 
@@ -53,27 +53,5 @@ fn the_incremental_projection_keeps_the_exact_vortex_decay() {
     assert!(
         (incremental - standard).abs() < 0.005,
         "{incremental} against {standard}"
-    );
-}
-
-#[test]
-fn wcsph_refuses_the_incremental_projection() {
-    let dir = tempfile::tempdir().unwrap();
-    let output = small_dipole(
-        1,
-        dir.path(),
-        &[
-            "--set",
-            "scheme=wcsph",
-            "--set",
-            "time.projection=incremental",
-        ],
-    );
-    assert_eq!(output.status.code(), Some(1));
-    let text = stderr(&output);
-    let errors: Vec<&str> = text.lines().filter(|l| l.starts_with("error:")).collect();
-    assert!(
-        errors.len() == 1 && errors[0].contains("time.projection"),
-        "{text}"
     );
 }
