@@ -64,7 +64,7 @@ pub struct Args {
 pub fn run() -> ExitCode {
     let args = Args::parse();
     let Some(universe) = mpi::initialize() else {
-        eprintln!("error: MPI could not be initialised");
+        crate::progress::write_line("error: MPI could not be initialised");
         return ExitCode::FAILURE;
     };
     let world = universe.world();
@@ -77,7 +77,7 @@ pub fn run() -> ExitCode {
             if world.rank() == 0 {
                 // One line, whatever a library put in its message (HDF5's have newlines).
                 let message = format!("{error:#}").replace('\n', " ");
-                eprintln!("error: {}", message.trim_end());
+                crate::progress::write_line(&format!("error: {}", message.trim_end()));
             }
             // A failed HDF5 write (a full disk) leaves dataset ids that HDF5's clean-up in
             // MPI_Finalize crashes on; every rank has the error (agreed), so each ends
@@ -97,7 +97,7 @@ fn abort_all_ranks_on_panic() {
     let report = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
         let rank = SimpleCommunicator::world().rank();
-        eprintln!("error: rank {rank} panicked; aborting all ranks");
+        crate::progress::write_line(&format!("error: rank {rank} panicked; aborting all ranks"));
         report(info);
         SimpleCommunicator::world().abort(101);
     }));

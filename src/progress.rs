@@ -41,12 +41,24 @@ impl log::Log for Logger {
             )
         };
         match BAR.lock().ok().and_then(|bar| bar.clone()) {
-            Some(bar) => bar.suspend(|| eprintln!("{line}")),
-            None => eprintln!("{line}"),
+            Some(bar) => bar.suspend(|| write_line(&line)),
+            None => write_line(&line),
         }
     }
 
     fn flush(&self) {}
+}
+
+/// Writes `line` and its newline to stderr in one write: mpirun forwards each rank's
+/// stderr as it reads it, so a line written in pieces (as `eprintln!` may write it) can
+/// be split by another rank's line; one write of a short line to a pipe is atomic.
+pub fn write_line(line: &str) {
+    use std::io::Write;
+    let mut bytes = Vec::with_capacity(line.len() + 1);
+    bytes.extend_from_slice(line.as_bytes());
+    bytes.push(b'\n');
+    // Nothing is left to report a failed write of the error output to.
+    let _ = std::io::stderr().lock().write_all(&bytes);
 }
 
 /// Installs the logger (once per process; later calls are ignored). `ISPH_LOG=debug`
