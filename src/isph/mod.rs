@@ -267,9 +267,13 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             .map(|a| -particles.density[a] / dt * divergence[a])
             .collect();
         // The increment's guess is 0; the pressure's the previous pressure.
-        let guess = match previous_gradient {
-            Some(_) => vec![0.0; owned],
-            None => particles.pressure[..owned].to_vec(),
+        let zeros;
+        let guess: &[f64] = match previous_gradient {
+            Some(_) => {
+                zeros = vec![0.0; owned];
+                &zeros
+            }
+            None => &particles.pressure[..owned],
         };
         let solution = match self.solver.solve(
             comm,
@@ -277,7 +281,7 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             view.neighbors,
             view.generation,
             &rhs,
-            &guess,
+            guess,
         ) {
             Ok(solution) => solution,
             // Non-convergence is seen alike by every rank: stop cleanly.
