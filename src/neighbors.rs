@@ -162,15 +162,28 @@ pub enum PairSet {
     Once,
 }
 
-/// For each owned particle a, every particle b ≠ a with |rₐ - rᵦ| < 3h, stored as
-/// compressed rows together with G(rₐᵦ) = W'(rₐᵦ)/rₐᵦ, so ∇ₐWₐᵦ = G rₐᵦ; or, with
-/// [`PairSet::Once`], those with b > a and no G.
+/// For each owned particle a, every particle b ≠ a with |rₐ - rᵦ| < 3h + skin, stored as
+/// compressed rows; for [`PairSet::Both`] also the pairs inside the kernel support
+/// (|rₐ - rᵦ| < 3h) at the last build or [`NeighborList::refresh`], with
+/// G(rₐᵦ) = W'(rₐᵦ)/rₐᵦ, so ∇ₐWₐᵦ = G rₐᵦ; with [`PairSet::Once`], the pairs with b > a
+/// and no G.
 #[derive(Debug, Clone, Default)]
 pub struct NeighborList {
+    /// Every listed pair, the skin's included.
+    listed: CompressedRows,
+    /// The listed pairs inside the support, in listed order, with their G: what the sums
+    /// visit. With a skin of 1.65 h (4 steps at CFL 1/4) the lists hold 2.4 times as
+    /// many pairs as the support, and a pair in the skin would only add a zero term.
+    interacting: CompressedRows,
+    pairs: PairSet,
+}
+
+/// Rows of neighbour indices (and, where stored, each pair's G), compressed.
+#[derive(Debug, Clone, Default)]
+struct CompressedRows {
     offsets: Vec<usize>,
     neighbors: Vec<u32>,
     gradient_factors: Vec<f64>,
-    pairs: PairSet,
 }
 
 /// Rows handled by one rayon task when searching.
@@ -182,6 +195,62 @@ struct Block {
     counts: Vec<usize>,
     neighbors: Vec<u32>,
     gradient_factors: Vec<f64>,
+}
+
+impl Block {
+    fn with_capacity(rows: usize, entries: usize) -> Self {
+        Block {
+            counts: Vec::with_capacity(rows),
+            neighbors: Vec::with_capacity(entries),
+            gradient_factors: Vec::with_capacity(entries),
+        }
+    }
+
+    /// Closes the row whose entries were pushed since the row before.
+    fn finish_row(&mut self, entries_before: usize) {
+        self.counts.push(self.neighbors.len() - entries_before);
+    }
+}
+
+impl CompressedRows {
+    /// The blocks' rows, one after the other (copied in parallel).
+    fn concatenate(blocks: &[Block]) -> Self {
+        let mut offsets =
+            Vec::with_capacity(blocks.iter().map(|b| b.counts.len()).sum::<usize>() + 1);
+        offsets.push(0);
+        for count in blocks.iter().flat_map(|block| &block.counts) {
+            offsets.push(offsets.last().unwrap() + count);
+        }
+        let total = *offsets.last().unwrap();
+        let factors: usize = blocks
+            .iter()
+            .map(|block| block.gradient_factors.len())
+            .sum();
+        let mut neighbors = vec![0u32; total];
+        let mut gradient_factors = vec![0.0; factors];
+        let mut targets = Vec::with_capacity(blocks.len());
+        let (mut rest_n, mut rest_g) = (&mut neighbors[..], &mut gradient_factors[..]);
+        for block in blocks {
+            let (n, tail_n) = rest_n.split_at_mut(block.neighbors.len());
+            let (g, tail_g) = rest_g.split_at_mut(block.gradient_factors.len());
+            targets.push((block, n, g));
+            rest_n = tail_n;
+            rest_g = tail_g;
+        }
+        targets.into_par_iter().for_each(|(block, n, g)| {
+            n.copy_from_slice(&block.neighbors);
+            g.copy_from_slice(&block.gradient_factors);
+        });
+        CompressedRows {
+            offsets,
+            neighbors,
+            gradient_factors,
+        }
+    }
+
+    fn row(&self, a: usize) -> std::ops::Range<usize> {
+        self.offsets[a]..self.offsets[a + 1]
+    }
 }
 
 impl NeighborList {
@@ -213,16 +282,15 @@ impl NeighborList {
         debug_assert!(grid.cell_size() >= kernel.support_radius() + skin);
         let cells = CellList::new(grid, positions);
         let radius2 = (kernel.support_radius() + skin).powi(2);
-        let blocks: Vec<Block> = (0..rows.div_ceil(ROWS_PER_TASK))
+        let blocks: Vec<(Block, Block)> = (0..rows.div_ceil(ROWS_PER_TASK))
             .into_par_iter()
             .map(|block| {
                 let range = block * ROWS_PER_TASK..((block + 1) * ROWS_PER_TASK).min(rows);
-                let mut found = Block {
-                    counts: Vec::with_capacity(range.len()),
-                    ..Block::default()
-                };
+                let (mut listed, mut interacting) = (Block::default(), Block::default());
+                let rows_in_block = range.len();
                 for a in range {
-                    let before = found.neighbors.len();
+                    let (listed_before, interacting_before) =
+                        (listed.neighbors.len(), interacting.neighbors.len());
                     let xa = positions[a];
                     for run in grid.stencil_runs(grid.cell_of(&xa)) {
                         let found_in = cells.particles_in(run);
@@ -230,58 +298,53 @@ impl NeighborList {
                             .iter()
                             .zip(&cells.positions[found_in]);
                         for (&b, xb) in candidates {
-                            let listed = match pairs {
+                            let kept = match pairs {
                                 PairSet::Both => b as usize != a,
                                 PairSet::Once => b as usize > a,
                             };
                             let r2 = (xa - xb).norm_squared();
-                            if r2 < radius2 && listed {
-                                found.neighbors.push(b);
+                            if r2 < radius2 && kept {
+                                listed.neighbors.push(b);
                                 if pairs == PairSet::Both {
-                                    found
-                                        .gradient_factors
-                                        .push(kernel.gradient_factor_from_squared(r2));
+                                    let factor = kernel.gradient_factor_from_squared(r2);
+                                    if factor != 0.0 {
+                                        interacting.neighbors.push(b);
+                                        interacting.gradient_factors.push(factor);
+                                    }
                                 }
                             }
                         }
                     }
-                    found.counts.push(found.neighbors.len() - before);
+                    listed.finish_row(listed_before);
+                    interacting.finish_row(interacting_before);
+                    if listed.counts.len() == 1 {
+                        // Rows of a block have about as many neighbours as its first.
+                        let (first_listed, first_interacting) =
+                            (listed.neighbors.len(), interacting.neighbors.len());
+                        let rows_left = rows_in_block + rows_in_block / 8;
+                        listed.neighbors.reserve(first_listed * rows_left);
+                        interacting.neighbors.reserve(first_interacting * rows_left);
+                        interacting
+                            .gradient_factors
+                            .reserve(first_interacting * rows_left);
+                    }
                 }
-                found
+                (listed, interacting)
             })
             .collect();
-        let mut offsets = Vec::with_capacity(rows + 1);
-        offsets.push(0);
-        for count in blocks.iter().flat_map(|block| &block.counts) {
-            offsets.push(offsets.last().unwrap() + count);
-        }
-        let total = *offsets.last().unwrap();
-        let stored_factors = if pairs == PairSet::Both { total } else { 0 };
-        let mut neighbors = vec![0u32; total];
-        let mut gradient_factors = vec![0.0; stored_factors];
-        let mut targets = Vec::with_capacity(blocks.len());
-        let (mut rest_n, mut rest_g) = (&mut neighbors[..], &mut gradient_factors[..]);
-        for block in &blocks {
-            let (n, tail_n) = rest_n.split_at_mut(block.neighbors.len());
-            let (g, tail_g) = rest_g.split_at_mut(block.gradient_factors.len());
-            targets.push((block, n, g));
-            rest_n = tail_n;
-            rest_g = tail_g;
-        }
-        targets.into_par_iter().for_each(|(block, n, g)| {
-            n.copy_from_slice(&block.neighbors);
-            g.copy_from_slice(&block.gradient_factors);
-        });
+        let (listed, interacting): (Vec<Block>, Vec<Block>) = blocks.into_iter().unzip();
         NeighborList {
-            offsets,
-            neighbors,
-            gradient_factors,
+            listed: CompressedRows::concatenate(&listed),
+            interacting: match pairs {
+                PairSet::Both => CompressedRows::concatenate(&interacting),
+                PairSet::Once => CompressedRows::default(),
+            },
             pairs,
         }
     }
 
-    /// Recomputes the stored G(rₐᵦ) of every listed pair for the current `positions`
-    /// (same pairs; nothing to do for [`PairSet::Once`], which stores none).
+    /// Finds the listed pairs inside the kernel support for the current `positions`, and
+    /// their G (same listed pairs; nothing to do for [`PairSet::Once`], which stores none).
     pub fn refresh<const D: usize>(
         &mut self,
         kernel: &GaussianKernel<D>,
@@ -291,24 +354,30 @@ impl NeighborList {
             return;
         }
         let rows = self.rows();
-        let mut tasks = Vec::with_capacity(rows.div_ceil(ROWS_PER_TASK));
-        let mut rest = &mut self.gradient_factors[..];
-        for first in (0..rows).step_by(ROWS_PER_TASK) {
-            let last = (first + ROWS_PER_TASK).min(rows);
-            let (block, tail) = rest.split_at_mut(self.offsets[last] - self.offsets[first]);
-            tasks.push((first..last, block));
-            rest = tail;
-        }
-        let (offsets, neighbors) = (&self.offsets, &self.neighbors);
-        tasks.into_par_iter().for_each(|(range, block)| {
-            let base = offsets[range.start];
-            for a in range {
-                for k in offsets[a]..offsets[a + 1] {
-                    let r2 = (positions[a] - positions[neighbors[k] as usize]).norm_squared();
-                    block[k - base] = kernel.gradient_factor_from_squared(r2);
+        let listed = &self.listed;
+        let blocks: Vec<Block> = (0..rows.div_ceil(ROWS_PER_TASK))
+            .into_par_iter()
+            .map(|block| {
+                let range = block * ROWS_PER_TASK..((block + 1) * ROWS_PER_TASK).min(rows);
+                // As many as at the last refresh, and room for those moving in.
+                let expected = self.interacting_pairs_of(range.clone());
+                let mut interacting = Block::with_capacity(range.len(), expected + expected / 8);
+                for a in range {
+                    let before = interacting.neighbors.len();
+                    for &b in &listed.neighbors[listed.row(a)] {
+                        let r2 = (positions[a] - positions[b as usize]).norm_squared();
+                        let factor = kernel.gradient_factor_from_squared(r2);
+                        if factor != 0.0 {
+                            interacting.neighbors.push(b);
+                            interacting.gradient_factors.push(factor);
+                        }
+                    }
+                    interacting.finish_row(before);
                 }
-            }
-        });
+                interacting
+            })
+            .collect();
+        self.interacting = CompressedRows::concatenate(&blocks);
     }
 
     /// Which pairs are listed.
@@ -318,31 +387,43 @@ impl NeighborList {
 
     /// Number of rows (owned particles).
     pub fn rows(&self) -> usize {
-        self.offsets.len().saturating_sub(1)
+        self.listed.offsets.len().saturating_sub(1)
     }
 
-    /// Neighbours b of particle a and their G(rₐᵦ) (lists of [`PairSet::Both`]).
+    /// The neighbours b of particle a inside the kernel support, and their G(rₐᵦ), in
+    /// listed order (lists of [`PairSet::Both`]).
     pub fn of(&self, a: usize) -> (&[u32], &[f64]) {
         assert_eq!(
             self.pairs,
             PairSet::Both,
             "a list of each pair once stores no G"
         );
-        let range = self.offsets[a]..self.offsets[a + 1];
+        let range = self.interacting.row(a);
         (
-            &self.neighbors[range.clone()],
-            &self.gradient_factors[range],
+            &self.interacting.neighbors[range.clone()],
+            &self.interacting.gradient_factors[range],
         )
     }
 
-    /// Neighbours b of particle a.
+    /// Listed neighbours b of particle a (the skin's included).
     pub fn neighbors_of(&self, a: usize) -> &[u32] {
-        &self.neighbors[self.offsets[a]..self.offsets[a + 1]]
+        &self.listed.neighbors[self.listed.row(a)]
     }
 
-    /// Total number of stored pairs.
+    /// Total number of listed pairs (the skin's included).
     pub fn pairs(&self) -> usize {
-        self.neighbors.len()
+        self.listed.neighbors.len()
+    }
+
+    /// Number of pairs inside the kernel support of the particles `rows`.
+    pub fn interacting_pairs_of(&self, rows: std::ops::Range<usize>) -> usize {
+        self.interacting.offsets[rows.end] - self.interacting.offsets[rows.start]
+    }
+
+    /// Number of pairs inside the kernel support, those [`NeighborList::of`] gives
+    /// ([`PairSet::Both`]; 0 for [`PairSet::Once`]).
+    pub fn interacting_pairs(&self) -> usize {
+        self.interacting.neighbors.len()
     }
 }
 
@@ -412,12 +493,12 @@ mod tests {
         list.refresh(&kernel, &positions);
         let fresh = NeighborList::build(&grid, &kernel, &positions, 400);
         for a in 0..400 {
+            // Only the pairs inside the support, with the same G as a new list's.
             let mut with_skin: Vec<(u32, u64)> = list
                 .of(a)
                 .0
                 .iter()
                 .zip(list.of(a).1)
-                .filter(|(_, g)| **g != 0.0)
                 .map(|(b, g)| (*b, g.to_bits()))
                 .collect();
             let mut new: Vec<(u32, u64)> = fresh
@@ -431,6 +512,8 @@ mod tests {
             new.sort();
             assert_eq!(with_skin, new, "particle {a}");
         }
+        assert_eq!(list.interacting_pairs(), fresh.pairs());
+        assert!(list.pairs() > list.interacting_pairs(), "the skin's pairs stay listed");
     }
 
     #[test]

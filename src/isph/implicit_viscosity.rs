@@ -72,8 +72,7 @@ struct Chunk {
 }
 
 /// Assembles Vₐ(I − `dt` Π) for the owned particles with B unknowns per particle, from
-/// `coupling`, the pair's B × B coupling Cₐᵦ (in parallel over particles). Listed pairs
-/// beyond the kernel support (lists with a skin) are left out.
+/// `coupling`, the pair's B × B coupling Cₐᵦ (in parallel over particles).
 pub fn assemble_viscous_rows<const D: usize, const B: usize, F>(
     particles: &Particles<D>,
     neighbors: &NeighborList,
@@ -89,11 +88,18 @@ where
     let chunks: Vec<Chunk> = (0..owned.div_ceil(chunk_size))
         .into_par_iter()
         .map(|chunk| {
-            let mut out = Chunk::default();
+            let first = chunk * chunk_size;
+            let rows = first..(first + chunk_size).min(owned);
+            // At most one entry per pair and one diagonal per particle, B × B each.
+            let bound = (neighbors.interacting_pairs_of(rows.clone()) + rows.len()) * B * B;
+            let mut out = Chunk {
+                lengths: Vec::with_capacity(rows.len() * B),
+                columns: Vec::with_capacity(bound),
+                values: Vec::with_capacity(bound),
+            };
             // The open particle's entries: (particle row, block), its own first.
             let mut entries: Vec<(Index, SMatrix<f64, B, B>)> = Vec::new();
-            let first = chunk * chunk_size;
-            for a in first..(first + chunk_size).min(owned) {
+            for a in rows {
                 let volume = operators::volume(particles, a);
                 entries.clear();
                 entries.push((row[a] as Index, SMatrix::identity() * volume));
@@ -101,9 +107,6 @@ where
                     let mut sum = SMatrix::<f64, B, B>::zeros();
                     let (others, factors) = neighbors.of(a);
                     for (&b, &gradient_factor) in others.iter().zip(factors) {
-                        if gradient_factor == 0.0 {
-                            continue;
-                        }
                         let b = b as usize;
                         let pair = Pair {
                             a,

@@ -75,8 +75,7 @@ pub enum RowEntries {
 
 /// Assembles [`PoissonRows`] for the owned particles. With `pinned = Some(id)` the row
 /// and column of that particle are eliminated symmetrically (as MatZeroRowsColumns with
-/// p = 0 would): its row keeps only its diagonal, other rows drop its column. Listed
-/// pairs beyond the kernel support (lists with a skin) are left out. `entries` says which
+/// p = 0 would): its row keeps only its diagonal, other rows drop its column. `entries` says which
 /// entries are stored; the diagonal always sums the whole row.
 ///
 /// With `preconditioner_cutoff = Some(g)` it also returns, from the same pass, the rows
@@ -97,14 +96,16 @@ pub fn assemble_poisson_rows<const D: usize>(
     );
     let owned = particles.owned();
     let stored_pairs = match entries {
-        RowEntries::All => neighbors.pairs(),
+        RowEntries::All => neighbors.interacting_pairs(),
         // Half the pairs, and a little more for those with ghosts.
-        RowEntries::UpperAndCoupling => neighbors.pairs() / 2 + neighbors.pairs() / 16,
+        RowEntries::UpperAndCoupling => {
+            neighbors.interacting_pairs() / 2 + neighbors.interacting_pairs() / 16
+        }
     };
     let mut rows = PoissonRows::with_capacity(owned, stored_pairs + owned);
     // At c = 2 about half the pairs are near ones.
     let mut near_rows = preconditioner_cutoff
-        .map(|_| PoissonRows::with_capacity(owned, neighbors.pairs() / 2 + owned));
+        .map(|_| PoissonRows::with_capacity(owned, neighbors.interacting_pairs() / 2 + owned));
     let cutoff = preconditioner_cutoff.unwrap_or(0.0);
     let mut scratch = SortScratch::default();
     // Which of the open row's entries (in pushed order, diagonal first) are near pairs.
@@ -121,9 +122,6 @@ pub fn assemble_poisson_rows<const D: usize>(
         let (mut diagonal, mut near_diagonal) = (0.0, 0.0);
         let (others, factors) = neighbors.of(a);
         for (&b, &gradient_factor) in others.iter().zip(factors) {
-            if gradient_factor == 0.0 {
-                continue;
-            }
             let b = b as usize;
             let weight =
                 operators::laplacian_weight_of_volumes(volumes[a], volumes[b], gradient_factor);
