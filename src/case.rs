@@ -343,6 +343,10 @@ pub struct WcsphConfig {
     /// δ of the δ-SPH density diffusion (0: off, as in the paper).
     #[serde(default)]
     pub density_diffusion: f64,
+    /// ε of Monaghan's artificial stress where the pressure is negative (0: off, as in
+    /// the paper).
+    #[serde(default)]
+    pub artificial_stress: f64,
 }
 
 /// A whole case file.
@@ -515,6 +519,7 @@ mod defaults {
             sound_speed: None,
             force: false,
             density_diffusion: 0.0,
+            artificial_stress: 0.0,
         }
     }
 }
@@ -904,6 +909,14 @@ impl Case {
                 "allowed 0 <= density_diffusion <= 1 (Molteni and Colagrossi use 0.1)",
             ));
         }
+        let epsilon = self.wcsph.artificial_stress;
+        if !(0.0..=1.0).contains(&epsilon) {
+            return Err(invalid(
+                "wcsph.artificial_stress",
+                epsilon,
+                "allowed 0 <= artificial_stress <= 1 (Monaghan 2000 uses 0.2)",
+            ));
+        }
         Ok(())
     }
 
@@ -1031,6 +1044,8 @@ mod tests {
             ("solver.max_iterations=0", "solver.max_iterations"),
             ("solver.max_iterations=3000000000", "solver.max_iterations"),
             ("name=\"../elsewhere\"", "name"),
+            ("wcsph.density_diffusion=-0.1", "wcsph.density_diffusion"),
+            ("wcsph.artificial_stress=2", "wcsph.artificial_stress"),
         ] {
             let error = error_of(MINIMAL, &[set]);
             assert!(error.contains(&format!("`{key}`")), "{set}: {error}");

@@ -6,6 +6,7 @@ use crate::io::{OutputFiles, OutputPaths, Summary};
 use crate::isph::{preconditioner_cutoff, Isph, PressureSolver, ViscousSolver};
 use crate::kernel::GaussianKernel;
 use crate::neighbors::CellGrid;
+use crate::operators::ArtificialStress;
 use crate::particles::{Particles, SchemeField};
 use crate::petsc::Petsc;
 use crate::progress::{self, Progress};
@@ -548,6 +549,7 @@ fn build_scheme<'p, const D: usize>(
             TaitEquationOfState::new(case.flow.density, sound_speed.expect("set for WCSPH")),
             ParticleShifting::of_kind(case.sph.shifting, case.sph.shifting_coefficient, kernel),
             case.wcsph.density_diffusion,
+            ArtificialStress::new(case.wcsph.artificial_stress, &kernel, resolved.spacing),
         )),
     })
 }

@@ -513,7 +513,10 @@ mod tests {
             assert_eq!(with_skin, new, "particle {a}");
         }
         assert_eq!(list.interacting_pairs(), fresh.pairs());
-        assert!(list.pairs() > list.interacting_pairs(), "the skin's pairs stay listed");
+        assert!(
+            list.pairs() > list.interacting_pairs(),
+            "the skin's pairs stay listed"
+        );
     }
 
     #[test]

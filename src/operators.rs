@@ -295,6 +295,63 @@ pub fn pressure_acceleration_term<const D: usize>(
     pair.kernel_gradient() * -coefficient
 }
 
+/// Monaghan's artificial stress against the tensile instability (Monaghan 2000,
+/// J. Comput. Phys. 159, 290; Gray, Monaghan and Swift 2001): where the pressure is
+/// negative, the symmetric pressure force of [`pressure_acceleration_term`] pulls
+/// neighbours together, and particles clump in pairs. The term adds a short-range
+/// repulsion, -Σᵦ mᵦ (Rₐ + Rᵦ) fₐᵦⁿ ∇ₐWₐᵦ with Rₐ = ε |pₐ|/ρₐ² where pₐ < 0 (0 elsewhere),
+/// fₐᵦ = W(rₐᵦ)/W(Δp) and n = 4: at the lattice spacing it is ε times the pressure term,
+/// and it falls off as W⁴ beyond, so it acts on particle pairs closer than the spacing.
+/// For the Gaussian kernel W ∝ G, so fₐᵦ = G(rₐᵦ)/G(Δp).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArtificialStress {
+    epsilon: f64,
+    /// G(Δp) of the initial spacing Δp.
+    spacing_factor: f64,
+}
+
+impl ArtificialStress {
+    /// The exponent n of fₐᵦⁿ (Monaghan's choice).
+    pub const EXPONENT: i32 = 4;
+
+    /// ε (`wcsph.artificial_stress`) for particles spaced `spacing` apart; None for ε = 0.
+    pub fn new<const D: usize>(
+        epsilon: f64,
+        kernel: &GaussianKernel<D>,
+        spacing: f64,
+    ) -> Option<Self> {
+        (epsilon > 0.0).then(|| ArtificialStress {
+            epsilon,
+            spacing_factor: kernel.gradient_factor_from_squared(spacing * spacing),
+        })
+    }
+
+    /// Rₐ = ε |pₐ|/ρₐ² for pₐ < 0, else 0.
+    fn stress<const D: usize>(&self, particles: &Particles<D>, a: usize) -> f64 {
+        let (p, rho) = (particles.pressure[a], particles.density[a]);
+        if p < 0.0 {
+            -self.epsilon * p / (rho * rho)
+        } else {
+            0.0
+        }
+    }
+
+    /// One pair's term, -mᵦ (Rₐ + Rᵦ) fₐᵦⁿ ∇ₐWₐᵦ (antisymmetric in a and b times the
+    /// masses, like the pressure term, so momentum is conserved).
+    pub fn term<const D: usize>(
+        &self,
+        particles: &Particles<D>,
+        pair: &Pair<D>,
+    ) -> SVector<f64, D> {
+        let stress = self.stress(particles, pair.a) + self.stress(particles, pair.b);
+        if stress == 0.0 {
+            return SVector::zeros();
+        }
+        let f = (pair.gradient_factor / self.spacing_factor).powi(Self::EXPONENT);
+        pair.kernel_gradient() * (-particles.mass[pair.b] * stress * f)
+    }
+}
+
 /// Weight of the pair a–b in the SPH Laplacian of eq. (9):
 /// ∇²pₐ ≈ Σᵦ wₐᵦ (pₐ - pᵦ) with wₐᵦ = 2 Vᵦ rₐᵦ·∇ₐWₐᵦ / rₐᵦ² = 2 Vᵦ G(rₐᵦ) (≤ 0).
 ///
@@ -434,6 +491,61 @@ mod tests {
         for (a, (x, y)) in omega.iter().zip(&from_once).enumerate() {
             assert!((x - y).abs() < 1e-12, "particle {a}: {x} vs {y}");
         }
+    }
+
+    #[test]
+    fn artificial_stress_repels_close_pairs_at_negative_pressure_only() {
+        let (mut particles, kernel, both, once) = lattice_with(|_| SVector::zeros());
+        let dp = crate::lattice::RingLattice {
+            radius: 5.0,
+            rings: 60,
+            boundary_rows: 3,
+        }
+        .spacing();
+        let stress = ArtificialStress::new(0.2, &kernel, dp).expect("ε > 0");
+        assert!(ArtificialStress::new(0.0, &kernel, dp).is_none());
+        let sums = |particles: &Particles<2>| {
+            sum_over_pairs_once(particles, &once, &kernel, SVector::zeros(), |pair| {
+                stress.term(particles, pair) * particles.mass[pair.a]
+            })
+        };
+        // p >= 0 everywhere: no term.
+        for a in 0..particles.len() {
+            particles.pressure[a] = 0.5 * particles.position[a][0].abs();
+        }
+        assert!(sums(&particles).iter().all(|f| f.norm() == 0.0));
+        // p < 0: total force zero (momentum conserved), and a pair pushed apart.
+        for a in 0..particles.len() {
+            particles.pressure[a] = -1.0 - 0.1 * particles.position[a][1];
+        }
+        let forces = sums(&particles);
+        let total: SVector<f64, 2> = forces.iter().sum();
+        let scale: f64 = forces.iter().map(|f| f.norm()).sum();
+        assert!(total.norm() < 1e-12 * scale, "{total} of {scale}");
+        let (others, factors) = both.of(0);
+        let pair = Pair {
+            a: 0,
+            b: others[0] as usize,
+            r_ab: particles.position[0] - particles.position[others[0] as usize],
+            gradient_factor: factors[0],
+        };
+        // Along r_ab (from b to a): repulsive.
+        assert!(stress.term(&particles, &pair).dot(&pair.r_ab) > 0.0);
+        // At the lattice spacing f = 1: ε (|pₐ|/ρₐ² + |pᵦ|/ρᵦ²) times the pressure term's size.
+        let at_spacing = Pair {
+            r_ab: SVector::<f64, 2>::new(dp, 0.0),
+            gradient_factor: kernel.gradient_factor_from_squared(dp * dp),
+            ..pair
+        };
+        let expected = 0.2
+            * (-particles.pressure[0] - particles.pressure[pair.b])
+            * particles.mass[pair.b]
+            * at_spacing.kernel_gradient().norm();
+        let got = stress.term(&particles, &at_spacing).norm();
+        assert!(
+            (got - expected).abs() < 1e-12 * expected,
+            "{got} vs {expected}"
+        );
     }
 
     #[test]

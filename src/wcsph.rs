@@ -7,7 +7,9 @@
 //!
 //! 1. pressure pᵢ = p(ρᵢⁿ) for every particle, eq. (16);
 //! 2. rates at tⁿ from (xⁿ, vⁿ, ρⁿ): aₐ = -(1/ρₐ)∇pₐ + Πₐ and dρₐ/dt, eq. (3), with
-//!    `wcsph.density_diffusion` δ > 0 plus the δ-SPH diffusion δ h c₀ ∇²ρ;
+//!    `wcsph.density_diffusion` δ > 0 plus the δ-SPH diffusion δ h c₀ ∇²ρ, with
+//!    `wcsph.artificial_stress` ε > 0 plus Monaghan's artificial stress in aₐ
+//!    ([`ArtificialStress`]);
 //! 3. kick: v^{n+½} = v^{n-½} + ½(Δt_prev + Δt) aⁿ, ρ^{n+½} likewise with dρ/dt, where
 //!    v^{n-½} = vⁿ - ½Δt_prev a^{n-1} (at the start v^{-½} = v⁰);
 //! 4. drift: x^{n+1} = xⁿ + Δt v^{n+½};
@@ -19,7 +21,7 @@
 //! velocity and never move.
 use crate::comm;
 use crate::neighbors::PairSet;
-use crate::operators::{self, sum_over_pairs_once};
+use crate::operators::{self, sum_over_pairs_once, ArtificialStress};
 use crate::particles::{Particles, SchemeField};
 use crate::scheme::{Context, Scheme, StepReport, StepView};
 use crate::shifting::ParticleShifting;
@@ -99,6 +101,8 @@ pub struct Wcsph<const D: usize> {
     pub shifting: Option<ParticleShifting<D>>,
     /// δ h c₀ of the δ-SPH density diffusion (0: none).
     pub density_diffusion: f64,
+    /// Monaghan's artificial stress (`wcsph.artificial_stress`), or None.
+    pub artificial_stress: Option<ArtificialStress>,
     previous_dt: f64,
 }
 
@@ -109,6 +113,7 @@ impl<const D: usize> Wcsph<D> {
         eos: TaitEquationOfState,
         shifting: Option<ParticleShifting<D>>,
         density_diffusion: f64,
+        artificial_stress: Option<ArtificialStress>,
     ) -> Self {
         // δ h c₀ from δ.
         let density_diffusion = density_diffusion * params.kernel.h() * eos.sound_speed;
@@ -118,6 +123,7 @@ impl<const D: usize> Wcsph<D> {
             eos,
             shifting,
             density_diffusion,
+            artificial_stress,
             previous_dt: 0.0,
         }
     }
@@ -147,8 +153,10 @@ impl<const D: usize> Scheme<D> for Wcsph<D> {
         };
         let axial = particles.field_id(AXIAL_RATE.name);
         let (kernel, params) = (&self.params.kernel, &self.params);
+        let stress = self.artificial_stress;
         let rates = sum_over_pairs_once(particles, view.neighbors, kernel, zero, |pair| Rates {
             acceleration: operators::pressure_acceleration_term(particles, pair)
+                + stress.map_or(SVector::zeros(), |stress| stress.term(particles, pair))
                 + self.viscosity.pair_term(particles, pair, params),
             density_rate: operators::continuity_term(particles, pair)
                 + operators::density_diffusion_term(particles, pair, self.density_diffusion),
