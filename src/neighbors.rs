@@ -269,8 +269,8 @@ impl NeighborList {
 
     /// As [`NeighborList::build`], listing every pair closer than 3h + `skin`, so the list
     /// stays complete while no particle has moved more than `skin`/2 (pairs beyond 3h
-    /// carry G = 0 until [`NeighborList::refresh`] finds them inside). The grid's cells
-    /// must be at least 3h + `skin` wide.
+    /// are listed, but not interacting until [`NeighborList::refresh`] finds them
+    /// inside). The grid's cells must be at least 3h + `skin` wide.
     pub fn build_with_skin<const D: usize>(
         grid: &CellGrid<D>,
         kernel: &GaussianKernel<D>,
