@@ -213,23 +213,22 @@ impl Block {
 }
 
 impl CompressedRows {
-    /// The blocks' rows, one after the other (copied in parallel).
-    fn concatenate(blocks: &[Block]) -> Self {
-        let mut offsets =
-            Vec::with_capacity(blocks.iter().map(|b| b.counts.len()).sum::<usize>() + 1);
-        offsets.push(0);
+    /// The blocks' rows, one after the other (copied in parallel), in this set's buffers
+    /// (a refresh each step reuses them).
+    fn fill_from(&mut self, blocks: &[Block]) {
+        self.offsets.clear();
+        self.offsets.push(0);
         for count in blocks.iter().flat_map(|block| &block.counts) {
-            offsets.push(offsets.last().unwrap() + count);
+            self.offsets.push(self.offsets.last().unwrap() + count);
         }
-        let total = *offsets.last().unwrap();
         let factors: usize = blocks
             .iter()
             .map(|block| block.gradient_factors.len())
             .sum();
-        let mut neighbors = vec![0u32; total];
-        let mut gradient_factors = vec![0.0; factors];
+        self.neighbors.resize(*self.offsets.last().unwrap(), 0);
+        self.gradient_factors.resize(factors, 0.0);
         let mut targets = Vec::with_capacity(blocks.len());
-        let (mut rest_n, mut rest_g) = (&mut neighbors[..], &mut gradient_factors[..]);
+        let (mut rest_n, mut rest_g) = (&mut self.neighbors[..], &mut self.gradient_factors[..]);
         for block in blocks {
             let (n, tail_n) = rest_n.split_at_mut(block.neighbors.len());
             let (g, tail_g) = rest_g.split_at_mut(block.gradient_factors.len());
@@ -241,11 +240,13 @@ impl CompressedRows {
             n.copy_from_slice(&block.neighbors);
             g.copy_from_slice(&block.gradient_factors);
         });
-        CompressedRows {
-            offsets,
-            neighbors,
-            gradient_factors,
-        }
+    }
+
+    /// The blocks' rows in new buffers.
+    fn concatenate(blocks: &[Block]) -> Self {
+        let mut rows = CompressedRows::default();
+        rows.fill_from(blocks);
+        rows
     }
 
     fn row(&self, a: usize) -> std::ops::Range<usize> {
@@ -287,7 +288,6 @@ impl NeighborList {
             .map(|block| {
                 let range = block * ROWS_PER_TASK..((block + 1) * ROWS_PER_TASK).min(rows);
                 let (mut listed, mut interacting) = (Block::default(), Block::default());
-                let rows_in_block = range.len();
                 for a in range {
                     let (listed_before, interacting_before) =
                         (listed.neighbors.len(), interacting.neighbors.len());
@@ -317,17 +317,6 @@ impl NeighborList {
                     }
                     listed.finish_row(listed_before);
                     interacting.finish_row(interacting_before);
-                    if listed.counts.len() == 1 {
-                        // Rows of a block have about as many neighbours as its first.
-                        let (first_listed, first_interacting) =
-                            (listed.neighbors.len(), interacting.neighbors.len());
-                        let rows_left = rows_in_block + rows_in_block / 8;
-                        listed.neighbors.reserve(first_listed * rows_left);
-                        interacting.neighbors.reserve(first_interacting * rows_left);
-                        interacting
-                            .gradient_factors
-                            .reserve(first_interacting * rows_left);
-                    }
                 }
                 (listed, interacting)
             })
@@ -377,7 +366,7 @@ impl NeighborList {
                 interacting
             })
             .collect();
-        self.interacting = CompressedRows::concatenate(&blocks);
+        self.interacting.fill_from(&blocks);
     }
 
     /// Which pairs are listed.

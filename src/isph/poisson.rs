@@ -75,8 +75,8 @@ pub enum RowEntries {
 
 /// Assembles [`PoissonRows`] for the owned particles. With `pinned = Some(id)` the row
 /// and column of that particle are eliminated symmetrically (as MatZeroRowsColumns with
-/// p = 0 would): its row keeps only its diagonal, other rows drop its column. `entries` says which
-/// entries are stored; the diagonal always sums the whole row.
+/// p = 0 would): its row keeps only its diagonal, other rows drop its column. `entries`
+/// says which entries are stored; the diagonal always sums the whole row.
 ///
 /// With `preconditioner_cutoff = Some(g)` it also returns, from the same pass, the rows
 /// of the same Laplacian over the nearer pairs only, those with |G(rₐᵦ)| > g (see
@@ -95,17 +95,16 @@ pub fn assemble_poisson_rows<const D: usize>(
         "the near-pair rows are taken from whole rows"
     );
     let owned = particles.owned();
+    let pairs = neighbors.interacting_pairs();
     let stored_pairs = match entries {
-        RowEntries::All => neighbors.interacting_pairs(),
+        RowEntries::All => pairs,
         // Half the pairs, and a little more for those with ghosts.
-        RowEntries::UpperAndCoupling => {
-            neighbors.interacting_pairs() / 2 + neighbors.interacting_pairs() / 16
-        }
+        RowEntries::UpperAndCoupling => pairs / 2 + pairs / 16,
     };
     let mut rows = PoissonRows::with_capacity(owned, stored_pairs + owned);
     // At c = 2 about half the pairs are near ones.
-    let mut near_rows = preconditioner_cutoff
-        .map(|_| PoissonRows::with_capacity(owned, neighbors.interacting_pairs() / 2 + owned));
+    let mut near_rows =
+        preconditioner_cutoff.map(|_| PoissonRows::with_capacity(owned, pairs / 2 + owned));
     let cutoff = preconditioner_cutoff.unwrap_or(0.0);
     let mut scratch = SortScratch::default();
     // Which of the open row's entries (in pushed order, diagonal first) are near pairs.
