@@ -179,6 +179,28 @@ pub enum Projection {
     /// The pressure's change over the step, from an intermediate velocity that already
     /// carries the previous pressure's gradient (Goda 1979; van Kan 1986).
     Incremental,
+    /// The same with the previous pressure's particle-scale part filtered out first
+    /// ([`crate::operators::shepard_average`]): the increment's equation restores what the
+    /// filter takes from the smooth part, and the modes the SPH gradient cannot see no
+    /// longer pile up over the steps.
+    IncrementalFiltered,
+}
+
+impl Projection {
+    /// Whether v* carries the previous pressure's gradient and the equation is solved
+    /// for the increment.
+    pub fn is_incremental(self) -> bool {
+        self != Projection::Standard
+    }
+
+    /// The name the case file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Projection::Standard => "standard",
+            Projection::Incremental => "incremental",
+            Projection::IncrementalFiltered => "incremental_filtered",
+        }
+    }
 }
 
 /// `time.viscosity`: how the ISPH intermediate velocity takes the viscous term.
@@ -896,7 +918,7 @@ impl Case {
         if self.time.projection != Projection::Standard && self.scheme == SchemeKind::Wcsph {
             return Err(invalid(
                 "time.projection",
-                "\"incremental\"",
+                format!("\"{}\"", self.time.projection.name()),
                 "\"standard\" for WCSPH, which has no pressure projection (its pressure comes \
                  from the equation of state)",
             ));

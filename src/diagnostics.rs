@@ -57,6 +57,18 @@ fn local_sums<const D: usize>(particles: &Particles<D>) -> LocalSums {
     sums
 }
 
+/// ½ Σ mᵢ |vᵢ|² over this rank's owned fluid particles, for `velocity` in place of
+/// theirs (the velocity of a stage inside a step).
+pub fn local_fluid_energy<const D: usize>(
+    particles: &Particles<D>,
+    velocity: &[nalgebra::SVector<f64, D>],
+) -> f64 {
+    (0..particles.owned())
+        .filter(|&i| !particles.boundary[i])
+        .map(|i| 0.5 * particles.mass[i] * velocity[i].norm_squared())
+        .sum()
+}
+
 /// Evaluates [`FlowDiagnostics`] over the owned particles of every rank (collective).
 pub fn flow_diagnostics<const D: usize>(
     comm: &SimpleCommunicator,

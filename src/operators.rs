@@ -283,6 +283,34 @@ pub fn pressure_gradient_difference<const D: usize>(
     })
 }
 
+/// Shepard average of a scalar field, ⟨φ⟩ₐ = Σᵦ Vᵦ φᵦ Wₐᵦ / Σᵦ Vᵦ Wₐᵦ over a and its
+/// neighbours (Shepard 1968; the density filter of Colagrossi and Landrini 2003, J.
+/// Comput. Phys. 191, 448). It keeps a constant exactly and damps a mode of wavelength λ
+/// by about exp(-(πh/λ)²), the Gaussian's transform: to 0.013 at the lattice's 2Δp for
+/// h/dx = 1.33, against 0.99 at a vortex core's 2π for h = 0.2. Used to take the
+/// particle-scale part out of the previous pressure of the incremental projection.
+pub fn shepard_average<const D: usize>(
+    particles: &Particles<D>,
+    neighbors: &NeighborList,
+    kernel: &GaussianKernel<D>,
+    field: &[f64],
+) -> Vec<f64> {
+    // For the Gaussian, W = -h² G / 2: the lists' G gives W without an exponential.
+    let value_per_factor = -0.5 * kernel.h() * kernel.h();
+    let own_weight = kernel.value(0.0);
+    let sums = sum_over_pairs(particles, neighbors, SVector::<f64, 2>::zeros(), |pair| {
+        let weight = volume(particles, pair.b) * pair.gradient_factor * value_per_factor;
+        SVector::<f64, 2>::new(weight * field[pair.b], weight)
+    });
+    sums.iter()
+        .enumerate()
+        .map(|(a, sum)| {
+            let own = volume(particles, a) * own_weight;
+            (sum[0] + own * field[a]) / (sum[1] + own)
+        })
+        .collect()
+}
+
 /// One pair's term of the symmetric (momentum-conserving) pressure acceleration,
 /// -(1/ρₐ)∇pₐ = -Σᵦ mᵦ (pₐ/ρₐ² + pᵦ/ρᵦ²) ∇ₐWₐᵦ, used by WCSPH.
 pub fn pressure_acceleration_term<const D: usize>(
@@ -491,6 +519,41 @@ mod tests {
         for (a, (x, y)) in omega.iter().zip(&from_once).enumerate() {
             assert!((x - y).abs() < 1e-12, "particle {a}: {x} vs {y}");
         }
+    }
+
+    #[test]
+    fn shepard_average_keeps_constants_and_smooth_fields_and_damps_particle_noise() {
+        let (particles, kernel, both, _) = lattice_with(|_| SVector::zeros());
+        let owned = particles.owned();
+        let constant = shepard_average(&particles, &both, &kernel, &vec![2.5; owned]);
+        assert!(constant.iter().all(|p| (p - 2.5).abs() < 1e-12));
+        // A vortex core's pressure-like profile: changed by the smoothing's (h²/4)∇² only.
+        let smooth: Vec<f64> = (0..owned)
+            .map(|a| (-particles.position[a].norm_squared()).exp())
+            .collect();
+        let averaged = shepard_average(&particles, &both, &kernel, &smooth);
+        let interior = 5.0 - kernel.support_radius() - 0.2;
+        let worst = (0..owned)
+            .filter(|&a| particles.position[a].norm() < interior)
+            .map(|a| (averaged[a] - smooth[a]).abs())
+            .fold(0.0, f64::max);
+        // (h²/4)|∇²e^{-r²}| ≤ h² at the centre: 1.2% of the peak at h = 0.11.
+        assert!(worst < 0.015, "smooth field changed by {worst}");
+        // Particle-scale noise, ±1 from one particle to the next: its mean square falls
+        // below 1e-3 (2.4e-4 here).
+        let noise: Vec<f64> = (0..owned)
+            .map(|a| if particles.id[a] % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        let averaged = shepard_average(&particles, &both, &kernel, &noise);
+        let inner: Vec<f64> = (0..owned)
+            .filter(|&a| particles.position[a].norm() < interior)
+            .map(|a| averaged[a] * averaged[a])
+            .collect();
+        let mean_square = inner.iter().sum::<f64>() / inner.len() as f64;
+        assert!(
+            mean_square < 1e-3,
+            "noise kept a mean square of {mean_square}"
+        );
     }
 
     #[test]

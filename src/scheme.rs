@@ -50,6 +50,21 @@ pub struct StepReport {
     /// Largest particle shift of the step over all ranks, in units of h (0 without
     /// `sph.shifting`).
     pub max_shift: f64,
+    /// Where the step's kinetic energy went, stage by stage (ISPH; None for WCSPH, whose
+    /// step has no separate stages).
+    pub stage_dissipation: Option<StageDissipation>,
+}
+
+/// The kinetic energy each stage of a projection step removes, per unit time, summed
+/// over all ranks' fluid particles: (E before − E after)/Δt of the stage. With the loss
+/// of the particle shift (the rest), they add up to the step's measured dissipation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StageDissipation {
+    /// The viscous stage: vⁿ → v* (without the incremental projection's −Δt∇pⁿ/ρ).
+    pub viscous: f64,
+    /// The pressure stages: v* → vⁿ⁺¹. An exact projection of a v* that is
+    /// divergence-free already removes nothing; of one that is not, ½ Σ m |Δt∇p/ρ|²/Δt.
+    pub projection: f64,
 }
 
 /// One SPH formulation.

@@ -77,6 +77,12 @@ fn row(
         enstrophy: vorticity.enstrophy,
         dissipation: measures.dissipation,
         viscous_dissipation: measures.viscous_dissipation,
+        viscous_stage_dissipation: report
+            .stage_dissipation
+            .map_or(f64::NAN, |stages| stages.viscous),
+        projection_dissipation: report
+            .stage_dissipation
+            .map_or(f64::NAN, |stages| stages.projection),
         max_axial_velocity: flow.max_axial_velocity,
         axial_flux: flow.axial_momentum / rest_density,
         max_shift: report.max_shift,

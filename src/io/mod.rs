@@ -91,6 +91,10 @@ pub struct DiagnosticsRow {
     /// -dE/dt over the step, measured, and 2ν × the step's mean enstrophy.
     pub dissipation: f64,
     pub viscous_dissipation: f64,
+    /// What the step's viscous and pressure stages removed (ISPH; NaN for WCSPH):
+    /// [`crate::scheme::StageDissipation`].
+    pub viscous_stage_dissipation: f64,
+    pub projection_dissipation: f64,
     /// Largest |w| of the axial velocity, and the axial flux Σ mᵢwᵢ/ρ₀ (∫ w dA).
     pub max_axial_velocity: f64,
     pub axial_flux: f64,
@@ -116,7 +120,7 @@ pub struct DiagnosticsCsv {
 }
 
 impl DiagnosticsCsv {
-    pub const HEADER: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,x_c,y_c,circulation,enstrophy,dissipation,viscous_dissipation,max_axial_velocity,axial_flux,max_shift,ksp_iterations,ksp_residual,true_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit,elapsed_seconds";
+    pub const HEADER: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,x_c,y_c,circulation,enstrophy,dissipation,viscous_dissipation,viscous_stage_dissipation,projection_dissipation,max_axial_velocity,axial_flux,max_shift,ksp_iterations,ksp_residual,true_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit,elapsed_seconds";
     /// The layout before `true_residual` (2026-12-15), for the tests: a run written in an
     /// older layout is resumed with "nan" in the columns it lacks for its earlier steps.
     #[cfg(test)]
@@ -194,7 +198,7 @@ impl DiagnosticsCsv {
     pub fn write(&mut self, row: &DiagnosticsRow) -> std::io::Result<()> {
         writeln!(
             self.file,
-            "{},{:e},{:e},{:e},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e},{:.6e},{:.6e},{:.12e},{:.12e},{:.6e},{},{:.6e},{:.6e},{},{:.6e},{:.6e},{:.6e},{},{:.3}",
+            "{},{:e},{:e},{:e},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e},{:.6e},{:.6e},{:.6e},{:.6e},{:.12e},{:.12e},{:.6e},{},{:.6e},{:.6e},{},{:.6e},{:.6e},{:.6e},{},{:.3}",
             row.step,
             row.time,
             row.dt,
@@ -207,6 +211,8 @@ impl DiagnosticsCsv {
             row.enstrophy,
             row.dissipation,
             row.viscous_dissipation,
+            row.viscous_stage_dissipation,
+            row.projection_dissipation,
             row.max_axial_velocity,
             row.axial_flux,
             row.max_shift,

@@ -33,11 +33,12 @@ pub use pressure_solver::{petsc_preconditioner, PressureSolution, PressureSolver
 use crate::case::Projection;
 use crate::comm;
 use crate::decomp::ParticleOrder;
+use crate::diagnostics::local_fluid_energy;
 use crate::neighbors::list_skin_in_h;
 use crate::operators;
 use crate::particles::{Particles, SchemeField};
 use crate::petsc;
-use crate::scheme::{Context, Scheme, StepReport, StepView};
+use crate::scheme::{Context, Scheme, StageDissipation, StepReport, StepView};
 use crate::shifting::ParticleShifting;
 use crate::viscosity::{ViscosityModel, ViscosityParams};
 use mpi::topology::SimpleCommunicator;
@@ -227,6 +228,29 @@ impl<const D: usize> Isph<'_, D> {
     }
 }
 
+/// The previous pressure without its particle-scale part, for the filtered incremental
+/// projection: its Shepard average, less the average's value at the pinned particle so
+/// that p stays 0 there (collective; ghosts refreshed).
+fn filter_pressure<const D: usize>(
+    comm: &SimpleCommunicator,
+    particles: &mut Particles<D>,
+    view: &StepView,
+    kernel: &crate::kernel::GaussianKernel<D>,
+) {
+    let owned = particles.owned();
+    let filtered =
+        operators::shepard_average(particles, view.neighbors, kernel, &particles.pressure);
+    let local: f64 = (0..owned)
+        .filter(|&a| particles.id[a] == PINNED_PARTICLE)
+        .map(|a| filtered[a])
+        .sum();
+    let reference = comm::sum(comm, local);
+    for (p, value) in particles.pressure.iter_mut().zip(&filtered) {
+        *p = value - reference;
+    }
+    view.halo.update_scalars(comm, &mut particles.pressure);
+}
+
 impl<const D: usize> Scheme<D> for Isph<'_, D> {
     fn advance(
         &mut self,
@@ -247,11 +271,18 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
         let started = std::time::Instant::now();
         let (mut intermediate, axial) = self.viscous_step(comm, particles, view, dt)?;
         let viscous_seconds = started.elapsed().as_secs_f64();
+        let energies_before = [
+            local_fluid_energy(particles, &old_velocity),
+            local_fluid_energy(particles, &intermediate),
+        ];
         // The axial velocity takes only the viscous step: no pressure gradient acts on it.
         if let Some(axial) = axial {
             particles.axial_velocity[..owned].copy_from_slice(&axial);
         }
-        let previous_gradient = (self.projection == Projection::Incremental).then(|| {
+        if self.projection == Projection::IncrementalFiltered {
+            filter_pressure(comm, particles, view, &self.params.kernel);
+        }
+        let previous_gradient = self.projection.is_incremental().then(|| {
             let gradient = operators::pressure_gradient_difference(particles, view.neighbors);
             for a in (0..owned).filter(|&a| !particles.boundary[a]) {
                 intermediate[a] -= gradient[a] * (dt / particles.density[a]);
@@ -323,6 +354,14 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             particles.position[a] += (old_velocity[a] + new_velocity) * (0.5 * dt);
             particles.velocity[a] = new_velocity;
         }
+        let [start, viscous, projected] = comm::sums(
+            comm,
+            [
+                energies_before[0],
+                energies_before[1],
+                local_fluid_energy(particles, &particles.velocity),
+            ],
+        );
         // 5. Particle shifting.
         // Collective only with shifting (the same on every rank: it is the case's).
         let max_shift = shift.map_or(0.0, |shift| comm::max(comm, shift.apply(particles)));
@@ -334,6 +373,10 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             viscous_seconds,
             max_acceleration: comm::max(comm, max_acceleration),
             max_shift,
+            stage_dissipation: Some(StageDissipation {
+                viscous: (start - viscous) / dt,
+                projection: (viscous - projected) / dt,
+            }),
         })
     }
 

@@ -138,4 +138,35 @@ fn wcsph_dipole_agrees_on_one_two_three_ranks_and_only_dissipates() {
     );
     assert!(*energy.last().unwrap() < energy[0]);
     assert_eq!(summary(dirs[1].path())["scheme"], "wcsph");
+    // WCSPH has no separate stages to report.
+    let stages = diagnostics(dirs[1].path(), "projection_dissipation");
+    assert!(stages.iter().all(|d| d.is_nan()), "{stages:?}");
+}
+
+/// The stages' losses of an ISPH step add up to the measured loss of the step (no
+/// shifting), on 2 ranks; viscosity takes energy, and so does the projection here.
+#[test]
+fn isph_step_loss_splits_into_its_viscous_and_pressure_stages() {
+    let dir = tempfile::tempdir().unwrap();
+    assert_success(&small_dipole(2, dir.path(), &[]));
+    let column = |name| diagnostics(dir.path(), name);
+    let (total, viscous, projection) = (
+        column("dissipation"),
+        column("viscous_stage_dissipation"),
+        column("projection_dissipation"),
+    );
+    assert!(total[0].is_nan() && projection[0].is_nan());
+    assert!(total.len() > 3);
+    for k in 1..total.len() {
+        // The columns are written to 7 digits.
+        let parts = viscous[k] + projection[k];
+        assert!(
+            (total[k] - parts).abs() <= 2e-6 * total[k].abs(),
+            "step {k}: dissipation {} against stages {} + {}",
+            total[k],
+            viscous[k],
+            projection[k]
+        );
+        assert!(viscous[k] > 0.0 && projection[k] > 0.0, "step {k}");
+    }
 }

@@ -1,29 +1,39 @@
-//! The incremental pressure projection (`time.projection = "incremental"`): the same
-//! isolated-vortex decay, rank counts, and resume to the bit (the previous pressure is
-//! state it carries over the step). WCSPH's refusal is in `bad_input`.
+//! The incremental pressure projections (`time.projection = "incremental"` and
+//! `"incremental_filtered"`): the same isolated-vortex decay, rank counts, and resume to
+//! the bit (the previous pressure is state they carry over the step). WCSPH's refusal is
+//! in `bad_input`.
 use crate::common::*;
 use crate::resume_and_stop::whole_and_resumed_runs;
 
 #[test]
 fn incremental_runs_agree_over_ranks_and_resume_to_the_bit_on_one_rank() {
-    let overrides = [
-        "time.projection=incremental",
-        "domain.rings=32",
-        "time.end=0.8",
-        "output.interval=0.4",
-    ];
-    let (_, differences) = compare_rank_counts("lamb_oseen_dipole.toml", &overrides);
-    for (dv, dp) in differences {
-        assert!(dv < 1e-8, "velocity differs by {dv:e} (relative)");
-        assert!(dp < 1e-7, "pressure differs by {dp:e} (relative)");
+    for projection in ["incremental", "incremental_filtered"] {
+        let projection = format!("time.projection={projection}");
+        let overrides = [
+            projection.as_str(),
+            "domain.rings=32",
+            "time.end=0.8",
+            "output.interval=0.4",
+        ];
+        let (_, differences) = compare_rank_counts("lamb_oseen_dipole.toml", &overrides);
+        for (dv, dp) in differences {
+            assert!(
+                dv < 1e-8,
+                "{projection}: velocity differs by {dv:e} (relative)"
+            );
+            assert!(
+                dp < 1e-7,
+                "{projection}: pressure differs by {dp:e} (relative)"
+            );
+        }
+        // With the implicit viscous step too, whose solver starts from vⁿ.
+        let extra = [projection.as_str(), "time.viscosity=crank_nicolson"];
+        let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole.toml", 1, 48, 1.0, &extra);
+        assert!(
+            dv == 0.0 && dp == 0.0,
+            "{projection}, 1 rank: {dv:e}, {dp:e}"
+        );
     }
-    // With the implicit viscous step too, whose solver starts from vⁿ.
-    let extra = [
-        "time.projection=incremental",
-        "time.viscosity=crank_nicolson",
-    ];
-    let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole.toml", 1, 48, 1.0, &extra);
-    assert!(dv == 0.0 && dp == 0.0, "1 rank: {dv:e}, {dp:e}");
 }
 
 #[test]
@@ -43,15 +53,18 @@ fn the_incremental_projection_keeps_the_exact_vortex_decay() {
         let exact = isph::init::lamb_oseen_exact_vmax(0.5, std::f64::consts::PI / 100.0, 2.0);
         vmax / exact - 1.0
     };
-    let (standard, incremental) = (vmax_error("standard"), vmax_error("incremental"));
-    eprintln!(
-        "vmax error: standard {:.3}%, incremental {:.3}%",
-        100.0 * standard,
-        100.0 * incremental
-    );
-    assert!(incremental.abs() < 0.02, "incremental: {incremental}");
-    assert!(
-        (incremental - standard).abs() < 0.005,
-        "{incremental} against {standard}"
-    );
+    let standard = vmax_error("standard");
+    for projection in ["incremental", "incremental_filtered"] {
+        let incremental = vmax_error(projection);
+        eprintln!(
+            "vmax error: standard {:.3}%, {projection} {:.3}%",
+            100.0 * standard,
+            100.0 * incremental
+        );
+        assert!(incremental.abs() < 0.02, "{projection}: {incremental}");
+        assert!(
+            (incremental - standard).abs() < 0.005,
+            "{projection}: {incremental} against {standard}"
+        );
+    }
 }
