@@ -397,7 +397,7 @@ mod tests {
             .collect();
         assert_eq!(true_residuals, ["nan", "nan", "5.000000e-14"]);
         assert!(lines[2].starts_with(
-            "1,1e-2,1e-2,1e0,0,0,nan,nan,nan,nan,nan,nan,nan,nan,nan,12,1.0e-13,nan,CONVERGED_RTOL,"
+            "1,1e-2,1e-2,1e0,0,0,nan,nan,nan,nan,nan,nan,nan,nan,nan,nan,nan,12,1.0e-13,nan,CONVERGED_RTOL,"
         ));
     }
 }
