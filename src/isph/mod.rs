@@ -237,14 +237,9 @@ fn filter_pressure<const D: usize>(
     view: &StepView,
     kernel: &crate::kernel::GaussianKernel<D>,
 ) {
-    let owned = particles.owned();
     let filtered =
         operators::shepard_average(particles, view.neighbors, kernel, &particles.pressure);
-    let local: f64 = (0..owned)
-        .filter(|&a| particles.id[a] == PINNED_PARTICLE)
-        .map(|a| filtered[a])
-        .sum();
-    let reference = comm::sum(comm, local);
+    let reference = poisson::value_at_pinned_particle(comm, particles, &filtered);
     for (p, value) in particles.pressure.iter_mut().zip(&filtered) {
         *p = value - reference;
     }

@@ -49,6 +49,20 @@ fn rows_of<const D: usize>(particles: &Particles<D>) -> &[f64] {
 /// Global id of the particle whose pressure is pinned to 0 (the initial centre).
 pub const PINNED_PARTICLE: u64 = 0;
 
+/// `values` (one per owned particle) at [`PINNED_PARTICLE`], wherever it is owned
+/// (collective): the constant to take off a pressure so that it is 0 there.
+pub fn value_at_pinned_particle<const D: usize>(
+    comm: &mpi::topology::SimpleCommunicator,
+    particles: &Particles<D>,
+    values: &[f64],
+) -> f64 {
+    let local: f64 = (0..particles.owned())
+        .filter(|&a| particles.id[a] == PINNED_PARTICLE)
+        .map(|a| values[a])
+        .sum();
+    crate::comm::sum(comm, local)
+}
+
 /// Rows of the pressure matrix A = -L owned by this rank, in global column indices, where
 /// L is the eq. (9) Laplacian: (L p)ₐ = Σᵦ wₐᵦ (pₐ - pᵦ), wₐᵦ ≤ 0. So Aₐₐ = -Σᵦ wₐᵦ and
 /// Aₐᵦ = wₐᵦ: symmetric, zero row sums, positive semi-definite (definite once pinned).

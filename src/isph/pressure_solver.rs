@@ -1,7 +1,9 @@
 //! The PETSc solver of the pressure Poisson equation: KSP (CG) and PC configured from
 //! the case with PETSc's options last, the trial set-up before the run, preconditioner
 //! reuse across steps, and the checks of every solve (converged reason, true residual).
-use super::poisson::{assemble_poisson_rows, RowEntries, PINNED_PARTICLE};
+use super::poisson::{
+    assemble_poisson_rows, value_at_pinned_particle, RowEntries, PINNED_PARTICLE,
+};
 use crate::case::{
     InitialGuess, Operator, Preconditioner, PressureReference, ResidualNorm, SolverConfig,
 };
@@ -418,11 +420,7 @@ impl<'a> PressureSolver<'a> {
             // The singular system fixes p only up to a constant; choose the paper's,
             // p = 0 at the initial centre particle. Since A p = b is consistent, this is
             // the solution of the pinned system (to the solver's tolerance).
-            let local: f64 = (0..owned)
-                .filter(|&a| particles.id[a] == PINNED_PARTICLE)
-                .map(|a| pressure[a])
-                .sum();
-            let reference = comm::sum(comm, local);
+            let reference = value_at_pinned_particle(comm, particles, &pressure);
             pressure.iter_mut().for_each(|p| *p -= reference);
         }
         Ok(PressureSolution {
