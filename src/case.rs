@@ -3,6 +3,7 @@
 //! Unknown keys and out-of-range values are errors that name the key, the value and what
 //! is allowed. Defaults are the paper's settings for the Lamb-Oseen dipole.
 use crate::lattice::RingLattice;
+use crate::operators::PressureGradientForm;
 use crate::shifting::ShiftingKind;
 use crate::viscosity::ViscosityModel;
 use serde::{Deserialize, Serialize};
@@ -369,6 +370,9 @@ pub struct WcsphConfig {
     /// the paper).
     #[serde(default)]
     pub artificial_stress: f64,
+    /// The discrete pressure gradient ("symmetric", the paper's).
+    #[serde(default)]
+    pub pressure_gradient: PressureGradientForm,
 }
 
 /// A whole case file.
@@ -542,6 +546,7 @@ mod defaults {
             force: false,
             density_diffusion: 0.0,
             artificial_stress: 0.0,
+            pressure_gradient: PressureGradientForm::Symmetric,
         }
     }
 }
@@ -1039,6 +1044,16 @@ mod tests {
         );
         let kind = error_of(MINIMAL, &["flow.kind=vortex"]);
         assert!(kind.contains("flow.kind"), "{kind}");
+        let form = error_of(MINIMAL, &["wcsph.pressure_gradient=tensile"]);
+        assert!(
+            form.contains("wcsph.pressure_gradient") && form.contains("tensile_control"),
+            "{form}"
+        );
+        let tic = load(MINIMAL, &["wcsph.pressure_gradient=tensile_control"]).unwrap();
+        assert_eq!(
+            tic.wcsph.pressure_gradient,
+            PressureGradientForm::TensileControl
+        );
         for support in ["0.5", "3.5"] {
             let set = format!("solver.preconditioner_support={support}");
             let error = error_of(MINIMAL, &[&set]);

@@ -550,6 +550,7 @@ fn build_scheme<'p, const D: usize>(
             ParticleShifting::of_kind(case.sph.shifting, case.sph.shifting_coefficient, kernel),
             case.wcsph.density_diffusion,
             ArtificialStress::new(case.wcsph.artificial_stress, &kernel, resolved.spacing),
+            case.wcsph.pressure_gradient,
         )),
     })
 }

@@ -311,21 +311,61 @@ pub fn shepard_average<const D: usize>(
         .collect()
 }
 
-/// One pair's term of the symmetric (momentum-conserving) pressure acceleration,
-/// -(1/ρₐ)∇pₐ = -Σᵦ mᵦ (pₐ/ρₐ² + pᵦ/ρᵦ²) ∇ₐWₐᵦ, used by WCSPH.
-pub fn pressure_acceleration_term<const D: usize>(
-    particles: &Particles<D>,
-    pair: &Pair<D>,
-) -> SVector<f64, D> {
-    let (p, rho) = (&particles.pressure, &particles.density);
-    let (a, b) = (pair.a, pair.b);
-    let coefficient = particles.mass[b] * (p[a] / (rho[a] * rho[a]) + p[b] / (rho[b] * rho[b]));
-    pair.kernel_gradient() * -coefficient
+/// How WCSPH's pressure acceleration -(1/ρ)∇p is discretised (`wcsph.pressure_gradient`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PressureGradientForm {
+    /// -Σᵦ mᵦ (pₐ/ρₐ² + pᵦ/ρᵦ²) ∇ₐWₐᵦ (the paper's; Monaghan 1992): pair forces equal
+    /// and opposite, so momentum is conserved exactly, but where p < 0 each pair pulls
+    /// together (the tensile instability).
+    #[default]
+    Symmetric,
+    /// The tensile-instability control of δ⁺-SPH (Sun, Colagrossi, Marrone and Zhang
+    /// 2017, Comput. Methods Appl. Mech. Eng. 315, 25): the symmetric form where pₐ ≥ 0,
+    /// the difference form -(1/ρₐ) Σᵦ Vᵦ (pᵦ - pₐ) ∇ₐWₐᵦ where pₐ < 0, which is blind to
+    /// the pressure's level and so cannot pull particles together. A domain without a
+    /// free surface needs no exception to the switch.
+    TensileControl,
+    /// The difference form everywhere, as in the ISPH projection
+    /// ([`pressure_gradient_difference`]).
+    Difference,
+}
+
+impl PressureGradientForm {
+    /// The name the case file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            PressureGradientForm::Symmetric => "symmetric",
+            PressureGradientForm::TensileControl => "tensile_control",
+            PressureGradientForm::Difference => "difference",
+        }
+    }
+
+    /// One pair's term of -(1/ρₐ)∇pₐ in this form.
+    pub fn acceleration_term<const D: usize>(
+        self,
+        particles: &Particles<D>,
+        pair: &Pair<D>,
+    ) -> SVector<f64, D> {
+        let (p, rho) = (&particles.pressure, &particles.density);
+        let (a, b) = (pair.a, pair.b);
+        let difference = match self {
+            PressureGradientForm::Symmetric => false,
+            PressureGradientForm::TensileControl => p[a] < 0.0,
+            PressureGradientForm::Difference => true,
+        };
+        let coefficient = if difference {
+            particles.mass[b] * (p[b] - p[a]) / (rho[a] * rho[b])
+        } else {
+            particles.mass[b] * (p[a] / (rho[a] * rho[a]) + p[b] / (rho[b] * rho[b]))
+        };
+        pair.kernel_gradient() * -coefficient
+    }
 }
 
 /// Monaghan's artificial stress against the tensile instability (Monaghan 2000,
 /// J. Comput. Phys. 159, 290; Gray, Monaghan and Swift 2001): where the pressure is
-/// negative, the symmetric pressure force of [`pressure_acceleration_term`] pulls
+/// negative, the symmetric pressure force of [`PressureGradientForm::Symmetric`] pulls
 /// neighbours together, and particles clump in pairs. The term adds a short-range
 /// repulsion, -Σᵦ mᵦ (Rₐ + Rᵦ) fₐᵦⁿ ∇ₐWₐᵦ with Rₐ = ε |pₐ|/ρₐ² where pₐ < 0 (0 elsewhere),
 /// fₐᵦ = W(rₐᵦ)/W(Δp) and n = 4: at the lattice spacing it is ε times the pressure term,
@@ -451,15 +491,82 @@ mod tests {
         let once =
             NeighborList::build_with_skin(&grid, &kernel, positions, rows, skin, PairSet::Once);
         assert!(once.pairs() < both.pairs() * 6 / 10);
-        let term = |pair: &Pair<2>| {
-            pressure_acceleration_term(&particles, pair)
-                + SVector::<f64, 2>::repeat(continuity_term(&particles, pair))
+        // The pressure changes sign over the particles: every branch of every form.
+        for form in FORMS {
+            let term = |pair: &Pair<2>| {
+                form.acceleration_term(&particles, pair)
+                    + SVector::<f64, 2>::repeat(continuity_term(&particles, pair))
+            };
+            let expected = sum_over_pairs(&particles, &both, SVector::zeros(), term);
+            let got = sum_over_pairs_once(&particles, &once, &kernel, SVector::zeros(), term);
+            let scale = expected.iter().map(|v| v.norm()).fold(0.0, f64::max);
+            for (a, (e, g)) in expected.iter().zip(&got).enumerate() {
+                assert!(
+                    (e - g).norm() < 1e-12 * scale,
+                    "{form:?}, particle {a}: {e} vs {g}"
+                );
+            }
+        }
+    }
+
+    const FORMS: [PressureGradientForm; 3] = [
+        PressureGradientForm::Symmetric,
+        PressureGradientForm::TensileControl,
+        PressureGradientForm::Difference,
+    ];
+
+    /// p = p₀ + 0.3 x at unit density: the difference form gives -∇p = (-0.3, 0) inside
+    /// the disc whatever p₀, the symmetric one moves with p₀ by the lattice's Σ Vᵦ∇Wₐᵦ,
+    /// and the tensile control is the difference form where p < 0 and the symmetric one
+    /// where p > 0.
+    #[test]
+    fn pressure_gradient_forms_on_a_linear_field() {
+        let (mut particles, kernel, both, _) = lattice_with(|_| SVector::zeros());
+        let accelerations = |particles: &Particles<2>, form: PressureGradientForm| {
+            sum_over_pairs(particles, &both, SVector::zeros(), |pair| {
+                form.acceleration_term(particles, pair)
+            })
         };
-        let expected = sum_over_pairs(&particles, &both, SVector::zeros(), term);
-        let got = sum_over_pairs_once(&particles, &once, &kernel, SVector::zeros(), term);
-        let scale = expected.iter().map(|v| v.norm()).fold(0.0, f64::max);
-        for (a, (e, g)) in expected.iter().zip(&got).enumerate() {
-            assert!((e - g).norm() < 1e-12 * scale, "particle {a}: {e} vs {g}");
+        let mut by_level = Vec::new();
+        for level in [-5.0, 5.0] {
+            for a in 0..particles.len() {
+                particles.pressure[a] = level + 0.3 * particles.position[a].x;
+            }
+            by_level.push(FORMS.map(|form| accelerations(&particles, form)));
+        }
+        let interior: Vec<usize> = (0..both.rows())
+            .filter(|&a| particles.position[a].norm() < 5.0 - 4.0 * kernel.h())
+            .collect();
+        let expected = SVector::<f64, 2>::new(-0.3, 0.0);
+        let [negative, positive] = &by_level[..] else {
+            unreachable!()
+        };
+        for &a in &interior {
+            // Level-blind difference form, close to -∇p.
+            assert!((negative[2][a] - positive[2][a]).norm() < 1e-12);
+            assert!(
+                (negative[2][a] - expected).norm() < 0.02,
+                "{}",
+                negative[2][a]
+            );
+            // The switch picks a form per particle by the sign of its pressure.
+            assert_eq!(negative[1][a], negative[2][a]);
+            assert_eq!(positive[1][a], positive[0][a]);
+            // The symmetric form moves with the level by -2Δp₀ Σᵦ mᵦ∇ₐWₐᵦ (ρ = 1), the
+            // lattice's error, which a ring lattice does not cancel.
+            let lattice_error: SVector<f64, 2> = both
+                .neighbors_of(a)
+                .iter()
+                .map(|&b| {
+                    let r_ab = particles.position[a] - particles.position[b as usize];
+                    r_ab * (particles.mass[b as usize] * kernel.gradient_factor(r_ab.norm()))
+                })
+                .sum();
+            let shift = positive[0][a] - negative[0][a];
+            assert!(
+                (shift + lattice_error * 20.0).norm() < 1e-9,
+                "{shift} vs {lattice_error}"
+            );
         }
     }
 

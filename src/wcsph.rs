@@ -1,5 +1,6 @@
 //! Weakly compressible SPH (section V): density from the continuity equation (3),
-//! pressure from the Tait equation of state (16), the symmetric SPH pressure gradient and
+//! pressure from the Tait equation of state (16), the symmetric SPH pressure gradient (or
+//! the tensile-instability control of [`PressureGradientForm`]) and
 //! the same viscous terms as ISPH, integrated with a second-order leapfrog.
 //!
 //! Leapfrog (kick-drift-kick, with the closing kick of one step merged into the opening
@@ -21,7 +22,7 @@
 //! velocity and never move.
 use crate::comm;
 use crate::neighbors::PairSet;
-use crate::operators::{self, sum_over_pairs_once, ArtificialStress};
+use crate::operators::{self, sum_over_pairs_once, ArtificialStress, PressureGradientForm};
 use crate::particles::{Particles, SchemeField};
 use crate::scheme::{Context, Scheme, StepReport, StepView};
 use crate::shifting::ParticleShifting;
@@ -103,6 +104,8 @@ pub struct Wcsph<const D: usize> {
     pub density_diffusion: f64,
     /// Monaghan's artificial stress (`wcsph.artificial_stress`), or None.
     pub artificial_stress: Option<ArtificialStress>,
+    /// The discrete -(1/ρ)∇p (`wcsph.pressure_gradient`).
+    pub pressure_gradient: PressureGradientForm,
     previous_dt: f64,
 }
 
@@ -114,6 +117,7 @@ impl<const D: usize> Wcsph<D> {
         shifting: Option<ParticleShifting<D>>,
         density_diffusion: f64,
         artificial_stress: Option<ArtificialStress>,
+        pressure_gradient: PressureGradientForm,
     ) -> Self {
         // δ h c₀ from δ.
         let density_diffusion = density_diffusion * params.kernel.h() * eos.sound_speed;
@@ -124,6 +128,7 @@ impl<const D: usize> Wcsph<D> {
             shifting,
             density_diffusion,
             artificial_stress,
+            pressure_gradient,
             previous_dt: 0.0,
         }
     }
@@ -155,7 +160,7 @@ impl<const D: usize> Scheme<D> for Wcsph<D> {
         let (kernel, params) = (&self.params.kernel, &self.params);
         let stress = self.artificial_stress;
         let rates = sum_over_pairs_once(particles, view.neighbors, kernel, zero, |pair| Rates {
-            acceleration: operators::pressure_acceleration_term(particles, pair)
+            acceleration: self.pressure_gradient.acceleration_term(particles, pair)
                 + stress.map_or(SVector::zeros(), |stress| stress.term(particles, pair))
                 + self.viscosity.pair_term(particles, pair, params),
             density_rate: operators::continuity_term(particles, pair)
