@@ -332,15 +332,6 @@ pub enum PressureGradientForm {
 }
 
 impl PressureGradientForm {
-    /// The name the case file uses.
-    pub fn name(self) -> &'static str {
-        match self {
-            PressureGradientForm::Symmetric => "symmetric",
-            PressureGradientForm::TensileControl => "tensile_control",
-            PressureGradientForm::Difference => "difference",
-        }
-    }
-
     /// One pair's term of -(1/ρₐ)∇pₐ in this form.
     pub fn acceleration_term<const D: usize>(
         self,
@@ -541,6 +532,10 @@ mod tests {
         let [negative, positive] = &by_level[..] else {
             unreachable!()
         };
+        // Σᵦ mᵦ∇ₐWₐᵦ, the lattice's error, which a ring lattice does not cancel.
+        let lattice_error = sum_over_pairs(&particles, &both, SVector::zeros(), |pair| {
+            pair.kernel_gradient() * particles.mass[pair.b]
+        });
         for &a in &interior {
             // Level-blind difference form, close to -∇p.
             assert!((negative[2][a] - positive[2][a]).norm() < 1e-12);
@@ -552,20 +547,12 @@ mod tests {
             // The switch picks a form per particle by the sign of its pressure.
             assert_eq!(negative[1][a], negative[2][a]);
             assert_eq!(positive[1][a], positive[0][a]);
-            // The symmetric form moves with the level by -2Δp₀ Σᵦ mᵦ∇ₐWₐᵦ (ρ = 1), the
-            // lattice's error, which a ring lattice does not cancel.
-            let lattice_error: SVector<f64, 2> = both
-                .neighbors_of(a)
-                .iter()
-                .map(|&b| {
-                    let r_ab = particles.position[a] - particles.position[b as usize];
-                    r_ab * (particles.mass[b as usize] * kernel.gradient_factor(r_ab.norm()))
-                })
-                .sum();
+            // The symmetric form moves with the level by -2Δp₀ Σᵦ mᵦ∇ₐWₐᵦ (ρ = 1).
             let shift = positive[0][a] - negative[0][a];
             assert!(
-                (shift + lattice_error * 20.0).norm() < 1e-9,
-                "{shift} vs {lattice_error}"
+                (shift + lattice_error[a] * 20.0).norm() < 1e-9,
+                "{shift} vs {}",
+                lattice_error[a]
             );
         }
     }
