@@ -373,6 +373,21 @@ pub struct WcsphConfig {
     /// The discrete pressure gradient ("symmetric", the paper's).
     #[serde(default)]
     pub pressure_gradient: PressureGradientForm,
+    /// The initial state ("rest_density", the paper's).
+    #[serde(default)]
+    pub start: WcsphStart,
+}
+
+/// How WCSPH takes the initial state (`wcsph.start`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WcsphStart {
+    /// The flow's velocity at the rest density (the paper's).
+    #[default]
+    RestDensity,
+    /// The velocity projected as ISPH's first step does and the density of its pressure
+    /// ([`crate::balanced_start`]): no start-up sound wave.
+    Balanced,
 }
 
 /// A whole case file.
@@ -547,6 +562,7 @@ mod defaults {
             density_diffusion: 0.0,
             artificial_stress: 0.0,
             pressure_gradient: PressureGradientForm::Symmetric,
+            start: WcsphStart::RestDensity,
         }
     }
 }
@@ -1048,6 +1064,11 @@ mod tests {
         assert!(
             form.contains("wcsph.pressure_gradient") && form.contains("tensile_control"),
             "{form}"
+        );
+        let start = error_of(MINIMAL, &["wcsph.start=projected"]);
+        assert!(
+            start.contains("wcsph.start") && start.contains("balanced"),
+            "{start}"
         );
         let tic = load(MINIMAL, &["wcsph.pressure_gradient=tensile_control"]).unwrap();
         assert_eq!(

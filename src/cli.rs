@@ -1,5 +1,6 @@
 //! Command line: `isph [OPTIONS] <CASE.toml> [-- <PETSc options>]`, run under `mpirun`.
-use crate::case::{Case, CaseError, SchemeKind, ViscousStep};
+use crate::balanced_start::BalancedStart;
+use crate::case::{Case, CaseError, SchemeKind, ViscousStep, WcsphStart};
 use crate::decomp::Decomposition;
 use crate::init;
 use crate::io::{OutputFiles, OutputPaths, Summary};
@@ -22,7 +23,6 @@ use anyhow::Context as _;
 use clap::Parser;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
-use nalgebra::SVector;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -227,10 +227,17 @@ fn load_case(args: &Args) -> anyhow::Result<Case> {
 }
 
 /// The particle fields the case's scheme declares.
-fn scheme_fields(case: &Case) -> &'static [SchemeField] {
+fn scheme_fields(case: &Case) -> Vec<SchemeField> {
     match case.scheme {
-        SchemeKind::Isph => crate::isph::PARTICLE_FIELDS,
-        SchemeKind::Wcsph => crate::wcsph::particle_fields(case.flow_kind().has_axial_flow()),
+        SchemeKind::Isph => crate::isph::PARTICLE_FIELDS.to_vec(),
+        SchemeKind::Wcsph => {
+            let mut fields =
+                crate::wcsph::particle_fields(case.flow_kind().has_axial_flow()).to_vec();
+            if case.wcsph.start == WcsphStart::Balanced {
+                fields.extend_from_slice(crate::balanced_start::PARTICLE_FIELDS);
+            }
+            fields
+        }
     }
 }
 
@@ -256,8 +263,16 @@ fn run_in<const D: usize>(setup: &Setup, case: &Case) -> anyhow::Result<()> {
         crate::comm::agree(world, local)?;
     }
     let (mut particles, resumed_from) = initial_state::<D>(setup, case, &paths, &resolved)?;
+    // The vmax of the flow as given: the sound speed's and the blow-up rule's. A balanced
+    // start changes the first snapshot's (by the wall's image flow, about 1%), so a
+    // resumed balanced run takes it from the given flow again, not from that snapshot.
+    let balanced = case.scheme == SchemeKind::Wcsph && case.wcsph.start == WcsphStart::Balanced;
     let initial_vmax = match resumed_from {
-        Some(point) => point.initial_vmax,
+        Some(point) if !balanced => point.initial_vmax,
+        Some(_) => {
+            let given = init::initial_particles::<D>(case, rank, ranks);
+            crate::diagnostics::flow_diagnostics(world, &given).vmax
+        }
         None => crate::diagnostics::flow_diagnostics(world, &particles).vmax,
     };
     let sound_speed = match case.scheme {
@@ -285,9 +300,7 @@ fn run_in<const D: usize>(setup: &Setup, case: &Case) -> anyhow::Result<()> {
     let petsc =
         Petsc::initialize(setup.universe, &petsc_args).context("PETSc initialisation failed")?;
     let mut scheme = build_scheme(case, &petsc, world, kernel, &resolved, sound_speed)?;
-    let margin = kernel.support_radius();
-    let extent = SVector::<f64, D>::repeat(case.domain.radius + margin);
-    let grid = CellGrid::new(-extent, extent, margin + scheme.neighbor_skin());
+    let grid = CellGrid::of_domain(case.domain.radius, &kernel, scheme.neighbor_skin());
     let mut decomposition = Decomposition::new(grid, world);
     let mut output = open_output(world, case, paths, resumed_from)?;
     log::info!(
@@ -373,7 +386,7 @@ fn initial_state<const D: usize>(
     let fields = scheme_fields(case);
     if setup.args.resume && !setup.args.check {
         let loaded =
-            crate::resume::load::<D>(paths, case, fields, resolved.particles, (rank, ranks))
+            crate::resume::load::<D>(paths, case, &fields, resolved.particles, (rank, ranks))
                 .map_err(anyhow::Error::from);
         let (particles, point) = crate::comm::agree(world, loaded)?;
         log::info!(
@@ -388,7 +401,7 @@ fn initial_state<const D: usize>(
     // `stride`-th id), so that even the largest lattice is checked in a moment.
     let stride = check_stride(setup.args.check, resolved.particles);
     let mut particles = init::initial_particles::<D>(case, rank, ranks * stride);
-    particles.declare(fields);
+    particles.declare(&fields);
     Ok((particles, None))
 }
 
@@ -543,15 +556,32 @@ fn build_scheme<'p, const D: usize>(
             };
             Box::new(Isph::new(case, viscosity, solver, viscous))
         }
-        SchemeKind::Wcsph => Box::new(Wcsph::new(
-            case.sph.viscosity,
-            viscosity,
-            TaitEquationOfState::new(case.flow.density, sound_speed.expect("set for WCSPH")),
-            ParticleShifting::of_kind(case.sph.shifting, case.sph.shifting_coefficient, kernel),
-            case.wcsph.density_diffusion,
-            ArtificialStress::new(case.wcsph.artificial_stress, &kernel, resolved.spacing),
-            case.wcsph.pressure_gradient,
-        )),
+        SchemeKind::Wcsph => {
+            // The start's solves are pressure solves: the case's solver and the pressure
+            // solver's PETSc options.
+            let start = match case.wcsph.start {
+                WcsphStart::RestDensity => None,
+                WcsphStart::Balanced => Some(BalancedStart {
+                    solver: PressureSolver::new(
+                        petsc,
+                        world,
+                        &case.solver,
+                        world.size() as usize,
+                        preconditioner_cutoff(&kernel, case.solver.preconditioner_support),
+                    )?,
+                }),
+            };
+            Box::new(Wcsph::new(
+                case.sph.viscosity,
+                viscosity,
+                TaitEquationOfState::new(case.flow.density, sound_speed.expect("set for WCSPH")),
+                ParticleShifting::of_kind(case.sph.shifting, case.sph.shifting_coefficient, kernel),
+                case.wcsph.density_diffusion,
+                ArtificialStress::new(case.wcsph.artificial_stress, &kernel, resolved.spacing),
+                case.wcsph.pressure_gradient,
+                start,
+            ))
+        }
     })
 }
 

@@ -1,6 +1,7 @@
 //! isph: incompressible (ISPH) and weakly compressible (WCSPH) SPH for viscous vortical
 //! flows, after González et al., "WCSPH and ISPH calculations of a counter-rotating
 //! vortex dipole" (the paper; equation numbers in the docs are its).
+pub mod balanced_start;
 pub mod case;
 pub mod cli;
 pub mod comm;

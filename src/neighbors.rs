@@ -37,6 +37,14 @@ impl<const D: usize> CellGrid<D> {
         }
     }
 
+    /// The grid over the disc of `radius` and the kernel's support beyond it (where the
+    /// dummy particles sit), with cells no smaller than the support plus `skin`.
+    pub fn of_domain(radius: f64, kernel: &GaussianKernel<D>, skin: f64) -> Self {
+        let margin = kernel.support_radius();
+        let extent = SVector::<f64, D>::repeat(radius + margin);
+        CellGrid::new(-extent, extent, margin + skin)
+    }
+
     pub fn dims(&self) -> [usize; D] {
         self.dims
     }

@@ -78,6 +78,18 @@ pub trait Scheme<const D: usize> {
         dt: f64,
     ) -> anyhow::Result<StepReport>;
 
+    /// Prepares the initial state of a run that is not resumed, on the first step's
+    /// lists, before anything is measured or written, and refreshes the ghosts of what it
+    /// changed (collective). Most schemes take the initial state as it is.
+    fn start(
+        &mut self,
+        _context: &Context<D>,
+        _particles: &mut Particles<D>,
+        _view: &StepView,
+    ) -> anyhow::Result<()> {
+        Ok(())
+    }
+
     /// Extra search radius beyond 3h that lets neighbour lists and halos be reused over
     /// several steps (0: rebuild every step).
     fn neighbor_skin(&self) -> f64 {

@@ -158,6 +158,15 @@ pub fn run<const D: usize>(
         particles,
         &mut totals.seconds,
     );
+    if context.resumed_from.is_none() {
+        let lists = neighborhood.lists();
+        let view = StepView {
+            halo: &lists.halo,
+            neighbors: &lists.neighbors,
+            generation: lists.generation,
+        };
+        scheme.start(context, particles, &view)?;
+    }
     let mut measures = Measures {
         flow: flow_diagnostics(comm, particles),
         vorticity: measure_vorticity(context, particles, neighborhood.lists()),

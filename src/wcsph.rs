@@ -18,8 +18,12 @@
 //!    synchronised predictions v^{n+1} = v^{n+½} + ½Δt aⁿ, ρ^{n+1} likewise;
 //! 6. with `sph.shifting`, the particle shift planned from xⁿ ([`crate::shifting`]).
 //!
+//! With `wcsph.start = "balanced"` the initial velocity and density are first made
+//! consistent with the wall and with each other ([`crate::balanced_start`]).
+//!
 //! Dummy boundary particles evolve their density by continuity like fluid, but keep zero
 //! velocity and never move.
+use crate::balanced_start::{BalanceReport, BalancedStart};
 use crate::comm;
 use crate::neighbors::PairSet;
 use crate::operators::{self, sum_over_pairs_once, ArtificialStress, PressureGradientForm};
@@ -27,6 +31,8 @@ use crate::particles::{Particles, SchemeField};
 use crate::scheme::{Context, Scheme, StepReport, StepView};
 use crate::shifting::ParticleShifting;
 use crate::viscosity::{self, ViscosityModel, ViscosityParams};
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
 use nalgebra::SVector;
 
 /// dρ/dt of the last step, eq. (3): the next step's half kick reaches back with it, so a
@@ -72,8 +78,17 @@ impl TaitEquationOfState {
     }
 
     pub fn pressure(&self, density: f64) -> f64 {
-        let c2 = self.sound_speed * self.sound_speed;
-        self.rest_density * c2 / self.gamma * ((density / self.rest_density).powf(self.gamma) - 1.0)
+        self.stiffness() * ((density / self.rest_density).powf(self.gamma) - 1.0)
+    }
+
+    /// The inverse: ρ = ρ₀ (1 + p/B)^{1/γ}, B = ρ₀c²/γ.
+    pub fn density(&self, pressure: f64) -> f64 {
+        self.rest_density * (1.0 + pressure / self.stiffness()).powf(1.0 / self.gamma)
+    }
+
+    /// B = ρ₀c²/γ.
+    fn stiffness(&self) -> f64 {
+        self.rest_density * self.sound_speed * self.sound_speed / self.gamma
     }
 }
 
@@ -95,7 +110,7 @@ impl<const D: usize> std::ops::AddAssign for Rates<D> {
 }
 
 /// The WCSPH scheme: viscosity model, equation of state and the leapfrog's last step.
-pub struct Wcsph<const D: usize> {
+pub struct Wcsph<'a, const D: usize> {
     pub viscosity: ViscosityModel,
     pub params: ViscosityParams<D>,
     pub eos: TaitEquationOfState,
@@ -106,10 +121,14 @@ pub struct Wcsph<const D: usize> {
     pub artificial_stress: Option<ArtificialStress>,
     /// The discrete -(1/ρ)∇p (`wcsph.pressure_gradient`).
     pub pressure_gradient: PressureGradientForm,
+    /// The balanced start still to make (`wcsph.start = "balanced"`), and what it did.
+    pub start: Option<BalancedStart<'a>>,
+    balance: Option<BalanceReport>,
     previous_dt: f64,
 }
 
-impl<const D: usize> Wcsph<D> {
+impl<'a, const D: usize> Wcsph<'a, D> {
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         viscosity: ViscosityModel,
         params: ViscosityParams<D>,
@@ -118,6 +137,7 @@ impl<const D: usize> Wcsph<D> {
         density_diffusion: f64,
         artificial_stress: Option<ArtificialStress>,
         pressure_gradient: PressureGradientForm,
+        start: Option<BalancedStart<'a>>,
     ) -> Self {
         // δ h c₀ from δ.
         let density_diffusion = density_diffusion * params.kernel.h() * eos.sound_speed;
@@ -129,12 +149,59 @@ impl<const D: usize> Wcsph<D> {
             density_diffusion,
             artificial_stress,
             pressure_gradient,
+            start,
+            balance: None,
             previous_dt: 0.0,
         }
     }
 }
 
-impl<const D: usize> Scheme<D> for Wcsph<D> {
+impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
+    /// The balanced start, if asked for; its solver is released after it.
+    fn start(
+        &mut self,
+        context: &Context<D>,
+        particles: &mut Particles<D>,
+        view: &StepView,
+    ) -> anyhow::Result<()> {
+        let Some(mut start) = self.start.take() else {
+            return Ok(());
+        };
+        let report = start.apply(context, particles, view, &self.eos)?;
+        if context.comm.rank() == 0 {
+            log::info!(
+                "balanced start: projection changed v by up to {:.3e}; pressure {:.4} to {:.4}, \
+                 density within {:.3e} of rho0 (KSP {} + {} its)",
+                report.max_projection_change,
+                report.min_pressure,
+                report.max_pressure,
+                report.max_density_change,
+                report.ksp_iterations[0],
+                report.ksp_iterations[1]
+            );
+        }
+        self.balance = Some(report);
+        Ok(())
+    }
+
+    /// The start's pressure matrix needs rows, until the start is made.
+    fn after_reorder(&mut self, comm: &SimpleCommunicator, particles: &mut Particles<D>) {
+        if self.start.is_some() {
+            crate::isph::number_rows(comm, particles);
+        }
+    }
+
+    fn summary(&self) -> serde_json::Map<String, serde_json::Value> {
+        let mut map = serde_json::Map::new();
+        if let Some(report) = &self.balance {
+            map.insert(
+                "balanced_start".into(),
+                serde_json::to_value(report).expect("a struct serialises"),
+            );
+        }
+        map
+    }
+
     fn advance(
         &mut self,
         context: &Context<D>,
@@ -245,5 +312,8 @@ mod tests {
         // Linearised: dp/dρ = c² at ρ₀.
         let slope = (eos.pressure(1.0 + 1e-7) - eos.pressure(1.0 - 1e-7)) / 2e-7;
         assert!((slope - 25.0).abs() < 1e-5);
+        for p in [-0.3, -1e-4, 0.0, 2e-3, 0.7] {
+            assert!((eos.pressure(eos.density(p)) - p).abs() < 1e-12);
+        }
     }
 }

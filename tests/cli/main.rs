@@ -4,6 +4,7 @@ mod common;
 
 mod axial;
 mod bad_input;
+mod balanced_start;
 mod crash_safety;
 mod failures;
 mod fuzz;

@@ -1,0 +1,176 @@
+//! The balanced start of WCSPH (`wcsph.start = "balanced"`): the initial state made one
+//! the compressible equations can hold, so that the run does not begin by radiating
+//! sound.
+//!
+//! The paper's WCSPH starts from the free-space velocity field at the rest density. That
+//! state is out of balance twice: the velocity crosses the wall (the free-space field
+//! of the dipole is |v| ≈ 0.005 there), and the vortex cores lack the pressure deficit
+//! that holds their rotation (p ≈ -ρ v² there, a density deficit of v²/c² ≈ 1% at
+//! c = 10 vmax). WCSPH corrects both by sound waves, which at Re = 5000 ring in the
+//! closed disc undamped. ISPH corrects both in its first projection. This start does
+//! what that projection does, on the initial particles, with the ISPH pressure matrix of
+//! eq. (9) and its Neumann wall:
+//!
+//! 1. projection: v ← v - (1/ρ)∇φ with ∇·((1/ρ)∇φ) = ∇·v, so that v is (discretely)
+//!    divergence-free and does not cross the wall (the wall's image flow is switched on);
+//! 2. the pressure of that velocity: the Poisson equation of incompressible flow,
+//!    ∇²p = -ρ ∂ᵢvⱼ ∂ⱼvᵢ (the divergence of the momentum equation; viscosity adds
+//!    ν∇²(∇·v) = 0), with the corrected SPH velocity gradient on the right;
+//! 3. its level: p less its volume-weighted mean over the fluid, so that to first order
+//!    the mean density stays ρ₀ (the mass and the area are fixed);
+//! 4. the density of that pressure by the inverse Tait equation, fluid and dummy
+//!    particles alike ([`TaitEquationOfState::density`]).
+//!
+//! The axial velocity of a Batchelor flow is left as it is: no pressure acts on it.
+use crate::comm;
+use crate::isph::{PressureSolver, ROW};
+use crate::neighbors::{CellGrid, NeighborList, PairSet};
+use crate::operators;
+use crate::particles::Particles;
+use crate::petsc;
+use crate::scheme::{Context, StepView};
+use crate::wcsph::TaitEquationOfState;
+use mpi::topology::SimpleCommunicator;
+
+/// The fields the balanced start adds to WCSPH's: the pressure matrix rows.
+pub const PARTICLE_FIELDS: &[crate::particles::SchemeField] = &[ROW];
+
+/// What the start measured, for the log and `summary.json`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct BalanceReport {
+    /// Largest |v_before - v_after| of the projection over the fluid particles.
+    pub max_projection_change: f64,
+    /// Lowest and highest balanced pressure.
+    pub min_pressure: f64,
+    pub max_pressure: f64,
+    /// Largest |ρ/ρ₀ - 1| the pressure asks for.
+    pub max_density_change: f64,
+    /// KSP iterations of the two solves.
+    pub ksp_iterations: [usize; 2],
+}
+
+/// The two Poisson solves of the start and the solver that makes them.
+pub struct BalancedStart<'a> {
+    pub solver: PressureSolver<'a>,
+}
+
+impl BalancedStart<'_> {
+    /// Balances the owned particles' velocity and density on the lists of the first
+    /// step, and refreshes the ghosts (collective). The rows must have been numbered
+    /// ([`crate::isph::number_rows`], done by WCSPH's reorder hook while a start is
+    /// pending).
+    pub fn apply<const D: usize>(
+        &mut self,
+        context: &Context<D>,
+        particles: &mut Particles<D>,
+        view: &StepView,
+        eos: &TaitEquationOfState,
+    ) -> anyhow::Result<BalanceReport> {
+        let comm = context.comm;
+        let owned = particles.owned();
+        // The pressure matrix and the divergence read every pair from both ends.
+        let neighbors = both_way_lists(context, particles);
+        let generation = usize::MAX;
+
+        // 1. Projection, as ISPH's with Δt = 1: A φ = -ρ ∇·v, v ← v - ∇φ/ρ.
+        let divergence = operators::divergence(particles, &neighbors, &particles.velocity);
+        let rhs: Vec<f64> = (0..owned)
+            .map(|a| -particles.density[a] * divergence[a])
+            .collect();
+        let zeros = vec![0.0; owned];
+        let potential = self.solve(comm, particles, &neighbors, generation, &rhs, &zeros)?;
+        particles.pressure[..owned].copy_from_slice(&potential.pressure);
+        view.halo.update_scalars(comm, &mut particles.pressure);
+        let gradient = operators::pressure_gradient_difference(particles, &neighbors);
+        let mut max_change = 0.0f64;
+        for a in (0..owned).filter(|&a| !particles.boundary[a]) {
+            let change = gradient[a] / particles.density[a];
+            particles.velocity[a] -= change;
+            max_change = max_change.max(change.norm());
+        }
+        view.halo.update_vectors(comm, &mut particles.velocity);
+
+        // 2. The pressure of the projected velocity: A p = ρ ∂ᵢvⱼ ∂ⱼvᵢ (A = -L).
+        let velocity_gradient =
+            operators::velocity_gradient(particles, &neighbors, &context.kernel);
+        let rhs: Vec<f64> = (0..owned)
+            .map(|a| {
+                let g = &velocity_gradient[a];
+                particles.density[a] * (g * g).trace()
+            })
+            .collect();
+        let pressure = self.solve(comm, particles, &neighbors, generation, &rhs, &zeros)?;
+
+        // 3. Zero mean over the fluid, by volume.
+        let (weighted, volume) = (0..owned).filter(|&a| !particles.boundary[a]).fold(
+            (0.0, 0.0),
+            |(weighted, volume), a| {
+                let v = operators::volume(particles, a);
+                (weighted + v * pressure.pressure[a], volume + v)
+            },
+        );
+        let [weighted, volume] = comm::sums(comm, [weighted, volume]);
+        let mean = weighted / volume;
+
+        // 4. Density by the inverse equation of state.
+        let (mut low, mut high, mut density_change) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+        for a in 0..owned {
+            let p = pressure.pressure[a] - mean;
+            particles.pressure[a] = p;
+            particles.density[a] = eos.density(p);
+            if !particles.boundary[a] {
+                low = low.min(p);
+                high = high.max(p);
+            }
+            density_change =
+                density_change.max((particles.density[a] / eos.rest_density - 1.0).abs());
+        }
+        view.halo.refresh(comm, particles);
+        view.halo.update_scalars(comm, &mut particles.pressure);
+        Ok(BalanceReport {
+            max_projection_change: comm::max(comm, max_change),
+            min_pressure: -comm::max(comm, -low),
+            max_pressure: comm::max(comm, high),
+            max_density_change: comm::max(comm, density_change),
+            ksp_iterations: [potential.info.iterations, pressure.info.iterations],
+        })
+    }
+
+    fn solve<const D: usize>(
+        &mut self,
+        comm: &SimpleCommunicator,
+        particles: &Particles<D>,
+        neighbors: &NeighborList,
+        generation: usize,
+        rhs: &[f64],
+        guess: &[f64],
+    ) -> anyhow::Result<crate::isph::PressureSolution> {
+        match self
+            .solver
+            .solve(comm, particles, neighbors, generation, rhs, guess)
+        {
+            Ok(solution) => Ok(solution),
+            Err(petsc::PetscError::NotConverged(reason)) => Err(anyhow::Error::new(reason)
+                .context("a Poisson solve of the balanced start (wcsph.start) did not converge")),
+            // A failed PETSc call may leave other ranks inside a collective: abort them all.
+            Err(error) => {
+                log::error!("balanced start: pressure solve failed: {error}; aborting all ranks");
+                mpi::traits::Communicator::abort(comm, 3)
+            }
+        }
+    }
+}
+
+/// Neighbour lists of every owned particle holding each pair from both ends, on the
+/// particles and ghosts of the first step (no skin: they serve this start only).
+fn both_way_lists<const D: usize>(context: &Context<D>, particles: &Particles<D>) -> NeighborList {
+    let grid = CellGrid::<D>::of_domain(context.case.domain.radius, &context.kernel, 0.0);
+    NeighborList::build_with_skin(
+        &grid,
+        &context.kernel,
+        &particles.position,
+        particles.owned(),
+        0.0,
+        PairSet::Both,
+    )
+}
