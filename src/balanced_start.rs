@@ -23,13 +23,13 @@
 //!
 //! The axial velocity of a Batchelor flow is left as it is: no pressure acts on it.
 use crate::comm;
+use crate::equation_of_state::TaitEquationOfState;
 use crate::isph::{PressureSolver, ROW};
 use crate::neighbors::{CellGrid, NeighborList, PairSet};
 use crate::operators;
 use crate::particles::Particles;
 use crate::petsc;
 use crate::scheme::{Context, StepView};
-use crate::wcsph::TaitEquationOfState;
 use mpi::topology::SimpleCommunicator;
 
 /// The fields the balanced start adds to WCSPH's: the pressure matrix rows.

@@ -2,6 +2,7 @@
 use crate::balanced_start::BalancedStart;
 use crate::case::{Case, CaseError, SchemeKind, ViscousStep, WcsphStart};
 use crate::decomp::Decomposition;
+use crate::equation_of_state::TaitEquationOfState;
 use crate::init;
 use crate::io::{OutputFiles, OutputPaths, Summary};
 use crate::isph::{preconditioner_cutoff, Isph, PressureSolver, ViscousSolver};
@@ -18,7 +19,7 @@ use crate::simulation::{self, Outcome, RunTotals};
 use crate::stop::StopRequest;
 use crate::timestep::StabilityLimits;
 use crate::viscosity::ViscosityParams;
-use crate::wcsph::{TaitEquationOfState, Wcsph};
+use crate::wcsph::Wcsph;
 use anyhow::Context as _;
 use clap::Parser;
 use mpi::topology::SimpleCommunicator;

@@ -7,6 +7,7 @@ pub mod cli;
 pub mod comm;
 pub mod decomp;
 pub mod diagnostics;
+pub mod equation_of_state;
 pub mod fault;
 pub mod init;
 pub mod io;
