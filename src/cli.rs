@@ -300,7 +300,11 @@ fn run_in<const D: usize>(setup: &Setup, case: &Case) -> anyhow::Result<()> {
     petsc_args.extend(args.petsc.iter().cloned());
     let petsc =
         Petsc::initialize(setup.universe, &petsc_args).context("PETSc initialisation failed")?;
-    let mut scheme = build_scheme(case, &petsc, world, kernel, &resolved, sound_speed)?;
+    let start = Start {
+        sound_speed,
+        resumed: resumed_from.is_some(),
+    };
+    let mut scheme = build_scheme(case, &petsc, world, kernel, &resolved, start)?;
     let grid = CellGrid::of_domain(case.domain.radius, &kernel, scheme.neighbor_skin());
     let mut decomposition = Decomposition::new(grid, world);
     let mut output = open_output(world, case, paths, resumed_from)?;
@@ -530,13 +534,21 @@ fn print_check<const D: usize>(
 }
 
 /// The case's scheme with its solver (ISPH) or equation of state (WCSPH).
+/// What a scheme needs to know of how the run starts.
+struct Start {
+    /// WCSPH's c_s (None for ISPH).
+    sound_speed: Option<f64>,
+    /// The run continues from a snapshot: there is no initial state to balance.
+    resumed: bool,
+}
+
 fn build_scheme<'p, const D: usize>(
     case: &Case,
     petsc: &'p Petsc<'_>,
     world: &'p SimpleCommunicator,
     kernel: GaussianKernel<D>,
     resolved: &Resolved,
-    sound_speed: Option<f64>,
+    start: Start,
 ) -> anyhow::Result<Box<dyn Scheme<D> + 'p>> {
     let viscosity = ViscosityParams {
         kernel,
@@ -560,7 +572,8 @@ fn build_scheme<'p, const D: usize>(
         SchemeKind::Wcsph => {
             // The start's solves are pressure solves: the case's solver and the pressure
             // solver's PETSc options.
-            let start = match case.wcsph.start {
+            let balance = match case.wcsph.start {
+                _ if start.resumed => None,
                 WcsphStart::RestDensity => None,
                 WcsphStart::Balanced => Some(BalancedStart {
                     solver: PressureSolver::new(
@@ -575,12 +588,15 @@ fn build_scheme<'p, const D: usize>(
             Box::new(Wcsph::new(
                 case.sph.viscosity,
                 viscosity,
-                TaitEquationOfState::new(case.flow.density, sound_speed.expect("set for WCSPH")),
+                TaitEquationOfState::new(
+                    case.flow.density,
+                    start.sound_speed.expect("set for WCSPH"),
+                ),
                 ParticleShifting::of_kind(case.sph.shifting, case.sph.shifting_coefficient, kernel),
                 case.wcsph.density_diffusion,
                 ArtificialStress::new(case.wcsph.artificial_stress, &kernel, resolved.spacing),
                 case.wcsph.pressure_gradient,
-                start,
+                balance,
             ))
         }
     })
