@@ -24,11 +24,10 @@
 //! The axial velocity of a Batchelor flow is left as it is: no pressure acts on it.
 use crate::comm;
 use crate::equation_of_state::TaitEquationOfState;
-use crate::isph::{PressureSolver, ROW};
+use crate::isph::{settle_solve, PressureSolution, PressureSolver, ROW};
 use crate::neighbors::{CellGrid, NeighborList, PairSet};
 use crate::operators;
 use crate::particles::Particles;
-use crate::petsc;
 use crate::scheme::{Context, StepView};
 use mpi::topology::SimpleCommunicator;
 
@@ -70,15 +69,13 @@ impl BalancedStart<'_> {
         let owned = particles.owned();
         // The pressure matrix and the divergence read every pair from both ends.
         let neighbors = both_way_lists(context, particles);
-        let generation = usize::MAX;
 
         // 1. Projection, as ISPH's with Δt = 1: A φ = -ρ ∇·v, v ← v - ∇φ/ρ.
         let divergence = operators::divergence(particles, &neighbors, &particles.velocity);
         let rhs: Vec<f64> = (0..owned)
             .map(|a| -particles.density[a] * divergence[a])
             .collect();
-        let zeros = vec![0.0; owned];
-        let potential = self.solve(comm, particles, &neighbors, generation, &rhs, &zeros)?;
+        let potential = self.solve(comm, particles, &neighbors, &rhs)?;
         particles.pressure[..owned].copy_from_slice(&potential.pressure);
         view.halo.update_scalars(comm, &mut particles.pressure);
         let gradient = operators::pressure_gradient_difference(particles, &neighbors);
@@ -99,7 +96,7 @@ impl BalancedStart<'_> {
                 particles.density[a] * (g * g).trace()
             })
             .collect();
-        let pressure = self.solve(comm, particles, &neighbors, generation, &rhs, &zeros)?;
+        let pressure = self.solve(comm, particles, &neighbors, &rhs)?;
 
         // 3. Zero mean over the fluid, by volume.
         let (weighted, volume) = (0..owned).filter(|&a| !particles.boundary[a]).fold(
@@ -141,23 +138,19 @@ impl BalancedStart<'_> {
         comm: &SimpleCommunicator,
         particles: &Particles<D>,
         neighbors: &NeighborList,
-        generation: usize,
         rhs: &[f64],
-        guess: &[f64],
-    ) -> anyhow::Result<crate::isph::PressureSolution> {
-        match self
+    ) -> anyhow::Result<PressureSolution> {
+        let guess = vec![0.0; rhs.len()];
+        // One numbering for both solves: the second may reuse the first's preconditioner.
+        let solved = self
             .solver
-            .solve(comm, particles, neighbors, generation, rhs, guess)
-        {
-            Ok(solution) => Ok(solution),
-            Err(petsc::PetscError::NotConverged(reason)) => Err(anyhow::Error::new(reason)
-                .context("a Poisson solve of the balanced start (wcsph.start) did not converge")),
-            // A failed PETSc call may leave other ranks inside a collective: abort them all.
-            Err(error) => {
-                log::error!("balanced start: pressure solve failed: {error}; aborting all ranks");
-                mpi::traits::Communicator::abort(comm, 3)
-            }
-        }
+            .solve(comm, particles, neighbors, usize::MAX, rhs, &guess);
+        settle_solve(
+            comm,
+            solved,
+            "balanced start",
+            Some("a Poisson solve of the balanced start (wcsph.start) did not converge"),
+        )
     }
 }
 

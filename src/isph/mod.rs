@@ -215,15 +215,38 @@ impl<const D: usize> Isph<'_, D> {
             intermediate[..owned].copy_from_slice(&velocity);
             axial.then(|| step.axial_velocity(solver)).transpose()
         });
-        match solved {
-            Ok(axial) => Ok((intermediate, axial)),
-            // Non-convergence is seen alike by every rank: stop cleanly.
-            Err(petsc::PetscError::NotConverged(reason)) => Err(anyhow::Error::new(reason)
-                .context("the implicit viscous solve (options -viscous_ksp_*) did not converge")),
-            Err(error) => {
-                log::error!("viscous solve failed: {error}; aborting all ranks");
-                comm.abort(3)
-            }
+        let axial = settle_solve(
+            comm,
+            solved,
+            "viscous",
+            Some("the implicit viscous solve (options -viscous_ksp_*) did not converge"),
+        )?;
+        Ok((intermediate, axial))
+    }
+}
+
+/// What a failed solve means for the run: one that did not converge is seen alike by
+/// every rank, so it becomes the step's error (with `context`) and the run stops
+/// cleanly; any other PETSc failure may leave other ranks inside a collective, so every
+/// rank is aborted.
+pub fn settle_solve<T>(
+    comm: &SimpleCommunicator,
+    result: petsc::Result<T>,
+    solver: &str,
+    context: Option<&'static str>,
+) -> anyhow::Result<T> {
+    match result {
+        Ok(value) => Ok(value),
+        Err(petsc::PetscError::NotConverged(reason)) => {
+            let error = anyhow::Error::new(reason);
+            Err(match context {
+                Some(context) => error.context(context),
+                None => error,
+            })
+        }
+        Err(error) => {
+            log::error!("{solver} solve failed: {error}; aborting all ranks");
+            comm.abort(3)
         }
     }
 }
@@ -301,23 +324,15 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             }
             None => &particles.pressure[..owned],
         };
-        let solution = match self.solver.solve(
+        let solved = self.solver.solve(
             comm,
             particles,
             view.neighbors,
             view.generation,
             &rhs,
             guess,
-        ) {
-            Ok(solution) => solution,
-            // Non-convergence is seen alike by every rank: stop cleanly.
-            Err(petsc::PetscError::NotConverged(reason)) => return Err(reason.into()),
-            // A failed PETSc call may leave other ranks inside a collective: abort them all.
-            Err(error) => {
-                log::error!("pressure solve failed: {error}; aborting all ranks");
-                comm.abort(3)
-            }
-        };
+        );
+        let solution = settle_solve(comm, solved, "pressure", None)?;
         self.totals.add(&solution);
         match previous_gradient {
             Some(_) => {
