@@ -147,6 +147,34 @@ pub struct Sph {
     /// A of the Fickian shift δr = -A h |v| Δt ∇C.
     #[serde(default = "defaults::shifting_coefficient")]
     pub shifting_coefficient: f64,
+    /// The SPH gradient of ISPH's projection (the divergence of v* and the pressure
+    /// gradient): the paper's difference form, or kernel-gradient corrected.
+    #[serde(default)]
+    pub gradient: SphGradient,
+}
+
+/// `sph.gradient`: the divergence and pressure gradient of ISPH's projection.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SphGradient {
+    /// Σᵦ Vᵦ (fᵦ − fₐ) ∇ₐWₐᵦ (the paper's): exact for a linear field only where the
+    /// particles are ordered.
+    #[default]
+    Difference,
+    /// The difference form times the inverse of the same sum of the positions (Bonet
+    /// and Lok 1999, [`crate::operators::correction_inverses`]): exact for every linear
+    /// field on any particle arrangement.
+    Corrected,
+}
+
+impl SphGradient {
+    /// The name the case file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            SphGradient::Difference => "difference",
+            SphGradient::Corrected => "corrected",
+        }
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -516,6 +544,7 @@ mod defaults {
             viscosity: viscosity(),
             shifting: ShiftingKind::None,
             shifting_coefficient: shifting_coefficient(),
+            gradient: SphGradient::Difference,
         }
     }
     pub fn time() -> Time {
@@ -934,6 +963,14 @@ impl Case {
                 "\"explicit\" for WCSPH: its sound-speed criterion h/(c_s + v) is far below \
                  the viscous one, so an implicit viscous step would not lengthen its steps \
                  (the implicit step is ISPH's)",
+            ));
+        }
+        if self.sph.gradient != SphGradient::Difference && self.scheme == SchemeKind::Wcsph {
+            return Err(invalid(
+                "sph.gradient",
+                format!("\"{}\"", self.sph.gradient.name()),
+                "\"difference\" for WCSPH: the corrected gradient is ISPH's projection's (WCSPH's \
+                 pressure force has its own key, wcsph.pressure_gradient)",
             ));
         }
         if self.time.projection != Projection::Standard && self.scheme == SchemeKind::Wcsph {

@@ -187,6 +187,63 @@ pub fn correction_inverse<const D: usize>(m: &SMatrix<f64, D, D>) -> SMatrix<f64
     m.try_inverse().unwrap_or_else(SMatrix::identity)
 }
 
+/// Mₐ⁻¹ ([`correction_inverse`] of the summed [`correction_term`]s) at every owned
+/// particle, from a list of every pair. The positions stay put during an ISPH step, so
+/// one set serves the step's divergence and pressure gradients.
+pub fn correction_inverses<const D: usize>(
+    particles: &Particles<D>,
+    neighbors: &NeighborList,
+) -> Vec<SMatrix<f64, D, D>> {
+    sum_over_pairs(particles, neighbors, SMatrix::zeros(), |pair| {
+        correction_term(particles, pair)
+    })
+    .iter()
+    .map(correction_inverse)
+    .collect()
+}
+
+/// Kernel-gradient-corrected divergence, tr(Gₐ Mₐ⁻¹) with Gₐ = Σᵦ Vᵦ (vᵦ - vₐ) ⊗ ∇ₐWₐᵦ
+/// (Bonet and Lok 1999): exact for every linear field on any particle arrangement, where
+/// the plain [`divergence`] gives a sheared, disordered lattice's shear flow a spurious
+/// divergence of the order of the strain times |M - I|. `inverses` from
+/// [`correction_inverses`].
+pub fn corrected_divergence<const D: usize>(
+    particles: &Particles<D>,
+    neighbors: &NeighborList,
+    field: &[SVector<f64, D>],
+    inverses: &[SMatrix<f64, D, D>],
+) -> Vec<f64> {
+    sum_over_pairs(
+        particles,
+        neighbors,
+        SMatrix::<f64, D, D>::zeros(),
+        |pair| {
+            (field[pair.b] - field[pair.a])
+                * pair.kernel_gradient().transpose()
+                * volume(particles, pair.b)
+        },
+    )
+    .iter()
+    .zip(inverses)
+    .map(|(gradient, inverse)| (gradient * inverse).trace())
+    .collect()
+}
+
+/// Kernel-gradient-corrected pressure gradient, Mₐ⁻ᵀ Σᵦ Vᵦ (pᵦ - pₐ) ∇ₐWₐᵦ: exact for every
+/// linear pressure on any particle arrangement (the difference form's sum is Mᵀ∇p for
+/// it), and like [`pressure_gradient_difference`] blind to a constant.
+pub fn corrected_pressure_gradient<const D: usize>(
+    particles: &Particles<D>,
+    neighbors: &NeighborList,
+    inverses: &[SMatrix<f64, D, D>],
+) -> Vec<SVector<f64, D>> {
+    pressure_gradient_difference(particles, neighbors)
+        .iter()
+        .zip(inverses)
+        .map(|(gradient, inverse)| inverse.transpose() * gradient)
+        .collect()
+}
+
 /// Sums of [`velocity_gradient`] for one particle: Σᵦ Vᵦ (vᵦ - vₐ) ⊗ ∇ₐWₐᵦ and the
 /// same of the positions, Σᵦ Vᵦ (xᵦ - xₐ) ⊗ ∇ₐWₐᵦ (≈ I for a full, uniform support).
 #[derive(Debug, Clone, Copy)]
@@ -498,6 +555,55 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn corrected_divergence_and_pressure_gradient_are_exact_for_linear_fields() {
+        // Scattered particles (no lattice) of unequal volumes: a shear flow with a
+        // divergence of 0.2 and a linear pressure, at the particles a full support away
+        // from the cloud's edge.
+        let shear = nalgebra::Matrix2::new(0.1, 0.7, -0.4, 0.1);
+        let slope = SVector::<f64, 2>::new(0.3, -0.8);
+        let particles = Particles::from_particles((0..3000).map(|i| {
+            let t = i as f64;
+            let position =
+                SVector::<f64, 2>::new((t * 0.7548776662).fract(), (t * 0.5698402910).fract());
+            Particle {
+                velocity: shear * position,
+                pressure: 2.0 + slope.dot(&position),
+                density: 1.0 + 0.1 * (t * 0.13).sin(),
+                ..Particle::at_rest(i, position, 1.0, (1.0 + 0.5 * (t * 0.29).cos()) / 3000.0)
+            }
+        }));
+        let kernel = GaussianKernel::<2>::new(0.04);
+        let grid = CellGrid::new(
+            SVector::zeros(),
+            SVector::repeat(1.0),
+            kernel.support_radius(),
+        );
+        let (positions, rows) = (&particles.position, particles.len());
+        let both =
+            NeighborList::build_with_skin(&grid, &kernel, positions, rows, 0.0, PairSet::Both);
+        let inverses = correction_inverses(&particles, &both);
+        let corrected = corrected_divergence(&particles, &both, &particles.velocity, &inverses);
+        let plain = divergence(&particles, &both, &particles.velocity);
+        let gradient = corrected_pressure_gradient(&particles, &both, &inverses);
+        let plain_gradient = pressure_gradient_difference(&particles, &both);
+        let margin = kernel.support_radius();
+        let inside =
+            (0..rows).filter(|&a| positions[a].iter().all(|&x| x > margin && x < 1.0 - margin));
+        let (mut worst, mut worst_plain) = (0.0f64, 0.0f64);
+        for a in inside {
+            assert!((corrected[a] - 0.2).abs() < 1e-10, "{a}: {}", corrected[a]);
+            assert!((gradient[a] - slope).norm() < 1e-10, "{a}: {}", gradient[a]);
+            worst = worst.max((gradient[a] - slope).norm());
+            worst_plain = worst_plain
+                .max((plain[a] - 0.2).abs())
+                .max((plain_gradient[a] - slope).norm());
+        }
+        // The disorder the correction removes: the plain forms are off by far more.
+        assert!(worst_plain > 1e-2, "plain forms off by only {worst_plain}");
+        assert!(worst < 1e-10);
     }
 
     const FORMS: [PressureGradientForm; 3] = [

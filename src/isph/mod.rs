@@ -8,7 +8,8 @@
 //! 2. pressure Poisson equation  ∇²p = (ρ/Δt) ∇·v*, with the Laplacian of eq. (9),
 //!    assembled into a PETSc AIJ matrix and solved with KSP CG; p = 0 at the particle
 //!    initially at the centre (or a constant null space);
-//! 3. projection  vⁿ⁺¹ = v* - (Δt/ρ) ∇p.
+//! 3. projection  vⁿ⁺¹ = v* - (Δt/ρ) ∇p (the divergence of step 2 and this gradient in
+//!    the difference form, or kernel-gradient corrected with `sph.gradient = "corrected"`).
 //!    With `time.projection = "incremental"`, v* also carries -(Δt/ρ)∇pⁿ, the equation is
 //!    solved for the increment φ = pⁿ⁺¹ - pⁿ, and vⁿ⁺¹ = v* - (Δt/ρ)∇φ. Since the SPH
 //!    Laplacian of eq. (9) is not the divergence of the SPH gradient, the two differ:
@@ -30,11 +31,11 @@ pub use poisson::{
 };
 pub use pressure_solver::{petsc_preconditioner, PressureSolution, PressureSolver};
 
-use crate::case::Projection;
+use crate::case::{Projection, SphGradient};
 use crate::comm;
 use crate::decomp::ParticleOrder;
 use crate::diagnostics::local_fluid_energy;
-use crate::neighbors::list_skin_in_h;
+use crate::neighbors::{list_skin_in_h, NeighborList};
 use crate::operators;
 use crate::particles::{Particles, SchemeField};
 use crate::petsc;
@@ -43,7 +44,7 @@ use crate::shifting::ParticleShifting;
 use crate::viscosity::{ViscosityModel, ViscosityParams};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 use serde::Serialize;
 
 /// The particle fields ISPH adds to the shared ones: the pressure matrix row.
@@ -108,6 +109,54 @@ impl SolveTotals {
     }
 }
 
+/// The projection's divergence of v* and pressure gradient (`sph.gradient`): the
+/// paper's difference forms, or both kernel-gradient corrected with the step's Mₐ⁻¹
+/// (the positions do not move before the projection).
+enum ProjectionOperators<const D: usize> {
+    Difference,
+    Corrected(Vec<SMatrix<f64, D, D>>),
+}
+
+impl<const D: usize> ProjectionOperators<D> {
+    fn new(gradient: SphGradient, particles: &Particles<D>, neighbors: &NeighborList) -> Self {
+        match gradient {
+            SphGradient::Difference => ProjectionOperators::Difference,
+            SphGradient::Corrected => {
+                ProjectionOperators::Corrected(operators::correction_inverses(particles, neighbors))
+            }
+        }
+    }
+
+    fn divergence(
+        &self,
+        particles: &Particles<D>,
+        neighbors: &NeighborList,
+        field: &[SVector<f64, D>],
+    ) -> Vec<f64> {
+        match self {
+            ProjectionOperators::Difference => operators::divergence(particles, neighbors, field),
+            ProjectionOperators::Corrected(inverses) => {
+                operators::corrected_divergence(particles, neighbors, field, inverses)
+            }
+        }
+    }
+
+    fn pressure_gradient(
+        &self,
+        particles: &Particles<D>,
+        neighbors: &NeighborList,
+    ) -> Vec<SVector<f64, D>> {
+        match self {
+            ProjectionOperators::Difference => {
+                operators::pressure_gradient_difference(particles, neighbors)
+            }
+            ProjectionOperators::Corrected(inverses) => {
+                operators::corrected_pressure_gradient(particles, neighbors, inverses)
+            }
+        }
+    }
+}
+
 /// The ISPH scheme: viscosity model, pressure solver and neighbour-list skin.
 pub struct Isph<'a, const D: usize> {
     pub viscosity: ViscosityModel,
@@ -128,6 +177,8 @@ pub struct Isph<'a, const D: usize> {
     pub viscous: Option<ViscousSolver<'a>>,
     /// `time.projection`.
     pub projection: Projection,
+    /// `sph.gradient`: the projection's divergence and pressure gradient.
+    pub gradient: SphGradient,
     totals: SolveTotals,
 }
 
@@ -163,6 +214,7 @@ impl<'a, const D: usize> Isph<'a, D> {
             ),
             viscous,
             projection: case.time.projection,
+            gradient: case.sph.gradient,
             totals: SolveTotals::default(),
         }
     }
@@ -300,8 +352,9 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
         if self.projection == Projection::IncrementalFiltered {
             filter_pressure(comm, particles, view, &self.params.kernel);
         }
+        let operators = ProjectionOperators::new(self.gradient, particles, view.neighbors);
         let previous_gradient = self.projection.is_incremental().then(|| {
-            let gradient = operators::pressure_gradient_difference(particles, view.neighbors);
+            let gradient = operators.pressure_gradient(particles, view.neighbors);
             for a in (0..owned).filter(|&a| !particles.boundary[a]) {
                 intermediate[a] -= gradient[a] * (dt / particles.density[a]);
             }
@@ -311,7 +364,7 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
 
         // 2. Pressure Poisson equation, eq. (9): A p = -(ρ/Δt) ∇·v*, for the pressure
         //    itself or (incremental) its change over the step.
-        let divergence = operators::divergence(particles, view.neighbors, &intermediate);
+        let divergence = operators.divergence(particles, view.neighbors, &intermediate);
         let rhs: Vec<f64> = (0..owned)
             .map(|a| -particles.density[a] / dt * divergence[a])
             .collect();
@@ -346,7 +399,7 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
 
         // 3. Projection onto (discretely) divergence-free velocities: by the new pressure's
         //    gradient, less the previous one's already in v* (incremental).
-        let gradient = operators::pressure_gradient_difference(particles, view.neighbors);
+        let gradient = operators.pressure_gradient(particles, view.neighbors);
         let mut max_acceleration = 0.0f64;
         for a in 0..owned {
             if particles.boundary[a] {

@@ -123,11 +123,12 @@ fn wcsph_refuses_a_sound_speed_with_mach_above_0_3() {
 }
 
 #[test]
-fn wcsph_refuses_the_isph_time_options_with_the_reason() {
+fn wcsph_refuses_the_isph_projection_options_with_the_reason() {
     for (option, reason) in [
         ("time.viscosity=crank_nicolson", "sound-speed"),
         ("time.viscosity=implicit", "sound-speed"),
         ("time.projection=incremental", "no pressure projection"),
+        ("sph.gradient=corrected", "ISPH's projection"),
     ] {
         let dir = tempfile::tempdir().unwrap();
         let output = small_dipole(1, dir.path(), &["--set", "scheme=wcsph", "--set", option]);

@@ -5,6 +5,7 @@ mod common;
 mod axial;
 mod bad_input;
 mod balanced_start;
+mod corrected_gradient;
 mod crash_safety;
 mod failures;
 mod fuzz;
