@@ -352,9 +352,10 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
         if self.projection == Projection::IncrementalFiltered {
             filter_pressure(comm, particles, view, &self.params.kernel);
         }
-        let operators = ProjectionOperators::new(self.gradient, particles, view.neighbors);
+        let projection_operators =
+            ProjectionOperators::new(self.gradient, particles, view.neighbors);
         let previous_gradient = self.projection.is_incremental().then(|| {
-            let gradient = operators.pressure_gradient(particles, view.neighbors);
+            let gradient = projection_operators.pressure_gradient(particles, view.neighbors);
             for a in (0..owned).filter(|&a| !particles.boundary[a]) {
                 intermediate[a] -= gradient[a] * (dt / particles.density[a]);
             }
@@ -364,7 +365,7 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
 
         // 2. Pressure Poisson equation, eq. (9): A p = -(ρ/Δt) ∇·v*, for the pressure
         //    itself or (incremental) its change over the step.
-        let divergence = operators.divergence(particles, view.neighbors, &intermediate);
+        let divergence = projection_operators.divergence(particles, view.neighbors, &intermediate);
         let rhs: Vec<f64> = (0..owned)
             .map(|a| -particles.density[a] / dt * divergence[a])
             .collect();
@@ -399,7 +400,7 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
 
         // 3. Projection onto (discretely) divergence-free velocities: by the new pressure's
         //    gradient, less the previous one's already in v* (incremental).
-        let gradient = operators.pressure_gradient(particles, view.neighbors);
+        let gradient = projection_operators.pressure_gradient(particles, view.neighbors);
         let mut max_acceleration = 0.0f64;
         for a in 0..owned {
             if particles.boundary[a] {
