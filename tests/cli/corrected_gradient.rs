@@ -1,7 +1,7 @@
 //! The kernel-gradient-corrected projection (`sph.gradient = "corrected"`): what it does
-//! at Re = 5000, and that it is consistent over ranks and resume.
+//! at Re = 5000. Its rank agreement and resume are checked with the incremental
+//! projections (`projection`), WCSPH's refusal in `bad_input`.
 use crate::common::*;
-use crate::resume_and_stop::whole_and_resumed_runs;
 
 /// The share of the kinetic energy lost by the end of a run.
 fn energy_lost(dir: &std::path::Path) -> f64 {
@@ -62,30 +62,4 @@ fn the_corrected_projection_dissipates_less_at_re5000() {
     // The dipole's path is the plain run's within the lattice's jitter.
     let y_c = |dir: &std::path::Path| *diagnostics(dir, "y_c").last().unwrap();
     assert!((y_c(corrected.path()) - y_c(plain.path())).abs() < 0.03);
-}
-
-#[test]
-fn corrected_runs_agree_over_ranks_and_resume_to_the_bit_on_one_rank() {
-    let overrides = [
-        "sph.gradient=corrected",
-        "time.projection=incremental_filtered",
-        "domain.rings=32",
-        "time.end=0.8",
-        "output.interval=0.4",
-    ];
-    let (_, differences) = compare_rank_counts("lamb_oseen_dipole.toml", &overrides);
-    for (dv, dp) in differences {
-        assert!(
-            dv < 1e-8 && dp < 1e-6,
-            "velocity {dv:e}, pressure {dp:e} (relative)"
-        );
-    }
-    let (dv, dp) = whole_and_resumed_runs(
-        "lamb_oseen_dipole.toml",
-        1,
-        32,
-        0.4,
-        &["sph.gradient=corrected"],
-    );
-    assert!(dv == 0.0 && dp == 0.0, "{dv:e}, {dp:e}");
 }

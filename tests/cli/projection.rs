@@ -1,38 +1,38 @@
 //! The incremental pressure projections (`time.projection = "incremental"` and
 //! `"incremental_filtered"`): the same isolated-vortex decay, rank counts, and resume to
-//! the bit (the previous pressure is state they carry over the step). WCSPH's refusal is
-//! in `bad_input`.
+//! the bit (the previous pressure is state they carry over the step), the latter also
+//! with the corrected operators (`sph.gradient = "corrected"`). WCSPH's refusals are in
+//! `bad_input`.
 use crate::common::*;
 use crate::resume_and_stop::whole_and_resumed_runs;
 
 #[test]
 fn incremental_runs_agree_over_ranks_and_resume_to_the_bit_on_one_rank() {
-    for projection in ["incremental", "incremental_filtered"] {
-        let projection = format!("time.projection={projection}");
+    // The two increments, and the filtered one with the corrected operators
+    // (`sph.gradient`), whose Mₐ⁻¹ is the step's own.
+    for options in [
+        &["time.projection=incremental"][..],
+        &["time.projection=incremental_filtered"],
+        &[
+            "time.projection=incremental_filtered",
+            "sph.gradient=corrected",
+        ],
+    ] {
+        let name = options.join(" ");
         let overrides = [
-            projection.as_str(),
-            "domain.rings=32",
-            "time.end=0.8",
-            "output.interval=0.4",
-        ];
+            options,
+            &["domain.rings=32", "time.end=0.8", "output.interval=0.4"],
+        ]
+        .concat();
         let (_, differences) = compare_rank_counts("lamb_oseen_dipole.toml", &overrides);
         for (dv, dp) in differences {
-            assert!(
-                dv < 1e-8,
-                "{projection}: velocity differs by {dv:e} (relative)"
-            );
-            assert!(
-                dp < 1e-7,
-                "{projection}: pressure differs by {dp:e} (relative)"
-            );
+            assert!(dv < 1e-8, "{name}: velocity differs by {dv:e} (relative)");
+            assert!(dp < 1e-7, "{name}: pressure differs by {dp:e} (relative)");
         }
         // With the implicit viscous step too, whose solver starts from vⁿ.
-        let extra = [projection.as_str(), "time.viscosity=crank_nicolson"];
+        let extra = [options, &["time.viscosity=crank_nicolson"]].concat();
         let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole.toml", 1, 48, 1.0, &extra);
-        assert!(
-            dv == 0.0 && dp == 0.0,
-            "{projection}, 1 rank: {dv:e}, {dp:e}"
-        );
+        assert!(dv == 0.0 && dp == 0.0, "{name}, 1 rank: {dv:e}, {dp:e}");
     }
 }
 
