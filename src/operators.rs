@@ -170,15 +170,25 @@ pub fn divergence<const D: usize>(
     })
 }
 
+/// One pair's term of the difference-form gradient of a vector field,
+/// Vᵦ (fᵦ - fₐ) ⊗ ∇ₐWₐᵦ (row i, column j: ∂fᵢ/∂xⱼ).
+pub fn gradient_term<const D: usize>(
+    particles: &Particles<D>,
+    pair: &Pair<D>,
+    field: &[SVector<f64, D>],
+) -> SMatrix<f64, D, D> {
+    (field[pair.b] - field[pair.a]) * pair.kernel_gradient().transpose() * volume(particles, pair.b)
+}
+
 /// One pair's term of the gradient-correction matrix M = Σᵦ Vᵦ (xᵦ - xₐ) ⊗ ∇ₐWₐᵦ
-/// (Bonet and Lok, 1999): a difference-form gradient times M⁻¹ is exact for every linear
-/// field, whatever the lattice and near the wall.
+/// (Bonet and Lok, 1999), the [`gradient_term`] of the positions: a difference-form
+/// gradient times M⁻¹ is exact for every linear field, whatever the lattice and near the
+/// wall.
 pub fn correction_term<const D: usize>(
     particles: &Particles<D>,
     pair: &Pair<D>,
 ) -> SMatrix<f64, D, D> {
-    let x = &particles.position;
-    (x[pair.b] - x[pair.a]) * pair.kernel_gradient().transpose() * volume(particles, pair.b)
+    gradient_term(particles, pair, &particles.position)
 }
 
 /// M⁻¹ of a particle's summed [`correction_term`]s, or the identity where M cannot be
@@ -213,16 +223,9 @@ pub fn corrected_divergence<const D: usize>(
     field: &[SVector<f64, D>],
     inverses: &[SMatrix<f64, D, D>],
 ) -> Vec<f64> {
-    sum_over_pairs(
-        particles,
-        neighbors,
-        SMatrix::<f64, D, D>::zeros(),
-        |pair| {
-            (field[pair.b] - field[pair.a])
-                * pair.kernel_gradient().transpose()
-                * volume(particles, pair.b)
-        },
-    )
+    sum_over_pairs(particles, neighbors, SMatrix::zeros(), |pair| {
+        gradient_term(particles, pair, field)
+    })
     .iter()
     .zip(inverses)
     .map(|(gradient, inverse)| (gradient * inverse).trace())
@@ -270,17 +273,13 @@ pub fn velocity_gradient<const D: usize>(
     neighbors: &NeighborList,
     kernel: &GaussianKernel<D>,
 ) -> Vec<SMatrix<f64, D, D>> {
-    let v = &particles.velocity;
     let zero = GradientSums {
         velocity: SMatrix::zeros(),
         position: SMatrix::zeros(),
     };
-    let sums = sum_over_neighbors(particles, neighbors, kernel, zero, |pair| {
-        let (gradient, volume) = (pair.kernel_gradient(), volume(particles, pair.b));
-        GradientSums {
-            velocity: (v[pair.b] - v[pair.a]) * gradient.transpose() * volume,
-            position: correction_term(particles, pair),
-        }
+    let sums = sum_over_neighbors(particles, neighbors, kernel, zero, |pair| GradientSums {
+        velocity: gradient_term(particles, pair, &particles.velocity),
+        position: correction_term(particles, pair),
     });
     sums.into_iter()
         .map(|sum| sum.velocity * correction_inverse(&sum.position))
