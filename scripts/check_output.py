@@ -9,6 +9,9 @@ import json
 import sys
 from pathlib import Path
 
+import venv_python  # noqa: E402  (scripts/venv_python.py)
+
+venv_python.require("numpy", "pyvista")
 import numpy as np
 import pyvista
 

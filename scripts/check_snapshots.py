@@ -13,6 +13,9 @@ usage: check_snapshots.py RUN_DIR [RUN_DIR ...]
 import sys
 from pathlib import Path
 
+import venv_python  # noqa: E402  (scripts/venv_python.py)
+
+venv_python.require("h5py", "numpy", "pyvista")
 import h5py
 import numpy as np
 import pyvista

@@ -44,6 +44,25 @@ def read_csv(path):
     return columns
 
 
+def measured(data, column):
+    """(times, values) of the rows where `column` was measured: the vorticity columns are
+    nan between measurements when a run sets output.vorticity_interval."""
+    rows = [(t, v) for t, v in zip(data["time"], data[column]) if not math.isnan(v)]
+    return [t for t, _ in rows], [v for _, v in rows]
+
+
+def integral_of_rate(data, column):
+    """∫ rate dt of a per-interval rate column (dissipation, viscous_dissipation): each
+    measured row's rate times the time since the previous measured row (one step's Δt
+    when measured every step; the first row, t = 0, starts the integral)."""
+    total, previous = 0.0, data["time"][0]
+    for t, rate in zip(data["time"][1:], data[column][1:]):
+        if not math.isnan(rate):
+            total += rate * (t - previous)
+            previous = t
+    return total
+
+
 def interpolate(times, values, t):
     """Linear interpolation of values(times) at t (times increasing); None outside."""
     if not times or t < times[0] - 1e-12 or t > times[-1] + 1e-9:
@@ -70,12 +89,13 @@ def compare(run_dir, reference, at_times):
     end = t_run[-1]
     result = {"run": run_dir.name, "end": end, "max_vmax_error": 0.0, "t_max_vmax_error": 0.0}
     series = {key: [] for key in ("t", *PAIRS)}
+    columns = {column: measured(run, column) for column in PAIRS}
     for k, t in enumerate(t_ref):
         if t > end + 1e-9:
             break
         series["t"].append(t)
         for column, ref_column in PAIRS.items():
-            value = interpolate(t_run, run[column], t)
+            value = interpolate(*columns[column], t)
             series[column].append((value, reference[ref_column][k]))
         value, ref = series["vmax"][-1]
         error = abs(value / ref - 1.0)
@@ -92,13 +112,15 @@ def compare(run_dir, reference, at_times):
             result[f"{column}_error({tag})"] = value / ref - 1.0 if column == "vmax" else value - ref
     # Energy budget over the first 0.1 time units.
     # The steps up to the first at or after t = 0.1.
-    first = next((k for k in range(1, len(t_run)) if t_run[k] >= 0.1 - 1e-9), None)
-    steps = list(range(1, first + 1)) if first is not None else []
-    if "dissipation" in run and steps:
-        loss = run["kinetic_energy"][0] - run["kinetic_energy"][steps[-1]]
-        viscous = sum(run["viscous_dissipation"][k] * run["dt"][k] for k in steps)
+    # (of those with the vorticity measured).
+    first = next((k for k in range(1, len(t_run))
+                  if t_run[k] >= 0.1 - 1e-9 and not math.isnan(run["viscous_dissipation"][k])), None)
+    if first is not None:
+        loss = run["kinetic_energy"][0] - run["kinetic_energy"][first]
+        viscous = integral_of_rate({c: run[c][:first + 1] for c in ("time", "viscous_dissipation")},
+                                   "viscous_dissipation")
         result["energy_loss_0.1"] = loss
-        result["energy_budget_time"] = t_run[steps[-1]]
+        result["energy_budget_time"] = t_run[first]
         result["viscous_loss_0.1"] = viscous
         result["reference_loss_0.1"] = reference["energy"][0] - interpolate(t_ref, reference["energy"], t_run[first])
     return result, series
@@ -144,6 +166,9 @@ def main():
             writer.writerows(results)
         print(f"wrote {args.csv}")
     if args.plot:
+        import venv_python  # scripts/venv_python.py
+
+        venv_python.require("matplotlib")
         import matplotlib
 
         matplotlib.use("Agg")

@@ -14,6 +14,9 @@ import json
 import math
 from pathlib import Path
 
+import venv_python  # noqa: E402  (scripts/venv_python.py)
+
+venv_python.require("matplotlib")
 import matplotlib
 
 matplotlib.use("Agg")

@@ -12,6 +12,9 @@ snapshot (diverging colours, symmetric about 0); axial the third velocity compon
 import argparse
 from pathlib import Path
 
+import venv_python  # noqa: E402  (scripts/venv_python.py)
+
+venv_python.require("numpy", "pyvista")
 import numpy as np
 import pyvista
 

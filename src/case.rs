@@ -376,6 +376,11 @@ pub struct OutputConfig {
     /// Simulated time between snapshots.
     #[serde(default = "defaults::interval")]
     pub interval: f64,
+    /// Simulated time between measurements of the vorticity (x_c, y_c, circulation,
+    /// enstrophy and the energy budget of `diagnostics.csv`); 0: every step. Snapshots,
+    /// stops and the end always have it.
+    #[serde(default)]
+    pub vorticity_interval: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -584,6 +589,7 @@ mod defaults {
         OutputConfig {
             dir: None,
             interval: interval(),
+            vorticity_interval: 0.0,
         }
     }
     pub fn parallel() -> Parallel {
@@ -955,6 +961,14 @@ impl Case {
             ));
         }
         positive("output.interval", self.output.interval)?;
+        let vorticity_interval = self.output.vorticity_interval;
+        if !(vorticity_interval.is_finite() && vorticity_interval >= 0.0) {
+            return Err(invalid(
+                "output.vorticity_interval",
+                vorticity_interval,
+                "a finite time >= 0 (0: every step)",
+            ));
+        }
         if self.parallel.threads == Some(0) {
             return Err(invalid("parallel.threads", 0, "at least 1"));
         }
@@ -1168,6 +1182,10 @@ mod tests {
             ("wcsph.artificial_stress=2", "wcsph.artificial_stress"),
             ("sph.density_relaxation=1.5", "sph.density_relaxation"),
             ("sph.density_relaxation=-0.1", "sph.density_relaxation"),
+            (
+                "output.vorticity_interval=-0.01",
+                "output.vorticity_interval",
+            ),
         ] {
             let error = error_of(MINIMAL, &[set]);
             assert!(error.contains(&format!("`{key}`")), "{set}: {error}");
@@ -1176,6 +1194,7 @@ mod tests {
             "flow.swirl=-0.5",
             "solver.reuse_preconditioner_steps=16",
             "flow.half_separation=18.5",
+            "output.vorticity_interval=0.01",
         ] {
             assert!(load(MINIMAL, &[fine]).is_ok(), "{fine}");
         }

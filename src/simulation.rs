@@ -43,15 +43,68 @@ impl RunClock {
     }
 }
 
-/// What a diagnostics line says of the flow: the instant's measures and the energy
-/// budget of the step that led to it.
+/// What a diagnostics line says of the flow: the instant's measures and, when the
+/// vorticity was measured at it, the vorticity's measures and the energy budget since the
+/// last such line.
 struct Measures {
     flow: FlowDiagnostics,
-    vorticity: VorticityDiagnostics,
-    /// -dE/dt over the step, measured: (Eⁿ - Eⁿ⁺¹)/Δt (NaN at the start).
+    vorticity: Option<(VorticityDiagnostics, Budget)>,
+}
+
+/// The energy budget between two vorticity measurements (one step apart when it is
+/// measured every step).
+#[derive(Debug, Clone, Copy)]
+struct Budget {
+    /// -dE/dt over the interval, measured: (E then - E now)/(t now - t then) (NaN at the
+    /// start).
     dissipation: f64,
-    /// What viscosity removes over the step: 2ν × the step's mean enstrophy.
+    /// What viscosity removes: 2ν × the interval's mean enstrophy (trapezoidal).
     viscous_dissipation: f64,
+}
+
+/// When the vorticity is measured (an SPH sum over the pairs, with the gradient
+/// correction: for WCSPH it costs about half as much as the step itself): at every step
+/// when `interval` is 0, else at the first step at or past each multiple of `interval`;
+/// and always at a snapshot, a stop and the end. Between measurements the vorticity
+/// columns of `diagnostics.csv` are `nan`.
+struct VorticityClock {
+    interval: f64,
+    /// Time and simulated time span since the last measurement, and its energy and
+    /// enstrophy.
+    last_time: f64,
+    span: f64,
+    last_energy: f64,
+    last_enstrophy: f64,
+}
+
+impl VorticityClock {
+    fn new(interval: f64, time: f64, energy: f64, enstrophy: f64) -> Self {
+        Self {
+            interval,
+            last_time: time,
+            span: 0.0,
+            last_energy: energy,
+            last_enstrophy: enstrophy,
+        }
+    }
+
+    /// Whether a measurement falls due at `time`, a step of `dt` after the last one.
+    fn advance(&mut self, time: f64, dt: f64) -> bool {
+        self.span += dt;
+        // A relative slack so that a step landing on a multiple to rounding counts.
+        let slot = |t: f64| (t / self.interval * (1.0 + 1e-12) + 1e-9).floor();
+        self.interval == 0.0 || slot(time) > slot(self.last_time)
+    }
+
+    /// The budget since the last measurement, which `time`'s becomes.
+    fn measured(&mut self, time: f64, energy: f64, enstrophy: f64, nu: f64) -> Budget {
+        let budget = Budget {
+            dissipation: (self.last_energy - energy) / self.span,
+            viscous_dissipation: nu * (self.last_enstrophy + enstrophy),
+        };
+        *self = Self::new(self.interval, time, energy, enstrophy);
+        budget
+    }
 }
 
 fn row(
@@ -63,7 +116,20 @@ fn row(
     limit: &str,
 ) -> DiagnosticsRow {
     let solve = report.solve.as_ref();
-    let (flow, vorticity) = (&measures.flow, &measures.vorticity);
+    let flow = &measures.flow;
+    let unmeasured = (
+        VorticityDiagnostics {
+            circulation: f64::NAN,
+            x_c: f64::NAN,
+            y_c: f64::NAN,
+            enstrophy: f64::NAN,
+        },
+        Budget {
+            dissipation: f64::NAN,
+            viscous_dissipation: f64::NAN,
+        },
+    );
+    let (vorticity, budget) = measures.vorticity.as_ref().unwrap_or(&unmeasured);
     DiagnosticsRow {
         step,
         time,
@@ -75,8 +141,8 @@ fn row(
         y_c: vorticity.y_c,
         circulation: vorticity.circulation,
         enstrophy: vorticity.enstrophy,
-        dissipation: measures.dissipation,
-        viscous_dissipation: measures.viscous_dissipation,
+        dissipation: budget.dissipation,
+        viscous_dissipation: budget.viscous_dissipation,
         viscous_stage_dissipation: report
             .stage_dissipation
             .map_or(f64::NAN, |stages| stages.viscous),
@@ -167,13 +233,26 @@ pub fn run<const D: usize>(
         };
         scheme.start(context, particles, &view)?;
     }
+    let started = Instant::now();
+    let flow = flow_diagnostics(comm, particles);
+    let vorticity = measure_vorticity(context, particles, neighborhood.lists());
+    totals.seconds.vorticity += started.elapsed().as_secs_f64();
+    let mut vorticity_clock = VorticityClock::new(
+        case.output.vorticity_interval,
+        context.resumed_from.map_or(0.0, |r| r.time),
+        flow.kinetic_energy,
+        vorticity.enstrophy,
+    );
     let mut measures = Measures {
-        flow: flow_diagnostics(comm, particles),
-        vorticity: measure_vorticity(context, particles, neighborhood.lists()),
-        dissipation: f64::NAN,
-        viscous_dissipation: 0.0,
+        flow,
+        vorticity: Some((
+            vorticity,
+            Budget {
+                dissipation: f64::NAN,
+                viscous_dissipation: 2.0 * nu * vorticity.enstrophy,
+            },
+        )),
     };
-    measures.viscous_dissipation = 2.0 * nu * measures.vorticity.enstrophy;
     totals.particles = measures.flow.particles;
     let initial_energy = context
         .resumed_from
@@ -283,7 +362,8 @@ pub fn run<const D: usize>(
                 .map(|e| format!("{e:#}"))
         });
         if let Some(reason) = reason {
-            // The particles' vorticity is still that of the step's start.
+            // The particles' vorticity is that of its last measurement (the step's start
+            // when measured every step).
             let written = match output.blowup_snapshot(comm, particles, clock.time) {
                 Ok(file) => format!("the state is in {}", file.display()),
                 Err(write) => format!("its state could not be written ({write:#})"),
@@ -308,16 +388,25 @@ pub fn run<const D: usize>(
             particles,
             &mut totals.seconds,
         );
+        // Asked before the line is written, so that the state a stop writes has its
+        // vorticity measured.
+        let stopping = !clock.finished() && context.stop.agreed(comm);
         let started = Instant::now();
-        let vorticity = measure_vorticity(context, particles, neighborhood.lists());
-        let energy_before = measures.flow.kinetic_energy;
-        let enstrophy_before = measures.vorticity.enstrophy;
-        measures = Measures {
-            flow,
-            vorticity,
-            dissipation: (energy_before - flow.kinetic_energy) / dt,
-            viscous_dissipation: nu * (enstrophy_before + vorticity.enstrophy),
-        };
+        let vorticity_due = vorticity_clock.advance(clock.time, dt);
+        let vorticity =
+            (vorticity_due || snapshot_due || stopping || clock.finished()).then(|| {
+                let vorticity = measure_vorticity(context, particles, neighborhood.lists());
+                let budget = vorticity_clock.measured(
+                    clock.time,
+                    flow.kinetic_energy,
+                    vorticity.enstrophy,
+                    nu,
+                );
+                (vorticity, budget)
+            });
+        totals.seconds.vorticity += started.elapsed().as_secs_f64();
+        let started = Instant::now();
+        measures = Measures { flow, vorticity };
         let seconds = step_started.elapsed().as_secs_f64();
         output.diagnostics(
             comm,
@@ -360,7 +449,7 @@ pub fn run<const D: usize>(
             dt,
             report.solve.as_ref().map(|s| s.iterations),
         );
-        if !clock.finished() && context.stop.agreed(comm) {
+        if stopping {
             if !snapshot_due {
                 output.snapshot(comm, particles, clock.time)?;
             }

@@ -245,7 +245,9 @@ pub struct PhaseSeconds {
     /// The ISPH viscous stage: the explicit sum, or the implicit step's assembly and
     /// KSP solves (`time.viscosity`).
     pub viscous: f64,
-    /// Output and diagnostics.
+    /// The SPH vorticity and its measures (`output.vorticity_interval`).
+    pub vorticity: f64,
+    /// Output and the other diagnostics.
     pub output: f64,
     /// Everything else: SPH sums, integration.
     pub rest: f64,
@@ -265,6 +267,7 @@ impl PhaseSeconds {
             ),
             ("ksp_solve", self.ksp_solve - earlier.ksp_solve),
             ("viscous", self.viscous - earlier.viscous),
+            ("vorticity", self.vorticity - earlier.vorticity),
             ("output", self.output - earlier.output),
             ("rest", self.rest - earlier.rest),
         ];
