@@ -55,7 +55,8 @@ def render(run_dir, output, field="speed", time=None, window=6.0, levels=0, clim
     w = window
     inside = np.all(np.abs(mesh.points[:, :2]) <= w, axis=1)
     view = mesh.extract_points(inside, adjacent_cells=False) if inside.any() else mesh
-    plotter = pyvista.Plotter(off_screen=True, window_size=(900, 800))
+    plotter = pyvista.Plotter(off_screen=True, window_size=(1000, 820))
+    plotter.set_background("white")
     # A Delaunay triangulation of the particles shows the field as a continuous surface.
     surface = pyvista.PolyData(view.points).delaunay_2d()
     shown = np.asarray(view.point_data[field])
@@ -66,15 +67,22 @@ def render(run_dir, output, field="speed", time=None, window=6.0, levels=0, clim
         options = {"cmap": "RdBu_r", "clim": (-limit, limit)}
     if clim is not None:
         options["clim"] = clim
-    plotter.add_mesh(surface, scalars=field, scalar_bar_args={"title": field}, **options)
+    # The colour bar right of the field and the title above it, black on white, so that
+    # neither covers the flow.
+    bar = {"title": field, "color": "black", "vertical": True, "position_x": 0.86, "position_y": 0.12,
+           "height": 0.72, "width": 0.05, "fmt": "%.3g", "title_font_size": 16, "label_font_size": 14}
+    plotter.add_mesh(surface, scalars=field, scalar_bar_args=bar, **options)
     if (isinstance(levels, int) and levels > 0) or (not isinstance(levels, int) and len(levels) > 0):
         plotter.add_mesh(surface.contour(levels, scalars=field), color="black", line_width=1)
-    plotter.add_text(title or f"{Path(run_dir).name}: {field} at t = {at:.3f}", font_size=10)
+    plotter.add_text(title or f"{Path(run_dir).name}: {field} at t = {at:.3f}", font_size=10, color="black",
+                     position="upper_left")
     plotter.view_xy()
-    plotter.camera.focal_point = (0.0, 0.0, 0.0)
-    plotter.camera.position = (0.0, 0.0, 4 * w)
+    # The field [-w, w]² in the left 80% of the picture, a margin above for the title.
+    centre = (0.2 * w, 0.06 * w, 0.0)
+    plotter.camera.focal_point = centre
+    plotter.camera.position = (centre[0], centre[1], 4 * w)
     plotter.camera.parallel_projection = True
-    plotter.camera.parallel_scale = w
+    plotter.camera.parallel_scale = 1.1 * w
     plotter.screenshot(str(output))
     return at
 
