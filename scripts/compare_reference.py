@@ -135,6 +135,10 @@ def main():
     parser.add_argument("--plot", type=Path)
     parser.add_argument("--label", action="append", default=[])
     args = parser.parse_args()
+    if args.plot:
+        import venv_python  # scripts/venv_python.py
+
+        venv_python.require("matplotlib")  # before the table is printed
     if not args.reference.exists():
         sys.exit(f"no reference solution at {args.reference} (set ISPH_REFERENCE or --reference)")
     reference = read_csv(args.reference)
@@ -166,9 +170,6 @@ def main():
             writer.writerows(results)
         print(f"wrote {args.csv}")
     if args.plot:
-        import venv_python  # scripts/venv_python.py
-
-        venv_python.require("matplotlib")
         import matplotlib
 
         matplotlib.use("Agg")

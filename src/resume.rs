@@ -165,6 +165,7 @@ fn resume_point(csv: &str, time: f64) -> Option<ResumePoint> {
     );
     let elapsed = column("elapsed_seconds");
     let energy = column("kinetic_energy");
+    let enstrophy = column("enstrophy");
     // Lines cut short by a kill have fewer fields than the header: not steps.
     let rows: Vec<Vec<&str>> = lines
         .map(|line| line.split(',').collect::<Vec<_>>())
@@ -183,6 +184,12 @@ fn resume_point(csv: &str, time: f64) -> Option<ResumePoint> {
             .filter_map(|row| Some((number(row, at)?, number(row, k)?)))
             .min_by(|x, y| x.1.total_cmp(&y.1))
     });
+    let last_vorticity_measurement = energy.zip(enstrophy).and_then(|(e, z)| {
+        rows[..=index].iter().rev().find_map(|row| {
+            let measured = (number(row, at)?, number(row, e)?, number(row, z)?);
+            (!measured.2.is_nan()).then_some(measured)
+        })
+    });
     Some(ResumePoint {
         time,
         step: row.get(step)?.parse().ok()?,
@@ -190,6 +197,7 @@ fn resume_point(csv: &str, time: f64) -> Option<ResumePoint> {
         initial_vmax,
         initial_kinetic_energy,
         lowest_kinetic_energy,
+        last_vorticity_measurement,
         elapsed_seconds: elapsed.and_then(|k| number(row, k)).unwrap_or(0.0),
     })
 }
@@ -242,6 +250,17 @@ mod tests {
         let point = resume_point(&with_energy, 0.1).expect("found");
         assert_eq!((point.step, point.initial_kinetic_energy), (3, 2.5));
         assert_eq!(point.lowest_kinetic_energy, Some((0.1, 2.4)));
+        assert_eq!(point.last_vorticity_measurement, None);
+        // The vorticity measured at step 1, not at the resume point (step 3).
+        let with_enstrophy = with_energy
+            .replace("kinetic_energy,", "kinetic_energy,enstrophy,")
+            .replace(",2.5e0,", ",2.5e0,1.5e0,")
+            .replace(",4.9e-1,", ",4.9e-1,2.45e0,1.4e0,")
+            .replace(",2.4e0,", ",2.4e0,NaN,")
+            .replace(",4.8e-1,", ",4.8e-1,2.42e0,NaN,")
+            .replace(",4.6e-1,", ",4.6e-1,2.3e0,1.3e0,");
+        let point = resume_point(&with_enstrophy, 0.1).expect("found");
+        assert_eq!(point.last_vorticity_measurement, Some((3.3e-2, 2.45, 1.4)));
         assert_eq!(resume_point(csv, 0.0).expect("start").step, 0);
         assert!(resume_point(csv, 0.2).is_none());
     }

@@ -78,11 +78,12 @@ struct VorticityClock {
 }
 
 impl VorticityClock {
-    fn new(interval: f64, time: f64, energy: f64, enstrophy: f64) -> Self {
+    /// The last measurement at `since` (of `energy` and `enstrophy`), the clock at `now`.
+    fn new(interval: f64, (since, now): (f64, f64), energy: f64, enstrophy: f64) -> Self {
         Self {
             interval,
-            last_time: time,
-            span: 0.0,
+            last_time: since,
+            span: now - since,
             last_energy: energy,
             last_enstrophy: enstrophy,
         }
@@ -93,7 +94,8 @@ impl VorticityClock {
         self.span += dt;
         // A relative slack so that a step landing on a multiple to rounding counts.
         let slot = |t: f64| (t / self.interval * (1.0 + 1e-12) + 1e-9).floor();
-        self.interval == 0.0 || slot(time) > slot(self.last_time)
+        // (An interval so small that t / interval overflows means every step.)
+        self.interval == 0.0 || !slot(time).is_finite() || slot(time) > slot(self.last_time)
     }
 
     /// The budget since the last measurement, which `time`'s becomes.
@@ -102,7 +104,7 @@ impl VorticityClock {
             dissipation: (self.last_energy - energy) / self.span,
             viscous_dissipation: nu * (self.last_enstrophy + enstrophy),
         };
-        *self = Self::new(self.interval, time, energy, enstrophy);
+        *self = Self::new(self.interval, (time, time), energy, enstrophy);
         budget
     }
 }
@@ -233,15 +235,22 @@ pub fn run<const D: usize>(
         };
         scheme.start(context, particles, &view)?;
     }
-    let started = Instant::now();
     let flow = flow_diagnostics(comm, particles);
     let vorticity = measure_vorticity(context, particles, neighborhood.lists());
-    totals.seconds.vorticity += started.elapsed().as_secs_f64();
+    // The budget runs from the last measurement: this state's, or, resuming from a
+    // snapshot written after a failed step or a blow-up (whose vorticity is that of an
+    // earlier measurement), that line of diagnostics.csv.
+    let now = context.resumed_from.map_or(0.0, |r| r.time);
+    let (since, energy, enstrophy) = context
+        .resumed_from
+        .and_then(|r| r.last_vorticity_measurement)
+        .filter(|(time, _, _)| *time < now)
+        .unwrap_or((now, flow.kinetic_energy, vorticity.enstrophy));
     let mut vorticity_clock = VorticityClock::new(
         case.output.vorticity_interval,
-        context.resumed_from.map_or(0.0, |r| r.time),
-        flow.kinetic_energy,
-        vorticity.enstrophy,
+        (since, now),
+        energy,
+        enstrophy,
     );
     let mut measures = Measures {
         flow,

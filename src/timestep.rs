@@ -142,6 +142,10 @@ pub struct ResumePoint {
     /// (time, kinetic energy) of the step with the lowest energy up to `step`, for the
     /// energy-gain check (None if `diagnostics.csv` lacks the energy).
     pub lowest_kinetic_energy: Option<(f64, f64)>,
+    /// (time, kinetic energy, enstrophy) of the last step up to `step` whose vorticity was
+    /// measured (`output.vorticity_interval`), where the next budget starts (None if
+    /// `diagnostics.csv` lacks the columns).
+    pub last_vorticity_measurement: Option<(f64, f64, f64)>,
     /// Wall seconds of the run up to `step`, over all its earlier parts.
     pub elapsed_seconds: f64,
 }

@@ -88,7 +88,8 @@ pub struct DiagnosticsRow {
     pub y_c: f64,
     pub circulation: f64,
     pub enstrophy: f64,
-    /// -dE/dt over the step, measured, and 2ν × the step's mean enstrophy.
+    /// -dE/dt measured since the last vorticity measurement (over the step when measured
+    /// every step), and 2ν × the mean of the two enstrophies; NaN between measurements.
     pub dissipation: f64,
     pub viscous_dissipation: f64,
     /// What the step's viscous and pressure stages removed (ISPH; NaN for WCSPH):

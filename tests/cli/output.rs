@@ -12,7 +12,9 @@ fn runs_last_step_reaches_every_snapshot_time() {
 /// `output.vorticity_interval`: the vorticity is measured at the first step at or past
 /// each multiple of it, at each snapshot and at the end, and `nan` in between. The lines
 /// it is measured at, and the snapshots' vorticity, are those of a run measuring every
-/// step; their energy budget spans the time since the last measurement.
+/// step; their energy budget spans the time since the last measurement. (0.07 has no
+/// multiple at the snapshots, 0.2 and 0.4, so that those are measured for being
+/// snapshots.)
 #[test]
 fn the_vorticity_measured_at_an_interval_is_that_of_every_step() {
     let (every, sparse) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
@@ -24,7 +26,7 @@ fn the_vorticity_measured_at_an_interval_is_that_of_every_step() {
         every.path(),
         &every_overrides,
     );
-    let sparse_overrides = [&overrides[..], &["output.vorticity_interval=0.05"]].concat();
+    let sparse_overrides = [&overrides[..], &["output.vorticity_interval=0.07"]].concat();
     run_case(
         1,
         "lamb_oseen_dipole_wcsph.toml",
@@ -42,18 +44,15 @@ fn the_vorticity_measured_at_an_interval_is_that_of_every_step() {
     let nu = summary(every.path())["nu"].as_f64().unwrap();
     let mut last = 0;
     for k in 0..time.len() {
-        let slot = |t: f64| (t / 0.05 + 1e-9).floor();
+        let slot = |t: f64| (t / 0.07 + 1e-9).floor();
         let due = k == 0
             || slot(time[k]) > slot(time[last])
             || [0.2, 0.4].iter().any(|t| (time[k] - t).abs() < 1e-12);
         for name in ["x_c", "y_c", "circulation", "enstrophy"] {
             let (whole, part) = (column(&every, name)[k], column(&sparse, name)[k]);
             if due {
-                // Written to 7 digits.
-                assert!(
-                    (whole - part).abs() <= 1e-6 * whole.abs(),
-                    "{name} at step {k}"
-                );
+                // The same arithmetic on the same state.
+                assert_eq!(whole, part, "{name} at step {k}");
             } else {
                 assert!(part.is_nan(), "{name} at step {k}: {part}");
             }

@@ -194,7 +194,12 @@ fn a_resumed_run_continues_as_if_never_stopped() {
 #[test]
 fn sigusr1_stops_after_a_snapshot_that_resume_continues_from() {
     let (whole, part) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let overrides = ["domain.rings=48", "time.end=6"];
+    // The vorticity every 0.3 (about every other step): the stop measures it too.
+    let overrides = [
+        "domain.rings=48",
+        "time.end=6",
+        "output.vorticity_interval=0.3",
+    ];
     run_case(1, "lamb_oseen_dipole.toml", whole.path(), &overrides);
     // Signal mpirun itself (it forwards SIGUSR1 to the ranks) once a few steps are done.
     let args = case_args("lamb_oseen_dipole.toml", part.path(), &[], &overrides);
@@ -241,6 +246,11 @@ fn sigusr1_stops_after_a_snapshot_that_resume_continues_from() {
     let stop_time = *diagnostics(part.path(), "time").last().unwrap();
     assert_eq!(*times.last().unwrap(), stop_time);
     assert!(stop_time < 6.0, "the run ended before the signal came");
+    let stop_centroid = *diagnostics(part.path(), "y_c").last().unwrap();
+    assert!(
+        !stop_centroid.is_nan(),
+        "the stop's vorticity is not measured"
+    );
 
     let resumed = isph_args(
         1,
@@ -259,6 +269,32 @@ fn sigusr1_stops_after_a_snapshot_that_resume_continues_from() {
     );
     // One rank: the same operations in the same order, so the same bits.
     assert_eq!(last_snapshot(whole.path()), last_snapshot(part.path()));
+    // The same vorticity wherever the whole run measured it (the stopped one also at the
+    // stop), and the same energy budget over the run.
+    let (y_whole, y_part) = (
+        diagnostics(whole.path(), "y_c"),
+        diagnostics(part.path(), "y_c"),
+    );
+    assert!(y_whole.iter().any(|y| y.is_nan()), "measured every step");
+    for (k, (a, b)) in y_whole.iter().zip(&y_part).enumerate() {
+        assert!(a.is_nan() || a == b, "step {k}: y_c {a} against {b}");
+    }
+    let viscous_loss = |dir: &std::path::Path| {
+        let (time, rate) = (
+            diagnostics(dir, "time"),
+            diagnostics(dir, "viscous_dissipation"),
+        );
+        let (mut total, mut since) = (0.0, time[0]);
+        for (t, r) in time.iter().zip(&rate).skip(1) {
+            if !r.is_nan() {
+                total += r * (t - since);
+                since = *t;
+            }
+        }
+        total
+    };
+    let (a, b) = (viscous_loss(whole.path()), viscous_loss(part.path()));
+    assert!((a - b).abs() <= 0.02 * a, "2ν∫Z dt {a} against {b}");
 }
 
 #[test]
