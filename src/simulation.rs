@@ -69,8 +69,9 @@ struct Budget {
 /// columns of `diagnostics.csv` are `nan`.
 struct VorticityClock {
     interval: f64,
-    /// Time and simulated time span since the last measurement, and its energy and
-    /// enstrophy.
+    /// Time of the last measurement and the simulated time since (summed from the
+    /// steps' Δt, so that measured every step the budget divides by the step's own Δt),
+    /// and its energy and enstrophy.
     last_time: f64,
     span: f64,
     last_energy: f64,
@@ -109,6 +110,20 @@ impl VorticityClock {
     }
 }
 
+/// The vorticity columns of a line between measurements.
+const UNMEASURED: (VorticityDiagnostics, Budget) = (
+    VorticityDiagnostics {
+        circulation: f64::NAN,
+        x_c: f64::NAN,
+        y_c: f64::NAN,
+        enstrophy: f64::NAN,
+    },
+    Budget {
+        dissipation: f64::NAN,
+        viscous_dissipation: f64::NAN,
+    },
+);
+
 fn row(
     rest_density: f64,
     (step, time, dt): (usize, f64, f64),
@@ -119,19 +134,7 @@ fn row(
 ) -> DiagnosticsRow {
     let solve = report.solve.as_ref();
     let flow = &measures.flow;
-    let unmeasured = (
-        VorticityDiagnostics {
-            circulation: f64::NAN,
-            x_c: f64::NAN,
-            y_c: f64::NAN,
-            enstrophy: f64::NAN,
-        },
-        Budget {
-            dissipation: f64::NAN,
-            viscous_dissipation: f64::NAN,
-        },
-    );
-    let (vorticity, budget) = measures.vorticity.as_ref().unwrap_or(&unmeasured);
+    let (vorticity, budget) = measures.vorticity.as_ref().unwrap_or(&UNMEASURED);
     DiagnosticsRow {
         step,
         time,
