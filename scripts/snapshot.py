@@ -21,18 +21,33 @@ import pyvista
 pyvista.OFF_SCREEN = True
 
 
-def read_snapshot(run_dir, time=None):
-    """The snapshot nearest to `time` (default: the last) and its time."""
+def _reader(run_dir):
     reader = pyvista.get_reader(str(Path(run_dir) / "particles.vtkhdf"))
+    reader.reader.UpdateInformation()
+    return reader
+
+
+def _times(reader):
     vtk_reader = reader.reader
-    vtk_reader.UpdateInformation()
     times = []
     for step in range(vtk_reader.GetNumberOfSteps()):
         vtk_reader.SetStep(step)
         vtk_reader.Update()
         times.append(vtk_reader.GetTimeValue())
+    return times
+
+
+def snapshot_times(run_dir):
+    """The times of the run's snapshots."""
+    return _times(_reader(run_dir))
+
+
+def read_snapshot(run_dir, time=None):
+    """The snapshot nearest to `time` (default: the last) and its time."""
+    reader = _reader(run_dir)
+    times = _times(reader)
     step = len(times) - 1 if time is None else int(np.argmin([abs(t - time) for t in times]))
-    vtk_reader.SetStep(step)
+    reader.reader.SetStep(step)
     return reader.read(), times[step]
 
 

@@ -387,6 +387,45 @@ mod tests {
         }
     }
 
+    /// The particle-scale (checkerboard) mode v = e (-1)^(i+j) of the square lattice:
+    /// Πₐ = λ vₐ, and -λ is the rate at which the model damps particle noise. The exact
+    /// ν∇² gives λ = -2π² ν/Δp²; Morris's first-derivative (Brookshaw) form damps it at
+    /// about 2.3 ν/Δp² at h/dx = 1.33, while Takeda's eq. (13), built on the kernel's
+    /// second derivative, whose near pairs are anti-diffusive, almost cancels on it
+    /// (-0.010 ν/Δp²): it leaves particle noise undamped (docs/validation.md, Fig. 3).
+    #[test]
+    fn takeda_barely_damps_the_particle_scale_mode() {
+        let dp = 0.05;
+        let (particles, neighbors, params) = square(1.33, |x| {
+            let (i, j) = ((x[0] / dp).round() as i64, (x[1] / dp).round() as i64);
+            SVector::<f64, 2>::new(if (i + j) % 2 == 0 { 1.0 } else { -1.0 }, 0.0)
+        });
+        let centre = (0..particles.owned())
+            .min_by(|&a, &b| {
+                let (da, db) = (particles.position[a].norm(), particles.position[b].norm());
+                da.partial_cmp(&db).unwrap()
+            })
+            .unwrap();
+        let rate = |model: ViscosityModel| {
+            let acceleration = model.acceleration(&particles, &neighbors, &params)[centre];
+            let v = particles.velocity[centre][0];
+            assert!(acceleration[1].abs() < 1e-9, "{model:?}: the mode's y part");
+            acceleration[0] / v * dp * dp / params.nu
+        };
+        let (morris, monaghan_cleary, takeda) = (
+            rate(ViscosityModel::Morris),
+            rate(ViscosityModel::MonaghanCleary),
+            rate(ViscosityModel::Takeda),
+        );
+        eprintln!("λ Δp²/ν: Morris {morris:.4}, Monaghan-Cleary-Gingold {monaghan_cleary:.4}, Takeda {takeda:.4}");
+        assert!((-2.4..-2.1).contains(&morris), "Morris {morris}");
+        assert!(
+            monaghan_cleary < -1.0,
+            "Monaghan-Cleary-Gingold {monaghan_cleary}"
+        );
+        assert!((-0.05..=0.0).contains(&takeda), "Takeda {takeda}");
+    }
+
     #[test]
     fn uniform_motion_feels_no_viscosity() {
         let (particles, neighbors, params) = square(1.33, |_| SVector::<f64, 2>::new(0.3, -0.2));
