@@ -3,9 +3,11 @@
 from a linear fit through its neighbours' within 2.5 Δp (least squares, the particle
 included). A smooth field leaves only the fit's own error, O(Δp²) times the curvature;
 particle noise (disorder, a growing instability) adds to it. Sampled on the fluid
-particles within --radius of the origin (the dipole's region).
+particles within --radius of --centre (default: the origin and 4.5, the dipole's region;
+a vortex's core with its centroid and 0.5).
 
-usage: particle_noise.py RUN_DIR --spacing DP [--time T ...] [--radius 4.5] [--sample 3000]
+usage: particle_noise.py RUN_DIR --spacing DP [--time T ...] [--centre X Y] [--radius 4.5]
+                         [--sample 3000]
 Prints, for each snapshot nearest to each T (default: every snapshot), the rms and the
 largest deviation |v - fit|, and the largest |v|.
 """
@@ -45,6 +47,7 @@ def main():
     parser.add_argument("run_dir")
     parser.add_argument("--spacing", type=float, required=True, help="the initial particle spacing Δp")
     parser.add_argument("--time", type=float, nargs="*", help="snapshot times (default: all)")
+    parser.add_argument("--centre", type=float, nargs=2, default=[0.0, 0.0], metavar=("X", "Y"))
     parser.add_argument("--radius", type=float, default=4.5)
     parser.add_argument("--sample", type=int, default=3000)
     args = parser.parse_args()
@@ -59,9 +62,9 @@ def main():
         points = np.asarray(mesh.points)[:, :2]
         velocity = np.asarray(mesh.point_data["velocity"])[:, :2]
         fluid = np.asarray(mesh.point_data["boundary"]) == 0
-        inside = np.flatnonzero(fluid & (np.linalg.norm(points, axis=1) < args.radius))
+        inside = np.flatnonzero(fluid & (np.linalg.norm(points - np.asarray(args.centre), axis=1) < args.radius))
         if len(inside) == 0:
-            raise SystemExit(f"no fluid particle within {args.radius} of the origin at t = {at:g}")
+            raise SystemExit(f"no fluid particle within {args.radius} of {args.centre} at t = {at:g}")
         centres = rng.choice(inside, min(args.sample, len(inside)), replace=False)
         d = deviations(points, velocity, args.spacing, centres)
         speed = np.linalg.norm(velocity[fluid], axis=1).max()
