@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Whether a vortex keeps its core: for each snapshot, the fluid particles within --core
-of the centre and the mean radial velocity (v - v_centre)·r̂ of the particles in the
-annulus --annulus R1 R2. An axisymmetric vortex has no radial flow; a core emptied by
+of the centre and the mean radial velocity v·r̂ of the particles in the annulus
+--annulus R1 R2 (r̂ from the centre; for a vortex at rest, as the velocity is not taken
+relative to the centre's). An axisymmetric vortex has no radial flow; a core emptied by
 the tensile instability shows a falling count and a growing outward mean, while vmax may
 still look right.
 
