@@ -303,6 +303,7 @@ pub fn vorticity<const D: usize>(
 
 /// One pair's term of the continuity equation (3) in SPH form,
 /// dρₐ/dt = Σᵦ mᵦ vₐᵦ·∇ₐWₐᵦ.
+#[inline(always)] // called twice per pair in the pair loops
 pub fn continuity_term<const D: usize>(particles: &Particles<D>, pair: &Pair<D>) -> f64 {
     particles.mass[pair.b]
         * (particles.velocity[pair.a] - particles.velocity[pair.b]).dot(&pair.kernel_gradient())
@@ -315,6 +316,7 @@ pub fn continuity_term<const D: usize>(particles: &Particles<D>, pair: &Pair<D>)
 /// gradient factor, so the term has no singularity. It damps the particle-scale density,
 /// and so pressure, noise of WCSPH; Σₐ Vₐ Dₐ = 0 (the pair weight VₐVᵦ is symmetric and
 /// the difference antisymmetric), so it moves density between particles, creating none.
+#[inline(always)] // called twice per pair in the pair loops
 pub fn density_diffusion_term<const D: usize>(
     particles: &Particles<D>,
     pair: &Pair<D>,
@@ -410,6 +412,7 @@ pub enum PressureGradientForm {
 
 impl PressureGradientForm {
     /// One pair's term of -(1/ρₐ)∇pₐ in this form.
+    #[inline(always)] // called twice per pair in the pair loops
     pub fn acceleration_term<const D: usize>(
         self,
         particles: &Particles<D>,

@@ -79,6 +79,7 @@ impl PairCoupling {
 /// The paper prints a leading minus sign; with its own definitions rₐᵦ = rₐ - rᵦ and
 /// ∇ₐWₐᵦ that sign would make the term anti-diffusive, so the dissipative sign of
 /// Monaghan (2005) is used.
+#[inline(always)] // called twice per pair in the pair loops
 pub fn monaghan_cleary_gingold<const D: usize>(
     particles: &Particles<D>,
     pair: &Pair<D>,
@@ -98,6 +99,7 @@ pub fn monaghan_cleary_gingold<const D: usize>(
 /// Eq. (11), Morris et al. (1997):
 /// Πₐ = Σᵦ mᵦ (μₐ + μᵦ)/(ρₐρᵦ) vₐᵦ (rₐᵦ·∇ₐWₐᵦ)/rₐᵦ²; (rₐᵦ·∇ₐWₐᵦ)/rₐᵦ² = G(rₐᵦ), so the
 /// coupling is isotropic: each velocity component is diffused alone.
+#[inline(always)] // called twice per pair in the pair loops
 pub fn morris<const D: usize>(
     particles: &Particles<D>,
     pair: &Pair<D>,
@@ -116,6 +118,7 @@ pub fn morris<const D: usize>(
 /// Πₐ = -(μ/ρₐ) Σᵦ (mᵦ/ρᵦ) { (r G' + d G) vₐᵦ + ⅓ [G vₐᵦ + G' (rₐᵦ·vₐᵦ/r) rₐᵦ] },
 /// where r G' + d G = ∇²W (the paper's "2" is d for its 2D case): isotropic
 /// -ν (mᵦ/ρᵦ) (r G' + d G + G/3), radial -ν (mᵦ/ρᵦ) G'/(3r).
+#[inline(always)] // called twice per pair in the pair loops
 pub fn takeda<const D: usize>(
     particles: &Particles<D>,
     pair: &Pair<D>,
@@ -153,6 +156,7 @@ pub fn takeda<const D: usize>(
 /// - Takeda, eq. (13): its bracket is ∇²W vₐᵦ plus ⅓ ∂ᵢ∂ⱼW vⱼ,ₐᵦ (the compressible part);
 ///   the kernel does not depend on z, so ∂_z∂ⱼW = 0 and w keeps the first part only:
 ///   -(μ/ρₐ) Σᵦ (mᵦ/ρᵦ) (r G' + d G) wₐᵦ.
+#[inline(always)] // called twice per pair in the pair loops
 pub fn axial_coupling<const D: usize>(
     model: ViscosityModel,
     particles: &Particles<D>,
@@ -179,6 +183,7 @@ pub fn axial_coupling<const D: usize>(
 }
 
 /// The pair's contribution to the axial viscous acceleration ν∇²w ([`axial_coupling`]).
+#[inline(always)] // called twice per pair in the pair loops
 pub fn axial_pair_term<const D: usize>(
     model: ViscosityModel,
     particles: &Particles<D>,
@@ -191,6 +196,7 @@ pub fn axial_pair_term<const D: usize>(
 
 impl ViscosityModel {
     /// The pair coupling Cₐᵦ of this model ([`PairCoupling`]).
+    #[inline(always)] // called twice per pair in the pair loops
     pub fn pair_coupling<const D: usize>(
         self,
         particles: &Particles<D>,
@@ -205,6 +211,7 @@ impl ViscosityModel {
     }
 
     /// The pair term Cₐᵦ vₐᵦ of this model.
+    #[inline(always)] // called twice per pair in the pair loops
     pub fn pair_term<const D: usize>(
         self,
         particles: &Particles<D>,

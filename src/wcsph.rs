@@ -27,7 +27,7 @@ use crate::balanced_start::{BalanceReport, BalancedStart};
 use crate::comm;
 use crate::equation_of_state::TaitEquationOfState;
 use crate::neighbors::PairSet;
-use crate::operators::{self, sum_over_pairs_once, ArtificialStress, PressureGradientForm};
+use crate::operators::{self, sum_over_pairs_once, ArtificialStress, Pair, PressureGradientForm};
 use crate::particles::{Particles, SchemeField};
 use crate::scheme::{Context, Scheme, StepReport, StepView};
 use crate::shifting::ParticleShifting;
@@ -77,6 +77,45 @@ impl<const D: usize> std::ops::AddAssign for Rates<D> {
     }
 }
 
+/// Every pairwise term of WCSPH's rates and what they need: the pressure gradient (with
+/// the artificial stress, if any), the viscous term, the continuity equation with its
+/// density diffusion and, with axial flow, ν∇²w.
+#[derive(Debug, Clone, Copy)]
+struct PairTerms<const D: usize> {
+    pressure_gradient: PressureGradientForm,
+    artificial_stress: Option<ArtificialStress>,
+    viscosity: ViscosityModel,
+    params: ViscosityParams<D>,
+    /// δ h c₀.
+    density_diffusion: f64,
+    axial: bool,
+}
+
+impl<const D: usize> PairTerms<D> {
+    /// The pair's contribution to particle a's rates.
+    // Always inlined: the pair loop calls it twice per pair, and LLVM's size limit
+    // would otherwise leave it (and the terms inside it) as calls.
+    #[inline(always)]
+    fn rates(&self, particles: &Particles<D>, pair: &Pair<D>) -> Rates<D> {
+        let params = &self.params;
+        let stress = self
+            .artificial_stress
+            .map_or(SVector::zeros(), |stress| stress.term(particles, pair));
+        Rates {
+            acceleration: self.pressure_gradient.acceleration_term(particles, pair)
+                + stress
+                + self.viscosity.pair_term(particles, pair, params),
+            density_rate: operators::continuity_term(particles, pair)
+                + operators::density_diffusion_term(particles, pair, self.density_diffusion),
+            axial: if self.axial {
+                viscosity::axial_pair_term(self.viscosity, particles, pair, params)
+            } else {
+                0.0
+            },
+        }
+    }
+}
+
 /// The WCSPH scheme: viscosity model, equation of state and the leapfrog's last step.
 pub struct Wcsph<'a, const D: usize> {
     pub viscosity: ViscosityModel,
@@ -120,6 +159,18 @@ impl<'a, const D: usize> Wcsph<'a, D> {
             start,
             balance: None,
             previous_dt: 0.0,
+        }
+    }
+
+    /// The pairwise terms of this scheme's rates.
+    fn pair_terms(&self, axial: bool) -> PairTerms<D> {
+        PairTerms {
+            pressure_gradient: self.pressure_gradient,
+            artificial_stress: self.artificial_stress,
+            viscosity: self.viscosity,
+            params: self.params,
+            density_diffusion: self.density_diffusion,
+            axial,
         }
     }
 }
@@ -192,19 +243,15 @@ impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
             axial: 0.0,
         };
         let axial = particles.field_id(AXIAL_RATE.name);
-        let (kernel, params) = (&self.params.kernel, &self.params);
-        let stress = self.artificial_stress;
-        let rates = sum_over_pairs_once(particles, view.neighbors, kernel, zero, |pair| Rates {
-            acceleration: self.pressure_gradient.acceleration_term(particles, pair)
-                + stress.map_or(SVector::zeros(), |stress| stress.term(particles, pair))
-                + self.viscosity.pair_term(particles, pair, params),
-            density_rate: operators::continuity_term(particles, pair)
-                + operators::density_diffusion_term(particles, pair, self.density_diffusion),
-            axial: match axial {
-                Some(_) => viscosity::axial_pair_term(self.viscosity, particles, pair, params),
-                None => 0.0,
-            },
-        });
+        let terms = self.pair_terms(axial.is_some());
+        let rates = sum_over_pairs_once(
+            particles,
+            view.neighbors,
+            &self.params.kernel,
+            zero,
+            #[inline(always)]
+            |pair| terms.rates(particles, pair),
+        );
         // 3.-5. Kick, drift, synchronised prediction.
         let (previous, kick) = (self.previous_dt, 0.5 * (self.previous_dt + dt));
         let density_rate = particles
