@@ -79,24 +79,26 @@ impl<const D: usize> std::ops::AddAssign for Rates<D> {
 
 /// Every pairwise term of WCSPH's rates and what they need: the pressure gradient (with
 /// the artificial stress, if any), the viscous term, the continuity equation with its
-/// density diffusion and, with axial flow, ν∇²w.
+/// density diffusion and, with axial flow, ν∇²w. A field of its own, apart from the
+/// scheme's (non-`Sync`) solver state, so that the parallel pair loop can borrow it.
 #[derive(Debug, Clone, Copy)]
-struct PairTerms<const D: usize> {
-    pressure_gradient: PressureGradientForm,
-    artificial_stress: Option<ArtificialStress>,
-    viscosity: ViscosityModel,
-    params: ViscosityParams<D>,
-    /// δ h c₀.
-    density_diffusion: f64,
-    axial: bool,
+pub struct PairTerms<const D: usize> {
+    /// The discrete -(1/ρ)∇p (`wcsph.pressure_gradient`).
+    pub pressure_gradient: PressureGradientForm,
+    /// Monaghan's artificial stress (`wcsph.artificial_stress`), or None.
+    pub artificial_stress: Option<ArtificialStress>,
+    pub viscosity: ViscosityModel,
+    pub params: ViscosityParams<D>,
+    /// δ h c₀ of the δ-SPH density diffusion (0: none).
+    pub density_diffusion: f64,
 }
 
 impl<const D: usize> PairTerms<D> {
-    /// The pair's contribution to particle a's rates.
+    /// The pair's contribution to particle a's rates (`axial`: with ν∇²w).
     // Always inlined: the pair loop calls it twice per pair, and LLVM's size limit
     // would otherwise leave it (and the terms inside it) as calls.
     #[inline(always)]
-    fn rates(&self, particles: &Particles<D>, pair: &Pair<D>) -> Rates<D> {
+    fn rates(&self, particles: &Particles<D>, pair: &Pair<D>, axial: bool) -> Rates<D> {
         let params = &self.params;
         let stress = self
             .artificial_stress
@@ -107,7 +109,7 @@ impl<const D: usize> PairTerms<D> {
                 + self.viscosity.pair_term(particles, pair, params),
             density_rate: operators::continuity_term(particles, pair)
                 + operators::density_diffusion_term(particles, pair, self.density_diffusion),
-            axial: if self.axial {
+            axial: if axial {
                 viscosity::axial_pair_term(self.viscosity, particles, pair, params)
             } else {
                 0.0
@@ -118,16 +120,9 @@ impl<const D: usize> PairTerms<D> {
 
 /// The WCSPH scheme: viscosity model, equation of state and the leapfrog's last step.
 pub struct Wcsph<'a, const D: usize> {
-    pub viscosity: ViscosityModel,
-    pub params: ViscosityParams<D>,
+    pub terms: PairTerms<D>,
     pub eos: TaitEquationOfState,
     pub shifting: Option<ParticleShifting<D>>,
-    /// δ h c₀ of the δ-SPH density diffusion (0: none).
-    pub density_diffusion: f64,
-    /// Monaghan's artificial stress (`wcsph.artificial_stress`), or None.
-    pub artificial_stress: Option<ArtificialStress>,
-    /// The discrete -(1/ρ)∇p (`wcsph.pressure_gradient`).
-    pub pressure_gradient: PressureGradientForm,
     /// The balanced start still to make (`wcsph.start = "balanced"`), and what it did.
     pub start: Option<BalancedStart<'a>>,
     balance: Option<BalanceReport>,
@@ -149,28 +144,18 @@ impl<'a, const D: usize> Wcsph<'a, D> {
         // δ h c₀ from δ.
         let density_diffusion = density_diffusion * params.kernel.h() * eos.sound_speed;
         Wcsph {
-            viscosity,
-            params,
+            terms: PairTerms {
+                pressure_gradient,
+                artificial_stress,
+                viscosity,
+                params,
+                density_diffusion,
+            },
             eos,
             shifting,
-            density_diffusion,
-            artificial_stress,
-            pressure_gradient,
             start,
             balance: None,
             previous_dt: 0.0,
-        }
-    }
-
-    /// The pairwise terms of this scheme's rates.
-    fn pair_terms(&self, axial: bool) -> PairTerms<D> {
-        PairTerms {
-            pressure_gradient: self.pressure_gradient,
-            artificial_stress: self.artificial_stress,
-            viscosity: self.viscosity,
-            params: self.params,
-            density_diffusion: self.density_diffusion,
-            axial,
         }
     }
 }
@@ -243,14 +228,14 @@ impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
             axial: 0.0,
         };
         let axial = particles.field_id(AXIAL_RATE.name);
-        let terms = self.pair_terms(axial.is_some());
+        let (terms, with_axial) = (&self.terms, axial.is_some());
         let rates = sum_over_pairs_once(
             particles,
             view.neighbors,
-            &self.params.kernel,
+            &terms.params.kernel,
             zero,
             #[inline(always)]
-            |pair| terms.rates(particles, pair),
+            |pair| terms.rates(particles, pair, with_axial),
         );
         // 3.-5. Kick, drift, synchronised prediction.
         let (previous, kick) = (self.previous_dt, 0.5 * (self.previous_dt + dt));
@@ -301,7 +286,7 @@ impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
     /// 0.2h: a WCSPH step moves particles by at most CFL·h·v/(c + v) ≈ h/90, so the lists
     /// last about nine steps.
     fn neighbor_skin(&self) -> f64 {
-        NEIGHBOR_SKIN_IN_H * self.params.kernel.h()
+        NEIGHBOR_SKIN_IN_H * self.terms.params.kernel.h()
     }
 
     /// Each pair once, G computed in the one pass that needs it: one kernel evaluation
