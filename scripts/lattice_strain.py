@@ -3,7 +3,7 @@
 viscous term is zero: an evaluation in NumPy, independent of the Rust code, of eqs. (10),
 (11) and (13) with the Gaussian kernel, unit density and the lattice's volumes Δp².
 
-usage: scripts/lattice_strain.py [--rings 63,126,186,252] [--h-over-dx 1.33,1.8]
+usage: scripts/lattice_strain.py [--rings 63,126,186,252] [--h-over-dx 1.33,1.8] [--flow vortex]
 
 The velocity is v = s (x, -y) with s = vmax/r at the Lamb-Oseen vortex's peak (0.285:
 the size of the vortex's own strain there). A term that is consistent to first order
@@ -14,6 +14,10 @@ relative to the rms of the vortex's exact viscous acceleration there, 4 nu q r e
 zero; on the ring lattice (ring k holds round(2 pi k) particles) they are not, and a term
 that projects the velocity difference on the separation (eq. 10) answers the strain
 through the neighbourhoods' third moments.
+
+--flow vortex evaluates the same forms on the Lamb-Oseen vortex at t = 0 instead and
+prints their swirl error at 0.9 <= r < 1.35 (least squares against the exact term), the
+number `scripts/validate --suite operators` measures from the Rust code's first step.
 """
 import argparse
 import math
@@ -49,10 +53,22 @@ def pair_terms(model, r_ab, v_ab, h, volume):
     return (isotropic[:, None] * v_ab + radial[:, None] * r_ab).sum(0)
 
 
+def strain(p):
+    """v = s (x, -y), s = vmax/r at the vortex's peak."""
+    return 0.5 * 0.6382 / 1.1209 * np.stack([p[:, 0], -p[:, 1]], 1)
+
+
+def vortex(p):
+    """The Lamb-Oseen vortex at t = 0: v_theta = q (1 - exp(-r^2))/r."""
+    r2 = np.maximum((p ** 2).sum(1), 1e-300)  # the centre particle: v = 0
+    return np.stack([-p[:, 1], p[:, 0]], 1) * (Q * -np.expm1(-r2) / r2)[:, None]
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rings", default="63,126,186,252")
     parser.add_argument("--h-over-dx", default="1.33,1.8")
+    parser.add_argument("--flow", choices=["strain", "vortex"], default="strain")
     args = parser.parse_args()
     models = ["morris", "monaghan_cleary", "takeda"]
     print("| h/dx | nr | " + " | ".join(models) + " |")
@@ -64,9 +80,9 @@ def main():
             r = np.hypot(x[:, 0], x[:, 1])
             near = x[r < 1.35 + 3 * h]  # every neighbour of the particles below
             peak = np.where((r >= 0.9) & (r < 1.35))[0]
-            strain = 0.5 * 0.6382 / 1.1209  # vmax / r at the vortex's peak
-            velocity = lambda p: strain * np.stack([p[:, 0], -p[:, 1]], 1)  # noqa: E731
+            velocity = vortex if args.flow == "vortex" else strain
             exact = 4 * NU * Q * r[peak] * np.exp(-r[peak] ** 2)
+            swirl_direction = np.stack([-x[peak, 1], x[peak, 0]], 1) / r[peak, None]
             cells = []
             for model in models:
                 answers = []
@@ -75,7 +91,11 @@ def main():
                     b = near[(d2 < 9 * h * h) & (d2 > 0)]
                     answers.append(pair_terms(model, x[a] - b, velocity(x[a:a + 1]) - velocity(b), h, spacing ** 2))
                 answers = np.array(answers)
-                cells.append(f"{math.sqrt((answers ** 2).sum(1).mean() / (exact ** 2).mean()):.4f}")
+                if args.flow == "vortex":  # its swirl error (dv/dt = -exact e_theta)
+                    swirl = -(answers * swirl_direction).sum(1)
+                    cells.append(f"{100 * ((swirl * exact).sum() / (exact ** 2).sum() - 1):+.3f}%")
+                else:
+                    cells.append(f"{math.sqrt((answers ** 2).sum(1).mean() / (exact ** 2).mean()):.4f}")
             print(f"| {ratio:g} | {rings} | " + " | ".join(cells) + " |", flush=True)
 
 
