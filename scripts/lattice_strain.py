@@ -53,6 +53,22 @@ def pair_terms(model, r_ab, v_ab, h, volume):
     return (isotropic[:, None] * v_ab + radial[:, None] * r_ab).sum(0)
 
 
+def exact_swirl_rate(r, nu=NU, q=Q):
+    """dv_theta/dt of the Lamb-Oseen vortex (core radius 1) at t = 0: -4 nu q r exp(-r^2)
+    (2 nu Gamma / pi with Gamma = 2 pi q)."""
+    return -4 * nu * q * r * np.exp(-r * r)
+
+
+def swirl_error(x, acceleration, inside, nu=NU, q=Q):
+    """The relative error of the swirl component of `acceleration` at the points
+    `x[inside]`, least squares against the exact profile."""
+    r = np.hypot(x[inside, 0], x[inside, 1])
+    direction = np.stack([-x[inside, 1], x[inside, 0]], 1) / r[:, None]
+    swirl = (acceleration[inside] * direction).sum(1)
+    exact = exact_swirl_rate(r, nu, q)
+    return (swirl * exact).sum() / (exact ** 2).sum() - 1
+
+
 def strain(p):
     """v = s (x, -y), s = vmax/r at the vortex's peak."""
     return 0.5 * 0.6382 / 1.1209 * np.stack([p[:, 0], -p[:, 1]], 1)
@@ -81,8 +97,7 @@ def main():
             near = x[r < 1.35 + 3 * h]  # every neighbour of the particles below
             peak = np.where((r >= 0.9) & (r < 1.35))[0]
             velocity = vortex if args.flow == "vortex" else strain
-            exact = 4 * NU * Q * r[peak] * np.exp(-r[peak] ** 2)
-            swirl_direction = np.stack([-x[peak, 1], x[peak, 0]], 1) / r[peak, None]
+            exact = exact_swirl_rate(r[peak])
             cells = []
             for model in models:
                 answers = []
@@ -91,9 +106,8 @@ def main():
                     b = near[(d2 < 9 * h * h) & (d2 > 0)]
                     answers.append(pair_terms(model, x[a] - b, velocity(x[a:a + 1]) - velocity(b), h, spacing ** 2))
                 answers = np.array(answers)
-                if args.flow == "vortex":  # its swirl error (dv/dt = -exact e_theta)
-                    swirl = -(answers * swirl_direction).sum(1)
-                    cells.append(f"{100 * ((swirl * exact).sum() / (exact ** 2).sum() - 1):+.3f}%")
+                if args.flow == "vortex":
+                    cells.append(f"{100 * swirl_error(x[peak], answers, slice(None)):+.3f}%")
                 else:
                     cells.append(f"{math.sqrt((answers ** 2).sum(1).mean() / (exact ** 2).mean()):.4f}")
             print(f"| {ratio:g} | {rings} | " + " | ".join(cells) + " |", flush=True)
