@@ -22,7 +22,10 @@ number `scripts/validate --suite operators` measures from the Rust code's first 
 import argparse
 import math
 
-import numpy as np
+import venv_python  # noqa: E402  (scripts/venv_python.py)
+
+venv_python.require("numpy")
+import numpy as np  # noqa: E402
 
 NU, Q = math.pi / 100, 0.5
 
