@@ -62,12 +62,17 @@ def exact_swirl_rate(r, nu=NU, q=Q):
     return -4 * nu * q * r * np.exp(-r * r)
 
 
-def swirl_error(x, acceleration, inside, nu=NU, q=Q):
-    """The relative error of the swirl component of `acceleration` at the points
-    `x[inside]`, least squares against the exact profile."""
-    r = np.hypot(x[inside, 0], x[inside, 1])
-    direction = np.stack([-x[inside, 1], x[inside, 0]], 1) / r[:, None]
-    swirl = (acceleration[inside] * direction).sum(1)
+def polar_components(x, acceleration):
+    """r and the swirl and radial components of `acceleration` at the points x (r > 0)."""
+    r = np.hypot(x[:, 0], x[:, 1])
+    swirl = (acceleration[:, 1] * x[:, 0] - acceleration[:, 0] * x[:, 1]) / r
+    radial = (acceleration * x).sum(1) / r
+    return r, swirl, radial
+
+
+def swirl_error(r, swirl, nu=NU, q=Q):
+    """The relative error of the swirl components `swirl` at radii r, least squares
+    against the exact profile."""
     exact = exact_swirl_rate(r, nu, q)
     return (swirl * exact).sum() / (exact ** 2).sum() - 1
 
@@ -110,7 +115,8 @@ def main():
                     answers.append(pair_terms(model, x[a] - b, velocity(x[a:a + 1]) - velocity(b), h, spacing ** 2))
                 answers = np.array(answers)
                 if args.flow == "vortex":
-                    cells.append(f"{100 * swirl_error(x[peak], answers, slice(None)):+.3f}%")
+                    _, swirl, _ = polar_components(x[peak], answers)
+                    cells.append(f"{100 * swirl_error(r[peak], swirl):+.3f}%")
                 else:
                     cells.append(f"{math.sqrt((answers ** 2).sum(1).mean() / (exact ** 2).mean()):.4f}")
             print(f"| {ratio:g} | {rings} | " + " | ".join(cells) + " |", flush=True)
