@@ -11,9 +11,9 @@ b = (e1 - e2) / (1/R1^2 - 1/R2^2), and the wall's share at radius R is b/R^2; a 
 error of the unbounded plane at that spacing (the wall's share is taken to be the same at
 the target's setting). Each --target run (another setting in a disc
 of R1, its radius read from its case.toml) is split into the wall's share and the rest,
-the error its setting makes on its own. The columns are the relative vmax error (%) and
-y_c - y_c,ref; the table gives the times listed and the largest |error| over t, the plot
-both against t.
+the error its setting makes on its own. The columns are the relative vmax error (%),
+y_c - y_c,ref and x_c - x_c,ref (the vortex of x > 0); the table gives the times listed
+and the largest |error| over t, the plot the first two against t.
 """
 import argparse
 import csv
@@ -32,16 +32,21 @@ def radius(run_dir):
         return float(tomllib.load(f)["domain"]["radius"])
 
 
+# (name, the run's diagnostics column, the reference's column, relative error in %)
+QUANTITIES = [("vmax", "vmax", "vmax", True), ("y_c", "y_c", "yc", False), ("x_c", "x_c", "xc", False)]
+
+
 def errors(run_dir, reference):
-    """{t: (vmax error in %, y_c - ref)} at the reference times up to the run's end."""
+    """{t: (vmax error in %, y_c - ref, x_c - ref)} at the reference times up to the run's end."""
     run = read_csv(run_dir / "diagnostics.csv")
-    vmax, y_c = measured(run, "vmax"), measured(run, "y_c")
+    series = [measured(run, column) for _, column, _, _ in QUANTITIES]
     out = {}
-    for t, v_ref, y_ref in zip(reference["t"], reference["vmax"], reference["yc"]):
-        v, y = interpolate(*vmax, t), interpolate(*y_c, t)
-        if v is None or y is None:
+    for k, t in enumerate(reference["t"]):
+        values = [interpolate(*s, t) for s in series]
+        if any(v is None for v in values):
             break
-        out[round(t, 6)] = (100 * (v / v_ref - 1), y - y_ref)
+        out[round(t, 6)] = tuple(100 * (v / reference[ref][k] - 1) if relative else v - reference[ref][k]
+                                 for v, (_, _, ref, relative) in zip(values, QUANTITIES))
     return out
 
 
@@ -76,16 +81,15 @@ def main():
     weight = (1 / r1**2) / (1 / r1**2 - 1 / r2**2)  # share at R1 per (e1 - e2)
     rows = []
     for t in times:
-        share = [weight * (small[t][i] - large[t][i]) for i in range(2)]
-        row = {"t": t, "vmax_err_R1": small[t][0], "vmax_err_R2": large[t][0], "vmax_wall_share_R1": share[0],
-               "vmax_unbounded": small[t][0] - share[0], "y_c_err_R1": small[t][1], "y_c_err_R2": large[t][1],
-               "y_c_wall_share_R1": share[1], "y_c_unbounded": small[t][1] - share[1]}
-        for name, target in targets:
-            if t in target:
-                row[f"{name}_vmax_err"] = target[t][0]
-                row[f"{name}_vmax_rest"] = target[t][0] - share[0]
-                row[f"{name}_y_c_err"] = target[t][1]
-                row[f"{name}_y_c_rest"] = target[t][1] - share[1]
+        row = {"t": t}
+        for i, (quantity, _, _, _) in enumerate(QUANTITIES):
+            share = weight * (small[t][i] - large[t][i])
+            row |= {f"{quantity}_err_R1": small[t][i], f"{quantity}_err_R2": large[t][i],
+                    f"{quantity}_wall_share_R1": share, f"{quantity}_unbounded": small[t][i] - share}
+            for name, target in targets:
+                if t in target:
+                    row[f"{name}_{quantity}_err"] = target[t][i]
+                    row[f"{name}_{quantity}_rest"] = target[t][i] - share
         rows.append(row)
 
     def at(t):
@@ -104,14 +108,15 @@ def main():
     print(f"wall's share at R = {r1:g} from R = {r1:g} and {r2:g} (e = a + b/R^2)")
     print("| quantity | " + " | ".join(f"t = {t:g}" for t in listed) + " | largest \\|value\\| (at t) |")
     print("|---|" + "---|" * (len(listed) + 1))
-    keys = [(f"vmax err (%), R = {r1:g}", "vmax_err_R1"), (f"vmax err (%), R = {r2:g}", "vmax_err_R2"),
-            (f"vmax: the wall's share at R = {r1:g}", "vmax_wall_share_R1"), ("vmax: unbounded (a)", "vmax_unbounded")]
-    for name, _ in targets:
-        keys += [(f"vmax err (%), {name}", f"{name}_vmax_err"), (f"vmax: {name} less the wall", f"{name}_vmax_rest")]
-    keys += [(f"y_c − ref, R = {r1:g}", "y_c_err_R1"), (f"y_c − ref, R = {r2:g}", "y_c_err_R2"),
-             (f"y_c: the wall's share at R = {r1:g}", "y_c_wall_share_R1"), ("y_c: unbounded (a)", "y_c_unbounded")]
-    for name, _ in targets:
-        keys += [(f"y_c − ref, {name}", f"{name}_y_c_err"), (f"y_c: {name} less the wall", f"{name}_y_c_rest")]
+    keys = []
+    for quantity, _, _, relative in QUANTITIES:
+        error = f"{quantity} err (%)" if relative else f"{quantity} − ref"
+        keys += [(f"{error}, R = {r1:g}", f"{quantity}_err_R1"), (f"{error}, R = {r2:g}", f"{quantity}_err_R2"),
+                 (f"{quantity}: the wall's share at R = {r1:g}", f"{quantity}_wall_share_R1"),
+                 (f"{quantity}: unbounded (a)", f"{quantity}_unbounded")]
+        for name, _ in targets:
+            keys += [(f"{error}, {name}", f"{name}_{quantity}_err"),
+                     (f"{quantity}: {name} less the wall", f"{name}_{quantity}_rest")]
     for label, key in keys:
         values = [at(t).get(key, math.nan) for t in listed]
         print(f"| {label} | " + " | ".join("-" if math.isnan(v) else number(key, v) for v in values)
