@@ -16,14 +16,47 @@ pub(crate) fn isph(ranks: usize, args: &[&str]) -> Output {
     isph_with_env(ranks, args, &[])
 }
 
-/// `program` with the environment that lets mpirun run as root, oversubscribed.
+/// `program` with the environment that lets mpirun run as root, oversubscribed, in this
+/// thread's own Open MPI session directory.
 pub(crate) fn mpi_command(program: &str) -> Command {
     let mut command = Command::new(program);
     command
         .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
         .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-        .env("OMPI_MCA_rmaps_base_oversubscribe", "1");
+        .env("OMPI_MCA_rmaps_base_oversubscribe", "1")
+        .env("OMPI_MCA_orte_tmpdir_base", session_base());
     command
+}
+
+/// Prefix of the per-process directories of `session_base` in the temporary directory.
+const SESSION_PREFIX: &str = "isph-tests-ompi-";
+
+/// A base for Open MPI's session directory (`ompi.<host>.<uid>`, made on a job's start
+/// and removed when the last job under it ends) that no other thread shares. Two jobs
+/// starting under one base as it is being made or removed race for it, and one of them
+/// fails in orte_init ("mkdir: File exists"); the tests start many jobs at once. Jobs of
+/// one thread run one after another, so they may share its base. The first call removes
+/// the bases of test processes that have ended.
+fn session_base() -> PathBuf {
+    static CLEARED: std::sync::Once = std::sync::Once::new();
+    let temp = std::env::temp_dir();
+    CLEARED.call_once(|| {
+        for entry in std::fs::read_dir(&temp).into_iter().flatten().flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if let Some(pid) = name.strip_prefix(SESSION_PREFIX) {
+                if !Path::new("/proc").join(pid).exists() {
+                    let _ = std::fs::remove_dir_all(entry.path());
+                }
+            }
+        }
+    });
+    let thread = format!("{:?}", std::thread::current().id());
+    let thread: String = thread.chars().filter(char::is_ascii_digit).collect();
+    let base = temp
+        .join(format!("{SESSION_PREFIX}{}", std::process::id()))
+        .join(thread);
+    std::fs::create_dir_all(&base).expect("cannot make an Open MPI session base");
+    base
 }
 
 pub(crate) fn isph_with_env(ranks: usize, args: &[&str], env: &[(&str, &str)]) -> Output {
