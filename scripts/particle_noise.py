@@ -53,12 +53,10 @@ def main():
     args = parser.parse_args()
     if not (args.spacing > 0 and math.isfinite(args.spacing)):
         parser.error("--spacing must be a positive number")
-    times = args.time if args.time else snapshot.snapshot_times(args.run_dir)
     rng = np.random.default_rng(0)
     print("| t | rms \\|v − fit\\| | largest \\|v − fit\\| | largest \\|v\\| |")
     print("|---|---|---|---|")
-    for time in times:
-        mesh, at = snapshot.read_snapshot(args.run_dir, time)
+    for mesh, at in snapshot.snapshots(args.run_dir, args.time or None):
         points = np.asarray(mesh.points)[:, :2]
         velocity = np.asarray(mesh.point_data["velocity"])[:, :2]
         fluid = np.asarray(mesh.point_data["boundary"]) == 0

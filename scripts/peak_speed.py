@@ -24,9 +24,7 @@ venv_python.require("numpy", "pyvista")
 import numpy as np
 
 import snapshot
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from compare_reference import REFERENCE, interpolate, read_csv  # noqa: E402
+from compare_reference import REFERENCE, interpolate, read_csv
 
 
 def fitted_peak(points, speed):
@@ -55,9 +53,8 @@ def peak_of_snapshot(mesh, radius):
     near = np.flatnonzero(distance < radius)
     near = np.concatenate([[fastest], near[near != fastest]])  # the fit is taken about it
     fit = fitted_peak(points[near], speed[near]) if len(near) >= 6 else None
-    if fit is None:
-        return speed[fastest], None, None, len(near)
-    return speed[fastest], fit[0], fit[1], len(near)
+    peak, where = fit if fit is not None else (None, None)
+    return speed[fastest], peak, where, len(near)
 
 
 def main():
@@ -71,8 +68,9 @@ def main():
     print("| t | largest particle speed | fitted peak | peak at (x, y) | particles fitted "
           "| particle max − ref | fitted peak − ref |")
     print("|---|---|---|---|---|---|---|")
-    for t in snapshot.snapshot_times(args.run_dir)[1:]:
-        mesh, at = snapshot.read_snapshot(args.run_dir, t)
+    for mesh, at in snapshot.snapshots(args.run_dir):
+        if at == 0:
+            continue
         largest, peak, where, fitted = peak_of_snapshot(mesh, args.radius * spacing)
         ref = interpolate(reference["t"], reference["vmax"], at) if reference else None
         peak_text = "-" if peak is None else f"{peak:.5f}"

@@ -42,13 +42,25 @@ def snapshot_times(run_dir):
     return _times(_reader(run_dir))
 
 
+def snapshots(run_dir, times=None):
+    """Yields (mesh, time) of the snapshot nearest to each of `times` (None in it: the
+    last), or of every snapshot by default, from one reader: the index and the snapshots'
+    times are read once, not once per snapshot. Each mesh is the reader's output, valid
+    until the next is read."""
+    reader = _reader(run_dir)
+    stored = _times(reader)
+    if times is None:
+        steps = range(len(stored))
+    else:
+        steps = [len(stored) - 1 if t is None else int(np.argmin([abs(s - t) for s in stored])) for t in times]
+    for step in steps:
+        reader.reader.SetStep(step)
+        yield reader.read(), stored[step]
+
+
 def read_snapshot(run_dir, time=None):
     """The snapshot nearest to `time` (default: the last) and its time."""
-    reader = _reader(run_dir)
-    times = _times(reader)
-    step = len(times) - 1 if time is None else int(np.argmin([abs(t - time) for t in times]))
-    reader.reader.SetStep(step)
-    return reader.read(), times[step]
+    return next(snapshots(run_dir, [time]))
 
 
 def field_values(mesh, field):

@@ -45,12 +45,10 @@ def main():
         parser.error("--core must be a positive number")
     if not (0 <= args.annulus[0] < args.annulus[1] and math.isfinite(args.annulus[1])):
         parser.error("--annulus needs 0 <= R1 < R2")
-    times = args.time if args.time else snapshot.snapshot_times(args.run_dir)
     centre = np.asarray(args.centre)
     print("| t | particles in r < core | particles in annulus | mean radial velocity |")
     print("|---|---|---|---|")
-    for time in times:
-        mesh, at = snapshot.read_snapshot(args.run_dir, time)
+    for mesh, at in snapshot.snapshots(args.run_dir, args.time or None):
         fluid = np.asarray(mesh.point_data["boundary"]) == 0
         points = np.asarray(mesh.points)[fluid, :2]
         velocity = np.asarray(mesh.point_data["velocity"])[fluid, :2]
