@@ -6,12 +6,14 @@ the vorticity centroid (x_c, y_c) and circulation of the half plane x > 0, y_V, 
 energy budget of the first steps, at the reference's times up to each run's end.
 
 usage: compare_reference.py RUN_DIR [RUN_DIR ...] [--reference CSV] [--times 1,7,14]
-                            [--csv errors.csv] [--plot compare.png] [--label NAME ...]
+                            [--csv errors.csv] [--plot compare.png [--errors]] [--label NAME ...]
 
 Prints one markdown table row per run: the largest relative vmax error over t, the
 errors at the listed times and at the run's end, and over the steps up to the first at
 or after t = 0.1 the measured kinetic-energy loss against 2ν∫enstrophy (the physical
-dissipation) and the reference's loss over the same time. Run values are interpolated linearly to the reference times (steps of
+dissipation) and the reference's loss over the same time. --plot draws vmax, y_c, x_c and
+y_V against t with the reference's curves; with --errors, their errors (vmax in per cent
+of the reference's, the others as run − reference). Run values are interpolated linearly to the reference times (steps of
 Δt ≈ 0.01-0.05 against the reference's 0.1).
 """
 import argparse
@@ -134,6 +136,7 @@ def main():
     parser.add_argument("--csv", type=Path)
     parser.add_argument("--plot", type=Path)
     parser.add_argument("--label", action="append", default=[])
+    parser.add_argument("--errors", action="store_true", help="plot the errors against the reference")
     args = parser.parse_args()
     if args.plot:
         import venv_python  # scripts/venv_python.py
@@ -177,11 +180,24 @@ def main():
 
         fig, axes = plt.subplots(2, 2, figsize=(11, 8))
         panels = [("vmax", "vmax"), ("y_c", "y_c"), ("x_c", "x_c"), ("y_v", "y_V (eq. 17)")]
+
+        def error(column, value, ref):
+            if value is None:
+                return math.nan
+            return 100 * (value / ref - 1) if column == "vmax" else value - ref
+
         for ax, (column, title) in zip(axes.flat, panels):
             for name, series in all_series:
-                ax.plot(series["t"], [v for v, _ in series[column]], label=name)
-            t_ref = [t for t in reference["t"] if t <= max(s["t"][-1] for _, s in all_series) + 1e-9]
-            ax.plot(t_ref, reference[PAIRS[column]][: len(t_ref)], "k--", label="reference (free space)")
+                if args.errors:
+                    ax.plot(series["t"], [error(column, v, ref) for v, ref in series[column]], label=name)
+                else:
+                    ax.plot(series["t"], [v for v, _ in series[column]], label=name)
+            if args.errors:
+                ax.axhline(0, color="k", lw=0.6)
+                title = f"{title} error (%)" if column == "vmax" else f"{title} − reference"
+            else:
+                t_ref = [t for t in reference["t"] if t <= max(s["t"][-1] for _, s in all_series) + 1e-9]
+                ax.plot(t_ref, reference[PAIRS[column]][: len(t_ref)], "k--", label="reference (free space)")
             ax.set_title(title)
             ax.set_xlabel("t")
         axes[0, 0].legend(fontsize=8)

@@ -120,9 +120,35 @@ pub struct Domain {
     /// nr, number of rings (Δp = R/nr).
     #[serde(default = "defaults::rings")]
     pub rings: usize,
-    /// Outermost rings made of fixed dummy particles.
+    /// Outermost rings made of dummy particles.
     #[serde(default = "defaults::boundary_rows")]
     pub boundary_rows: usize,
+    /// What the dummy particles do.
+    #[serde(default)]
+    pub wall: Wall,
+}
+
+/// `domain.wall`: what the dummy particles of the outermost rings do.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Wall {
+    /// At rest: a no-slip, impermeable wall (the paper's).
+    #[default]
+    Resting,
+    /// Carrying, and moving with, the velocity the current vorticity induces in the
+    /// unbounded plane ([`crate::far_field`]): a boundary that behaves like the unbounded
+    /// plane.
+    FarField,
+}
+
+impl Wall {
+    /// The name the case file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Wall::Resting => "resting",
+            Wall::FarField => "far_field",
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -547,6 +573,7 @@ mod defaults {
             radius: radius(),
             rings: rings(),
             boundary_rows: boundary_rows(),
+            wall: Wall::default(),
         }
     }
     pub fn sph() -> Sph {
@@ -995,6 +1022,24 @@ impl Case {
                  pressure force has its own key, wcsph.pressure_gradient)",
             ));
         }
+        if self.domain.wall == Wall::FarField {
+            if self.time.viscosity != ViscousStep::Explicit {
+                return Err(invalid(
+                    "time.viscosity",
+                    format!("\"{}\"", self.time.viscosity.name()),
+                    "\"explicit\" with domain.wall = \"far_field\": the implicit viscous step \
+                     takes the dummy particles' velocity as 0",
+                ));
+            }
+            if self.scheme == SchemeKind::Wcsph && self.wcsph.start == WcsphStart::Balanced {
+                return Err(invalid(
+                    "wcsph.start",
+                    "\"balanced\"",
+                    "\"rest_density\" with domain.wall = \"far_field\": the balanced start \
+                     balances the flow against a resting wall",
+                ));
+            }
+        }
         let relaxation = self.sph.density_relaxation;
         if !(0.0..=1.0).contains(&relaxation) {
             return Err(invalid(
@@ -1208,5 +1253,24 @@ mod tests {
         );
         // One vortex at the origin has no use for half_separation.
         assert!(load(MINIMAL, &["flow.kind=lamb_oseen", "domain.radius=1.5"]).is_ok());
+    }
+
+    #[test]
+    fn the_far_field_wall_refuses_the_steps_that_take_the_wall_at_rest() {
+        let far = "domain.wall=far_field";
+        assert_eq!(load(MINIMAL, &[far]).unwrap().domain.wall, Wall::FarField);
+        assert_eq!(load(MINIMAL, &[]).unwrap().domain.wall, Wall::Resting);
+        let implicit = error_of(MINIMAL, &[far, "time.viscosity=implicit"]);
+        assert!(
+            implicit.contains("`time.viscosity`") && implicit.contains("far_field"),
+            "{implicit}"
+        );
+        let balanced = error_of(MINIMAL, &[far, "scheme=wcsph", "wcsph.start=balanced"]);
+        assert!(
+            balanced.contains("`wcsph.start`") && balanced.contains("far_field"),
+            "{balanced}"
+        );
+        assert!(load(MINIMAL, &[far, "scheme=wcsph"]).is_ok());
+        assert!(error_of(MINIMAL, &["domain.wall=open"]).contains("domain.wall"));
     }
 }

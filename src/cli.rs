@@ -489,9 +489,9 @@ fn print_check<const D: usize>(
     );
     let _ = writeln!(
         text,
-        "particles = {} ({} fixed boundary), rings = {}, spacing = {:.6}, h = {:.6} (h/dx = {}), support = {:.6}",
-        resolved.particles, resolved.boundary, case.domain.rings, resolved.spacing, resolved.h,
-        case.sph.h_over_dx, kernel.support_radius()
+        "particles = {} ({} boundary, wall {}), rings = {}, spacing = {:.6}, h = {:.6} (h/dx = {}), support = {:.6}",
+        resolved.particles, resolved.boundary, case.domain.wall.name(), case.domain.rings,
+        resolved.spacing, resolved.h, case.sph.h_over_dx, kernel.support_radius()
     );
     let stride = check_stride(true, resolved.particles);
     let sampled = if stride > 1 {

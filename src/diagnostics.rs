@@ -6,12 +6,12 @@ use mpi::topology::SimpleCommunicator;
 /// Flow quantities of one instant.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct FlowDiagnostics {
-    /// Largest particle speed; +∞ if any speed is not finite (NaN included), so that
-    /// a blow-up cannot hide behind `f64::max`, which ignores NaN.
+    /// Largest fluid particle speed; +∞ if any speed (a dummy's too) is not finite (NaN
+    /// included), so that a blow-up cannot hide behind `f64::max`, which ignores NaN.
     pub vmax: f64,
-    /// Eq. (17): y_V = Σ yᵢ|vᵢ| / Σ |vᵢ| over all particles (0 for fluid at rest).
+    /// Eq. (17): y_V = Σ yᵢ|vᵢ| / Σ |vᵢ| over the fluid particles (0 for fluid at rest).
     pub y_v: f64,
-    /// ½ Σ mᵢ |vᵢ|² of the in-plane velocity.
+    /// ½ Σ mᵢ |vᵢ|² of the fluid particles' in-plane velocity.
     pub kinetic_energy: f64,
     /// Largest |w| of the axial velocity over the fluid particles, and their axial
     /// momentum Σ mᵢ wᵢ (per unit length; ρ₀ ∫ w dA). The pair terms of the viscous
@@ -39,20 +39,21 @@ fn local_sums<const D: usize>(particles: &Particles<D>) -> LocalSums {
     let mut sums = LocalSums::default();
     for i in 0..particles.owned() {
         let speed = particles.velocity[i].norm();
-        sums.vmax = if speed.is_finite() {
-            sums.vmax.max(speed)
-        } else {
-            f64::INFINITY
-        };
+        if !speed.is_finite() {
+            sums.vmax = f64::INFINITY;
+        }
+        // The dummies carry the wall's velocity (zero, or the far field), not the flow's.
+        if particles.boundary[i] {
+            continue;
+        }
+        sums.vmax = sums.vmax.max(speed);
         let y = if D > 1 { particles.position[i][1] } else { 0.0 };
         sums.weighted_y += y * speed;
         sums.speed_sum += speed;
         sums.energy += 0.5 * particles.mass[i] * speed * speed;
-        if !particles.boundary[i] {
-            let w = particles.axial_velocity[i];
-            sums.max_axial = sums.max_axial.max(w.abs());
-            sums.axial_momentum += w * particles.mass[i];
-        }
+        let w = particles.axial_velocity[i];
+        sums.max_axial = sums.max_axial.max(w.abs());
+        sums.axial_momentum += w * particles.mass[i];
     }
     sums
 }

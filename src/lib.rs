@@ -8,6 +8,7 @@ pub mod comm;
 pub mod decomp;
 pub mod diagnostics;
 pub mod equation_of_state;
+pub mod far_field;
 pub mod fault;
 pub mod init;
 pub mod io;

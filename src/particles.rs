@@ -340,7 +340,9 @@ particle_fields! {
     pressure: f64, snapshot "pressure", keep;
     /// Global particle id, fixed for the whole run (0 is the initial centre particle).
     id: u64, snapshot "id", keep;
-    /// Fixed dummy (boundary) particle: never moved, zero velocity.
+    /// Dummy (boundary) particle: at rest, or with `domain.wall = "far_field"` moved by
+    /// the time loop with the velocity it imposes ([`crate::far_field`]); no scheme moves
+    /// it or changes its velocity.
     boundary: bool, snapshot "boundary", keep;
     /// dv/dt of the last step (the next step's time-step criterion; the WCSPH leapfrog's
     /// half-step kick).

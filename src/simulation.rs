@@ -1,12 +1,14 @@
 //! The time loop shared by both schemes: neighbour lists, time step, the scheme's own
 //! step, diagnostics, blow-up checks and output. A scheme is its
 //! [`Scheme::advance`](crate::scheme::Scheme::advance).
+use crate::case::Wall;
 use crate::comm;
 use crate::decomp::Decomposition;
 use crate::diagnostics::{
     blow_up, flow_diagnostics, impossible_particle, vorticity_diagnostics, EnergyGain, EnergyWatch,
     FlowDiagnostics, VorticityDiagnostics,
 };
+use crate::far_field::{self, VorticityMoments};
 use crate::io::{DiagnosticsRow, OutputFiles, PhaseSeconds};
 use crate::neighborhood::{Lists, Neighborhood};
 use crate::operators;
@@ -240,6 +242,9 @@ pub fn run<const D: usize>(
     }
     let flow = flow_diagnostics(comm, particles);
     let vorticity = measure_vorticity(context, particles, neighborhood.lists());
+    let far_field = case.domain.wall == Wall::FarField;
+    // The far field's sources: the fluid whose kernel support does not reach the wall.
+    let far_field_sources = case.lattice().wall_radius() - context.kernel.support_radius();
     // The budget runs from the last measurement: this state's, or, resuming from a
     // snapshot written after a failed step or a blow-up (whose vorticity is that of an
     // earlier measurement), that line of diagnostics.csv.
@@ -328,6 +333,13 @@ pub fn run<const D: usize>(
             neighbors: &lists.neighbors,
             generation: lists.generation,
         };
+        if far_field {
+            // This step's wall: the far field of the vorticity at its start. Imposed here,
+            // not when that vorticity was measured, so that a run resumed from the
+            // snapshot written then takes the same wall.
+            let moments = VorticityMoments::of_fluid(comm, particles, far_field_sources);
+            far_field::impose(particles, &moments);
+        }
         let started = Instant::now();
         let report = match scheme.advance(context, particles, &view, dt) {
             Ok(report) => report,
@@ -360,6 +372,9 @@ pub fn run<const D: usize>(
             - report.viscous_seconds;
         max_acceleration = report.max_acceleration;
         totals.list_builds = neighborhood.builds();
+        if far_field {
+            far_field::move_wall(particles, dt);
+        }
 
         let started = Instant::now();
         let snapshot_due = clock.advance(dt);
@@ -405,17 +420,20 @@ pub fn run<const D: usize>(
         let stopping = !clock.finished() && context.stop.agreed(comm);
         let started = Instant::now();
         let vorticity_due = vorticity_clock.advance(clock.time, dt);
+        // The far-field wall needs the vorticity at every step's start.
         let vorticity =
-            (vorticity_due || snapshot_due || stopping || clock.finished()).then(|| {
-                let vorticity = measure_vorticity(context, particles, neighborhood.lists());
-                let budget = vorticity_clock.measured(
-                    clock.time,
-                    flow.kinetic_energy,
-                    vorticity.enstrophy,
-                    nu,
-                );
-                (vorticity, budget)
-            });
+            (vorticity_due || snapshot_due || stopping || clock.finished() || far_field).then(
+                || {
+                    let vorticity = measure_vorticity(context, particles, neighborhood.lists());
+                    let budget = vorticity_clock.measured(
+                        clock.time,
+                        flow.kinetic_energy,
+                        vorticity.enstrophy,
+                        nu,
+                    );
+                    (vorticity, budget)
+                },
+            );
         totals.seconds.vorticity += started.elapsed().as_secs_f64();
         let started = Instant::now();
         measures = Measures { flow, vorticity };

@@ -21,8 +21,8 @@
 //! With `wcsph.start = "balanced"` the initial velocity and density are first made
 //! consistent with the wall and with each other ([`crate::balanced_start`]).
 //!
-//! Dummy boundary particles evolve their density by continuity like fluid, but keep zero
-//! velocity and never move.
+//! Dummy boundary particles evolve their density by continuity like fluid, but the step
+//! neither moves them nor changes their velocity (that of the wall, `domain.wall`).
 use crate::balanced_start::{BalanceReport, BalancedStart};
 use crate::comm;
 use crate::equation_of_state::TaitEquationOfState;

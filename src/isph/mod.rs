@@ -21,9 +21,10 @@
 //! 4. positions  xⁿ⁺¹ = xⁿ + Δt (vⁿ + vⁿ⁺¹)/2  (trapezoidal, second order);
 //! 5. with `sph.shifting`, the particle shift planned from xⁿ ([`crate::shifting`]).
 //!
-//! Dummy boundary particles take part in every sum and carry pressure unknowns, but keep
-//! zero velocity and never move. The homogeneous Neumann condition needs no extra term
-//! (eqs. (5)-(8)).
+//! Dummy boundary particles take part in every sum and carry pressure unknowns, but the
+//! step neither moves them nor changes their velocity: zero at the resting wall, the
+//! unbounded plane's far field with `domain.wall = "far_field"` ([`crate::far_field`]).
+//! The homogeneous Neumann condition needs no extra term (eqs. (5)-(8)).
 pub mod implicit_viscosity;
 mod poisson;
 mod pressure_solver;

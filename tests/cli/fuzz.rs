@@ -124,6 +124,7 @@ const BASES: &[&str] = &[
     include_str!("../../cases/lamb_oseen_vortex.toml"),
     include_str!("../../cases/batchelor_dipole.toml"),
     include_str!("../../cases/lamb_oseen_dipole_nr590.toml"),
+    include_str!("../../cases/lamb_oseen_dipole_far_field.toml"),
 ];
 
 /// One mutated case file.

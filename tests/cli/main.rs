@@ -7,6 +7,7 @@ mod bad_input;
 mod balanced_start;
 mod crash_safety;
 mod failures;
+mod far_field;
 mod fuzz;
 mod implicit_viscosity;
 mod output;
