@@ -16,9 +16,10 @@
 //! per cent of its speed (docs/validation.md, "The wall"). A boundary that moves with the
 //! unbounded plane's flow and imposes its velocity leaves the flow inside it that of the
 //! unbounded plane: what is left is the expansion's truncation, the lag of the vorticity
-//! it is computed from (that of the step's start) and the discrete wall's slip (at R = 20
-//! together 0.1 points of the dipole's vmax by t = 14, against the resting wall's 1.6;
-//! docs/validation.md, "The far-field wall"). The dummies move by Δt u (explicit Euler):
+//! it is computed from (that of the step's start) and the discrete wall's slip (at R = 20,
+//! by t = 14, together 0.1 points of the dipole's vmax at h/dx = 1.33 and 0.013 at 1.8
+//! with shifting, against the resting wall's 1.6; docs/validation.md, "The far-field
+//! wall"). The dummies move by Δt u (explicit Euler):
 //! the field there is slow and smooth (|u| ≈ 0.005 at R = 20, about 0.07 over t = 14),
 //! so the wall layer keeps its shape.
 use crate::comm;
