@@ -33,7 +33,7 @@ use nalgebra::{Complex, SVector};
 pub const ORDER: usize = 8;
 
 /// The multipole moments aₖ = Σⱼ Γⱼ zⱼᵏ of a planar vorticity field about the origin.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy)]
 pub struct VorticityMoments([Complex<f64>; ORDER + 1]);
 
 impl VorticityMoments {
@@ -83,15 +83,6 @@ impl VorticityMoments {
         VorticityMoments(std::array::from_fn(|k| {
             Complex::new(words[2 * k], words[2 * k + 1])
         }))
-    }
-
-    /// The circulation a₀ and the dipole moment a₁.
-    pub fn circulation(&self) -> f64 {
-        self.0[0].re
-    }
-
-    pub fn dipole_moment(&self) -> [f64; 2] {
-        [self.0[1].re, self.0[1].im]
     }
 
     /// The velocity the vorticity induces at `x` in the unbounded plane (valid outside
@@ -162,8 +153,9 @@ mod tests {
         // matters.
         let vortices = [([2.1, -1.4], 3.0), ([-1.9, -1.6], -3.0), ([0.3, 0.8], 0.2)];
         let moments = VorticityMoments::of_point_vortices(vortices);
-        assert!((moments.circulation() - 0.2).abs() < 1e-14);
-        let [mx, my] = moments.dipole_moment();
+        // a₀ the circulation, a₁ the dipole moment.
+        assert!((moments.0[0].re - 0.2).abs() < 1e-14 && moments.0[0].im == 0.0);
+        let (mx, my) = (moments.0[1].re, moments.0[1].im);
         assert!((mx - (3.0 * 2.1 + 3.0 * 1.9 + 0.2 * 0.3)).abs() < 1e-13);
         assert!((my - (-3.0 * 1.4 + 3.0 * 1.6 + 0.2 * 0.8)).abs() < 1e-13);
         for angle in [0.0, 0.7, 2.0, 3.5, 5.1] {
