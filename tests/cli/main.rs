@@ -17,3 +17,4 @@ mod re5000_projection;
 mod resume_and_stop;
 mod shifting;
 mod solver;
+mod unchanged;
