@@ -1,25 +1,25 @@
 //! Command line: `isph [OPTIONS] <CASE.toml> [-- <PETSc options>]`, run under `mpirun`.
-use crate::balanced_start::BalancedStart;
+use crate::schemes::wcsph::balanced_start::BalancedStart;
 use crate::case::{Case, CaseError, SchemeKind, ViscousStep, WcsphStart};
-use crate::decomp::Decomposition;
-use crate::equation_of_state::TaitEquationOfState;
-use crate::init;
+use crate::parallel::decomposition::Decomposition;
+use crate::physics::equation_of_state::TaitEquationOfState;
+use crate::physics::flows;
 use crate::io::{OutputFiles, OutputPaths, Summary};
-use crate::isph::{preconditioner_cutoff, Isph, PressureSolver, ViscousSolver};
-use crate::kernel::GaussianKernel;
-use crate::neighbors::CellGrid;
-use crate::operators::ArtificialStress;
-use crate::particles::{Particles, SchemeField};
+use crate::schemes::isph::{preconditioner_cutoff, Isph, PressureSolver, ViscousSolver};
+use crate::physics::kernel::GaussianKernel;
+use crate::physics::neighbors::CellGrid;
+use crate::physics::operators::ArtificialStress;
+use crate::physics::particles::{Particles, SchemeField};
 use crate::petsc::Petsc;
-use crate::progress::{self, Progress};
-use crate::resume::ResumePoint;
-use crate::scheme::{Context, Scheme};
-use crate::shifting::ParticleShifting;
-use crate::simulation::{self, Outcome, RunTotals};
-use crate::stop::StopRequest;
-use crate::timestep::StabilityLimits;
-use crate::viscosity::ViscosityParams;
-use crate::wcsph::Wcsph;
+use crate::run::progress::{self, Progress};
+use crate::run::resume::ResumePoint;
+use crate::schemes::{Context, Scheme};
+use crate::physics::shifting::ParticleShifting;
+use crate::run::time_loop::{self, Outcome, RunTotals};
+use crate::run::stop::StopRequest;
+use crate::schemes::stability::StabilityLimits;
+use crate::physics::viscosity::ViscosityParams;
+use crate::schemes::wcsph::Wcsph;
 use anyhow::Context as _;
 use clap::Parser;
 use mpi::topology::SimpleCommunicator;
@@ -66,7 +66,7 @@ pub struct Args {
 pub fn run() -> ExitCode {
     let args = Args::parse();
     let Some(universe) = mpi::initialize() else {
-        crate::progress::write_line("error: MPI could not be initialised");
+        crate::run::progress::write_line("error: MPI could not be initialised");
         return ExitCode::FAILURE;
     };
     let world = universe.world();
@@ -79,7 +79,7 @@ pub fn run() -> ExitCode {
             if world.rank() == 0 {
                 // One line, whatever a library put in its message (HDF5's have newlines).
                 let message = format!("{error:#}").replace('\n', " ");
-                crate::progress::write_line(&format!("error: {}", message.trim_end()));
+                crate::run::progress::write_line(&format!("error: {}", message.trim_end()));
             }
             // A failed HDF5 write (a full disk) leaves dataset ids that HDF5's clean-up in
             // MPI_Finalize crashes on; every rank has the error (agreed), so each ends
@@ -99,7 +99,7 @@ fn abort_all_ranks_on_panic() {
     let report = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
         let rank = SimpleCommunicator::world().rank();
-        crate::progress::write_line(&format!("error: rank {rank} panicked; aborting all ranks"));
+        crate::run::progress::write_line(&format!("error: rank {rank} panicked; aborting all ranks"));
         report(info);
         SimpleCommunicator::world().abort(101);
     }));
@@ -231,13 +231,13 @@ fn load_case(args: &Args) -> anyhow::Result<Case> {
 fn scheme_fields(case: &Case) -> Vec<SchemeField> {
     match case.scheme {
         SchemeKind::Isph => {
-            crate::isph::particle_fields(case.sph.density_relaxation != 0.0).to_vec()
+            crate::schemes::isph::particle_fields(case.sph.density_relaxation != 0.0).to_vec()
         }
         SchemeKind::Wcsph => {
             let mut fields =
-                crate::wcsph::particle_fields(case.flow_kind().has_axial_flow()).to_vec();
+                crate::schemes::wcsph::particle_fields(case.flow_kind().has_axial_flow()).to_vec();
             if case.wcsph.start == WcsphStart::Balanced {
-                fields.extend_from_slice(crate::balanced_start::PARTICLE_FIELDS);
+                fields.extend_from_slice(crate::schemes::wcsph::balanced_start::PARTICLE_FIELDS);
             }
             fields
         }
@@ -263,7 +263,7 @@ fn run_in<const D: usize>(setup: &Setup, case: &Case) -> anyhow::Result<()> {
         } else {
             Ok(())
         };
-        crate::comm::agree(world, local)?;
+        crate::parallel::comm::agree(world, local)?;
     }
     let (mut particles, resumed_from) = initial_state::<D>(setup, case, &paths, &resolved)?;
     // The vmax of the flow as given: the sound speed's and the blow-up rule's. A balanced
@@ -273,10 +273,10 @@ fn run_in<const D: usize>(setup: &Setup, case: &Case) -> anyhow::Result<()> {
     let initial_vmax = match resumed_from {
         Some(point) if !balanced => point.initial_vmax,
         Some(_) => {
-            let given = init::initial_particles::<D>(case, rank, ranks);
-            crate::diagnostics::flow_diagnostics(world, &given).vmax
+            let given = flows::initial_particles::<D>(case, rank, ranks);
+            crate::run::diagnostics::flow_diagnostics(world, &given).vmax
         }
-        None => crate::diagnostics::flow_diagnostics(world, &particles).vmax,
+        None => crate::run::diagnostics::flow_diagnostics(world, &particles).vmax,
     };
     let sound_speed = match case.scheme {
         SchemeKind::Isph => None,
@@ -325,7 +325,7 @@ fn run_in<const D: usize>(setup: &Setup, case: &Case) -> anyhow::Result<()> {
     let start_time = resumed_from.map_or(0.0, |p| p.time);
     let mut progress = Progress::new(rank == 0, start_time, case.time.end);
     let mut totals = RunTotals::default();
-    let result = simulation::run(
+    let result = time_loop::run(
         &context,
         scheme.as_mut(),
         &mut particles,
@@ -358,7 +358,7 @@ fn run_in<const D: usize>(setup: &Setup, case: &Case) -> anyhow::Result<()> {
     } else {
         Ok(())
     };
-    let written = crate::comm::agree(world, written);
+    let written = crate::parallel::comm::agree(world, written);
     let outcome = result?;
     written?;
     if outcome == Outcome::Stopped {
@@ -393,9 +393,9 @@ fn initial_state<const D: usize>(
     let fields = scheme_fields(case);
     if setup.args.resume && !setup.args.check {
         let loaded =
-            crate::resume::load::<D>(paths, case, &fields, resolved.particles, (rank, ranks))
+            crate::run::resume::load::<D>(paths, case, &fields, resolved.particles, (rank, ranks))
                 .map_err(anyhow::Error::from);
-        let (particles, point) = crate::comm::agree(world, loaded)?;
+        let (particles, point) = crate::parallel::comm::agree(world, loaded)?;
         log::info!(
             "resuming at t = {} (step {}) from {}",
             point.time,
@@ -407,7 +407,7 @@ fn initial_state<const D: usize>(
     // --check builds a sample of at most CHECK_SAMPLE sites for the initial vmax (every
     // `stride`-th id), so that even the largest lattice is checked in a moment.
     let stride = check_stride(setup.args.check, resolved.particles);
-    let mut particles = init::initial_particles::<D>(case, rank, ranks * stride);
+    let mut particles = flows::initial_particles::<D>(case, rank, ranks * stride);
     particles.declare(&fields);
     Ok((particles, None))
 }
@@ -520,7 +520,7 @@ fn print_check<const D: usize>(
             "solver: ksp = {}, pc = {:?} (PETSc type {}), rtol = {:e}, reference = {:?}",
             case.solver.ksp,
             case.solver.pc,
-            crate::isph::petsc_preconditioner(case.solver.pc, ranks).0,
+            crate::schemes::isph::petsc_preconditioner(case.solver.pc, ranks).0,
             case.solver.rtol,
             case.solver.pressure_reference
         ),

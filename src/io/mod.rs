@@ -2,11 +2,12 @@
 //!
 //! Snapshots are gathered to rank 0 (MPI_Gatherv) and written there with serial HDF5;
 //! this keeps the files identical whatever the number of ranks (particles sorted by id).
+pub mod fault;
 mod output;
 pub mod series;
 pub mod vtkhdf;
 
-use crate::particles::Particles;
+use crate::physics::particles::Particles;
 use mpi::datatype::PartitionMut;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
@@ -48,7 +49,7 @@ pub fn gather_snapshot<const D: usize>(
     }
     let mut counts = vec![0 as Count; comm.size() as usize];
     root.gather_into_root(&count, &mut counts[..]);
-    let displs = crate::comm::displacements(&counts);
+    let displs = crate::parallel::comm::displacements(&counts);
     let mut all = vec![0.0; counts.iter().map(|&c| c as usize).sum()];
     {
         let mut partition = PartitionMut::new(&mut all[..], &counts[..], &displs[..]);
@@ -83,7 +84,7 @@ pub struct DiagnosticsRow {
     pub y_v: f64,
     pub kinetic_energy: f64,
     /// Vorticity centroid and circulation of the half plane x > 0, enstrophy
-    /// ([`crate::diagnostics::VorticityDiagnostics`]).
+    /// ([`crate::run::diagnostics::VorticityDiagnostics`]).
     pub x_c: f64,
     pub y_c: f64,
     pub circulation: f64,
@@ -93,7 +94,7 @@ pub struct DiagnosticsRow {
     pub dissipation: f64,
     pub viscous_dissipation: f64,
     /// What the step's viscous and pressure stages removed (ISPH; NaN for WCSPH):
-    /// [`crate::scheme::StageDissipation`].
+    /// [`crate::schemes::StageDissipation`].
     pub viscous_stage_dissipation: f64,
     pub projection_dissipation: f64,
     /// Largest |w| of the axial velocity, and the axial flux Σ mᵢwᵢ/ρ₀ (∫ w dA).
@@ -302,15 +303,15 @@ pub struct Summary {
     /// Wall seconds of the whole run: this invocation plus the parts it resumed.
     pub run_wall_seconds: f64,
     pub seconds: PhaseSeconds,
-    /// The scheme's own entries ([`crate::scheme::Scheme::summary`]: ISPH's solver
+    /// The scheme's own entries ([`crate::schemes::Scheme::summary`]: ISPH's solver
     /// statistics), at the top level of the JSON.
     #[serde(flatten)]
     pub scheme_summary: serde_json::Map<String, serde_json::Value>,
     /// Rebuilds of the halo and neighbour lists (fewer than `steps` with a skin).
     pub neighbor_list_builds: usize,
     /// The first output interval over which the kinetic energy rose by more than
-    /// [`crate::diagnostics::ENERGY_GAIN_TOLERANCE`] (null if none did).
-    pub energy_gain: Option<crate::diagnostics::EnergyGain>,
+    /// [`crate::run::diagnostics::ENERGY_GAIN_TOLERANCE`] (null if none did).
+    pub energy_gain: Option<crate::run::diagnostics::EnergyGain>,
     pub petsc_version: String,
     pub h: f64,
     pub spacing: f64,

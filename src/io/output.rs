@@ -3,8 +3,8 @@
 //! collective, so all ranks learn of a failed write.
 use super::series::{write_atomically, SeriesError};
 use super::{gather_snapshot, vtkhdf, DiagnosticsCsv, DiagnosticsRow, OutputPaths, SnapshotSeries};
-use crate::comm;
-use crate::particles::Particles;
+use crate::parallel::comm;
+use crate::physics::particles::Particles;
 use anyhow::Context as _;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;

@@ -12,7 +12,7 @@
 //! The index rewrites only metadata (a virtual dataset maps each snapshot file's
 //! arrays), so writing it costs little next to a snapshot; the bulk data is written once.
 use super::vtkhdf::{self, Snapshot, Step};
-use crate::particles::ColumnSpec;
+use crate::physics::particles::ColumnSpec;
 use std::path::{Path, PathBuf};
 
 /// The cause is in the message (not an error source), so that a chain printed on one line
@@ -85,14 +85,14 @@ pub fn write_atomically(
     let result = write(&temporary)
         .and_then(|()| sync(&temporary).map_err(io(&temporary)))
         .and_then(|()| {
-            crate::fault::write_point("synced");
+            crate::io::fault::write_point("synced");
             std::fs::rename(&temporary, path).map_err(io(path))
         });
     if result.is_err() {
         let _ = std::fs::remove_file(&temporary);
         return result;
     }
-    crate::fault::write_point("renamed");
+    crate::io::fault::write_point("renamed");
     let directory = path.parent().unwrap_or(Path::new("."));
     sync(directory).map_err(io(directory))
 }
@@ -204,7 +204,7 @@ impl SnapshotSeries {
         let parent = self.index.parent().unwrap_or(Path::new(".")).to_path_buf();
         let file = parent.join(snapshot_name(&self.index, self.steps.len()));
         write_atomically(&file, |temporary| {
-            vtkhdf::write_snapshot_file(temporary, snapshot, &crate::fault::write_point).map_err(
+            vtkhdf::write_snapshot_file(temporary, snapshot, &crate::io::fault::write_point).map_err(
                 |cause| SeriesError::Hdf5 {
                     path: file.clone(),
                     cause,
@@ -232,7 +232,7 @@ impl SnapshotSeries {
                 steps,
                 &files,
                 columns,
-                &crate::fault::write_point,
+                &crate::io::fault::write_point,
             )
             .map_err(|cause| SeriesError::Hdf5 {
                 path: self.index.clone(),
@@ -250,7 +250,7 @@ impl SnapshotSeries {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::particles::ColumnKind;
+    use crate::physics::particles::ColumnKind;
 
     fn snapshot(time: f64, n: usize) -> Snapshot {
         let spec = |name, components, kind| ColumnSpec {

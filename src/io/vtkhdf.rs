@@ -12,14 +12,14 @@
 //! A snapshot holds every particle field declared with a snapshot column (the whole
 //! state a step needs, in f64), so a run can be resumed from it exactly
 //! (`isph --resume`).
-use crate::particles::{ColumnKind, ColumnSpec};
+use crate::physics::particles::{ColumnKind, ColumnSpec};
 use hdf5::types::FixedAscii;
 use hdf5::{Dataset, File, Group, H5Type};
 use ndarray::{s, ArrayView1, ArrayView2};
 use std::path::Path;
 
 /// One snapshot, particles sorted by global id: one column per written particle field
-/// (see [`crate::particles::Particles::snapshot_columns`]) and the owning rank, each as
+/// (see [`crate::physics::particles::Particles::snapshot_columns`]) and the owning rank, each as
 /// f64 values, `components` per particle; the writer stores each in its own type. The
 /// column `points` is the VTK `Points` (x, y, z; z = 0 in 2D).
 #[derive(Debug, Clone, Default)]
@@ -194,7 +194,7 @@ fn write_column(group: &Group, spec: &ColumnSpec, values: &[f64]) -> hdf5::Resul
 
 /// Writes `snapshot` to a new file at `path` (truncating it): one time step, readable on
 /// its own. `point` is called between the HDF5 calls, with what was just written (the
-/// test hook that kills the writer there: [`crate::fault::write_point`]).
+/// test hook that kills the writer there: [`crate::io::fault::write_point`]).
 pub fn write_snapshot_file(
     path: &Path,
     snapshot: &Snapshot,

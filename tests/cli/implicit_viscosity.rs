@@ -23,7 +23,7 @@ fn low_reynolds_vortex(model: &str, viscosity: &str) -> (usize, Vec<String>, f64
     run_case(2, "lamb_oseen_vortex.toml", dir.path(), &overrides);
     let vmax = *diagnostics(dir.path(), "vmax").last().unwrap();
     let nu = 2.0 * std::f64::consts::PI * 0.5 / 5.0;
-    let exact = isph::init::lamb_oseen_exact_vmax(0.5, nu, 2.0);
+    let exact = isph::physics::flows::lamb_oseen_exact_vmax(0.5, nu, 2.0);
     let text = std::fs::read_to_string(dir.path().join("diagnostics.csv")).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();

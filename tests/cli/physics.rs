@@ -61,7 +61,7 @@ fn vortex_decay_error(scheme: &str, model: &str) -> f64 {
     ];
     run_case(2, "lamb_oseen_vortex.toml", dir.path(), &overrides);
     let vmax = *diagnostics(dir.path(), "vmax").last().unwrap();
-    let exact = isph::init::lamb_oseen_exact_vmax(0.5, std::f64::consts::PI / 100.0, 2.0);
+    let exact = isph::physics::flows::lamb_oseen_exact_vmax(0.5, std::f64::consts::PI / 100.0, 2.0);
     (vmax - exact).abs() / exact
 }
 

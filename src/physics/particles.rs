@@ -1,7 +1,7 @@
 //! Particle storage, structure of arrays: owned particles first, then ghosts.
 //!
 //! Ghosts are copies of particles owned by other ranks that lie within the kernel support
-//! of this rank's particles (see [`crate::decomp`]); they are read, never integrated.
+//! of this rank's particles (see [`crate::parallel::decomposition`]); they are read, never integrated.
 //!
 //! Every field is declared once, in the [`particle_fields!`] table below: its type, its
 //! name in snapshots (if written) and whether ghosts are refreshed when the neighbour
@@ -224,7 +224,7 @@ macro_rules! particle_fields {
             }
 
             /// Hands each field marked `refresh` to `visitor`: what a step reads of
-            /// ghosts while the lists are reused ([`crate::decomp::Halo::refresh`]).
+            /// ghosts while the lists are reused ([`crate::parallel::decomposition::Halo::refresh`]).
             pub fn visit_refreshed_fields(&mut self, visitor: &mut impl FieldVisitor) {
                 $( particle_fields!(@refresh $refresh, self, visitor, $name); )*
             }
@@ -341,13 +341,13 @@ particle_fields! {
     /// Global particle id, fixed for the whole run (0 is the initial centre particle).
     id: u64, snapshot "id", keep;
     /// Dummy (boundary) particle: at rest, or with `domain.wall = "far_field"` moved by
-    /// the time loop with the velocity it imposes ([`crate::far_field`]); no scheme moves
+    /// the time loop with the velocity it imposes ([`crate::boundary::far_field`]); no scheme moves
     /// it or changes its velocity.
     boundary: bool, snapshot "boundary", keep;
     /// dv/dt of the last step (the next step's time-step criterion; the WCSPH leapfrog's
     /// half-step kick).
     acceleration: SVector<f64, D>, snapshot "acceleration", keep;
-    /// Axial vorticity ω of the current velocities ([`crate::operators::vorticity`]),
+    /// Axial vorticity ω of the current velocities ([`crate::physics::operators::vorticity`]),
     /// computed by the time loop for diagnostics and snapshots; no step reads it.
     vorticity: f64, derived "vorticity", keep;
 }

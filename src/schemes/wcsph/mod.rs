@@ -16,22 +16,24 @@
 //! 4. drift: x^{n+1} = xⁿ + Δt v^{n+½};
 //! 5. the velocity and density kept on the particles (and written out) are the
 //!    synchronised predictions v^{n+1} = v^{n+½} + ½Δt aⁿ, ρ^{n+1} likewise;
-//! 6. with `sph.shifting`, the particle shift planned from xⁿ ([`crate::shifting`]).
+//! 6. with `sph.shifting`, the particle shift planned from xⁿ ([`crate::physics::shifting`]).
 //!
 //! With `wcsph.start = "balanced"` the initial velocity and density are first made
-//! consistent with the wall and with each other ([`crate::balanced_start`]).
+//! consistent with the wall and with each other ([`crate::schemes::wcsph::balanced_start`]).
 //!
 //! Dummy boundary particles evolve their density by continuity like fluid, but the step
 //! neither moves them nor changes their velocity (that of the wall, `domain.wall`).
-use crate::balanced_start::{BalanceReport, BalancedStart};
-use crate::comm;
-use crate::equation_of_state::TaitEquationOfState;
-use crate::neighbors::PairSet;
-use crate::operators::{self, sum_over_pairs_once, ArtificialStress, Pair, PressureGradientForm};
-use crate::particles::{Particles, SchemeField};
-use crate::scheme::{Context, Scheme, StepReport, StepView};
-use crate::shifting::ParticleShifting;
-use crate::viscosity::{self, ViscosityModel, ViscosityParams};
+pub mod balanced_start;
+
+use crate::schemes::wcsph::balanced_start::{BalanceReport, BalancedStart};
+use crate::parallel::comm;
+use crate::physics::equation_of_state::TaitEquationOfState;
+use crate::physics::neighbors::PairSet;
+use crate::physics::operators::{self, sum_over_pairs_once, ArtificialStress, Pair, PressureGradientForm};
+use crate::physics::particles::{Particles, SchemeField};
+use crate::schemes::{Context, Scheme, StepReport, StepView};
+use crate::physics::shifting::ParticleShifting;
+use crate::physics::viscosity::{self, ViscosityModel, ViscosityParams};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use nalgebra::SVector;
@@ -191,7 +193,7 @@ impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
     /// The start's pressure matrix needs rows, until the start is made.
     fn after_reorder(&mut self, comm: &SimpleCommunicator, particles: &mut Particles<D>) {
         if self.start.is_some() {
-            crate::isph::number_rows(comm, particles);
+            crate::schemes::isph::number_rows(comm, particles);
         }
     }
 

@@ -12,11 +12,32 @@ use crate::case::Case;
 use crate::io::series::last_snapshot_file;
 use crate::io::vtkhdf::{read_last_snapshot, Snapshot};
 use crate::io::OutputPaths;
-use crate::particles::{Particles, SchemeField};
+use crate::physics::particles::{Particles, SchemeField};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 
-pub use crate::timestep::ResumePoint;
+
+/// Where a resumed run starts (read here, used by the time loop).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ResumePoint {
+    pub time: f64,
+    pub step: usize,
+    /// Δt of the step that reached `time` (0 at t = 0).
+    pub last_dt: f64,
+    /// vmax of the initial state (step 0).
+    pub initial_vmax: f64,
+    /// Kinetic energy of the initial state (0 if `diagnostics.csv` lacks it).
+    pub initial_kinetic_energy: f64,
+    /// (time, kinetic energy) of the step with the lowest energy up to `step`, for the
+    /// energy-gain check (None if `diagnostics.csv` lacks the energy).
+    pub lowest_kinetic_energy: Option<(f64, f64)>,
+    /// (time, kinetic energy, enstrophy) of the last step up to `step` whose vorticity was
+    /// measured (`output.vorticity_interval`), where the next budget starts (None if
+    /// `diagnostics.csv` lacks the columns).
+    pub last_vorticity_measurement: Option<(f64, f64, f64)>,
+    /// Wall seconds of the run up to `step`, over all its earlier parts.
+    pub elapsed_seconds: f64,
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum ResumeError {
@@ -212,7 +233,7 @@ fn keep_particles_of_rank<const D: usize>(
     let ids = snapshot.column("id").expect("id is a snapshot column");
     let mut words = Vec::new();
     for (k, &id) in ids.iter().enumerate() {
-        if crate::decomp::initial_rank(id as u64, ranks) != rank {
+        if crate::parallel::decomposition::initial_rank(id as u64, ranks) != rank {
             continue;
         }
         words.clear();
@@ -267,7 +288,7 @@ mod tests {
 
     #[test]
     fn only_physics_keys_must_stay_the_same() {
-        let source = include_str!("../cases/lamb_oseen_dipole.toml");
+        let source = include_str!("../../cases/lamb_oseen_dipole.toml");
         let load = |overrides: &[&str]| {
             let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
             Case::from_toml(source, std::path::Path::new("case.toml"), &overrides).unwrap()

@@ -1,12 +1,12 @@
 //! Neighbour lists and halos that last several steps: rebuilt (with migration, the
 //! particles' order and the scheme's rebuild hook) only when a particle has moved more
 //! than half the skin since the last build, or the build has served its lifetime.
-use crate::comm;
-use crate::decomp::{Decomposition, Halo, ParticleOrder};
+use crate::parallel::comm;
+use crate::parallel::decomposition::{Decomposition, Halo, ParticleOrder};
 use crate::io::PhaseSeconds;
-use crate::neighbors::{NeighborList, PairSet};
-use crate::particles::Particles;
-use crate::scheme::{Context, Scheme};
+use crate::physics::neighbors::{NeighborList, PairSet};
+use crate::physics::particles::Particles;
+use crate::schemes::{Context, Scheme};
 use mpi::topology::SimpleCommunicator;
 use nalgebra::SVector;
 use std::time::Instant;
@@ -15,7 +15,7 @@ use std::time::Instant;
 pub struct Lists {
     pub halo: Halo,
     pub neighbors: NeighborList,
-    /// Number of this build (see [`crate::scheme::StepView::generation`]).
+    /// Number of this build (see [`crate::schemes::StepView::generation`]).
     pub generation: usize,
 }
 

@@ -9,7 +9,7 @@
 //! SIGTERM and SIGINT keep their default meaning: mpirun kills the job a few seconds
 //! after forwarding them, too soon to finish a long step, and being killed in the middle
 //! of writing a snapshot would be worse than stopping at once.
-use crate::comm;
+use crate::parallel::comm;
 use mpi::topology::SimpleCommunicator;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;

@@ -19,11 +19,11 @@
 //!    Laplacian of eq. (9) is not the divergence of the SPH gradient, the two differ:
 //!    the discrete divergence left in vⁿ⁺¹ is that of the increment, not of the pressure;
 //! 4. positions  xⁿ⁺¹ = xⁿ + Δt (vⁿ + vⁿ⁺¹)/2  (trapezoidal, second order);
-//! 5. with `sph.shifting`, the particle shift planned from xⁿ ([`crate::shifting`]).
+//! 5. with `sph.shifting`, the particle shift planned from xⁿ ([`crate::physics::shifting`]).
 //!
 //! Dummy boundary particles take part in every sum and carry pressure unknowns, but the
 //! step neither moves them nor changes their velocity: zero at the resting wall, the
-//! unbounded plane's far field with `domain.wall = "far_field"` ([`crate::far_field`]).
+//! unbounded plane's far field with `domain.wall = "far_field"` ([`crate::boundary::far_field`]).
 //! The homogeneous Neumann condition needs no extra term (eqs. (5)-(8)).
 pub mod implicit_viscosity;
 mod poisson;
@@ -37,16 +37,16 @@ pub use poisson::{
 pub use pressure_solver::{petsc_preconditioner, PressureSolution, PressureSolver};
 
 use crate::case::{Projection, SphGradient};
-use crate::comm;
-use crate::decomp::ParticleOrder;
-use crate::diagnostics::local_fluid_energy;
-use crate::neighbors::{list_skin_in_h, NeighborList};
-use crate::operators;
-use crate::particles::{Particles, SchemeField};
+use crate::parallel::comm;
+use crate::parallel::decomposition::ParticleOrder;
+use crate::run::diagnostics::local_fluid_energy;
+use crate::physics::neighbors::{list_skin_in_h, NeighborList};
+use crate::physics::operators;
+use crate::physics::particles::{Particles, SchemeField};
 use crate::petsc;
-use crate::scheme::{Context, Scheme, StageDissipation, StepReport, StepView};
-use crate::shifting::ParticleShifting;
-use crate::viscosity::{ViscosityModel, ViscosityParams};
+use crate::schemes::{Context, Scheme, StageDissipation, StepReport, StepView};
+use crate::physics::shifting::ParticleShifting;
+use crate::physics::viscosity::{ViscosityModel, ViscosityParams};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use nalgebra::{SMatrix, SVector};
@@ -340,7 +340,7 @@ impl<const D: usize> Isph<'_, D> {
     }
 }
 
-fn reference_concentration<const D: usize>(particles: &Particles<D>) -> crate::particles::FieldId {
+fn reference_concentration<const D: usize>(particles: &Particles<D>) -> crate::physics::particles::FieldId {
     particles
         .field_id(REFERENCE_CONCENTRATION.name)
         .expect("ISPH declares the reference concentration with the density-invariance source")
@@ -379,7 +379,7 @@ fn filter_pressure<const D: usize>(
     comm: &SimpleCommunicator,
     particles: &mut Particles<D>,
     view: &StepView,
-    kernel: &crate::kernel::GaussianKernel<D>,
+    kernel: &crate::physics::kernel::GaussianKernel<D>,
 ) {
     let filtered =
         operators::shepard_average(particles, view.neighbors, kernel, &particles.pressure);

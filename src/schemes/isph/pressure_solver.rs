@@ -7,9 +7,9 @@ use super::poisson::{
 use crate::case::{
     InitialGuess, Operator, Preconditioner, PressureReference, ResidualNorm, SolverConfig,
 };
-use crate::comm;
-use crate::neighbors::NeighborList;
-use crate::particles::Particles;
+use crate::parallel::comm;
+use crate::physics::neighbors::NeighborList;
+use crate::physics::particles::Particles;
 use crate::petsc::{
     self, Index, KrylovOperator, Ksp, Matrix, Petsc, Rows, SolveInfo, SolveParams,
     SymmetricOperator, Vector,

@@ -15,7 +15,7 @@
 //! rest, whatever Δt), by a fraction A h|∇C| of it. Each shift is capped at
 //! [`MAX_SHIFT_IN_H`] h. The fields a particle carries are then moved with it to first
 //! order, φₐ ← φₐ + ∇φₐ·δrₐ (velocity, axial velocity, density), with the corrected
-//! gradient of [`crate::operators::velocity_gradient`], so that shifting moves the
+//! gradient of [`crate::physics::operators::velocity_gradient`], so that shifting moves the
 //! particles and not the flow.
 //!
 //! In a step the shift is planned from the step's start (xⁿ and its neighbour lists,
@@ -23,10 +23,10 @@
 //! positions xⁿ⁺¹ gain δrₐ and the fields their Taylor correction (their gradients at
 //! xⁿ, an O(Δt δr) difference from those at xⁿ⁺¹). Dummy particles neither shift nor
 //! change, but take part in ∇C, which keeps fluid particles off the wall.
-use crate::kernel::GaussianKernel;
-use crate::neighbors::NeighborList;
-use crate::operators::{correction_inverse, correction_term, sum_over_neighbors, volume};
-use crate::particles::Particles;
+use crate::physics::kernel::GaussianKernel;
+use crate::physics::neighbors::NeighborList;
+use crate::physics::operators::{correction_inverse, correction_term, sum_over_neighbors, volume};
+use crate::physics::particles::Particles;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -183,8 +183,8 @@ impl<const D: usize> Shift<D> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::neighbors::{CellGrid, PairSet};
-    use crate::particles::Particle;
+    use crate::physics::neighbors::{CellGrid, PairSet};
+    use crate::physics::particles::Particle;
 
     const SPACING: f64 = 0.1;
 

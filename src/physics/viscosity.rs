@@ -5,10 +5,10 @@
 //! μ = ρν with the kinematic viscosity ν = Γ/Re. The 1/rₐᵦ² factors are used as printed,
 //! without the usual η² = 0.01h² regularisation (it costs about 1% accuracy on the ring
 //! lattice); a coincident pair (rₐᵦ = 0) contributes nothing.
-use crate::kernel::GaussianKernel;
-use crate::neighbors::NeighborList;
-use crate::operators::{sum_over_pairs, Pair};
-use crate::particles::Particles;
+use crate::physics::kernel::GaussianKernel;
+use crate::physics::neighbors::NeighborList;
+use crate::physics::operators::{sum_over_pairs, Pair};
+use crate::physics::particles::Particles;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -271,8 +271,8 @@ impl ViscosityModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::neighbors::CellGrid;
-    use crate::particles::Particle;
+    use crate::physics::neighbors::CellGrid;
+    use crate::physics::particles::Particle;
 
     /// Square lattice with a smooth velocity field; returns the particles, list, kernel.
     fn square(

@@ -1,11 +1,11 @@
 //! Neighbour search with cell lists (cells at least as wide as the kernel support).
 //!
 //! The same [`CellGrid`] serves the domain decomposition (cells are ordered along a
-//! Hilbert curve, see [`crate::decomp`]) and the search here. Lists are built in
+//! Hilbert curve, see [`crate::parallel::decomposition`]) and the search here. Lists are built in
 //! parallel with rayon (every step, or with a skin for several steps) and hold every
 //! neighbour, no cap on their number: each pair from both ends, or each pair once
 //! ([`PairSet`]).
-use crate::kernel::GaussianKernel;
+use crate::physics::kernel::GaussianKernel;
 use nalgebra::SVector;
 use rayon::prelude::*;
 
@@ -165,7 +165,7 @@ pub enum PairSet {
     Both,
     /// Only neighbours b > a (ghosts come after the owned particles, so all of those):
     /// each pair once, for a sum that evaluates a pair from both sides and computes G
-    /// itself from the current positions ([`crate::operators::sum_over_pairs_once`]), so
+    /// itself from the current positions ([`crate::physics::operators::sum_over_pairs_once`]), so
     /// no G is stored and [`NeighborList::refresh`] has nothing to do.
     Once,
 }
@@ -425,7 +425,7 @@ impl NeighborList {
 }
 
 /// Skin of the neighbour lists, in units of h, for a preconditioner reused over
-/// `reuse_steps` steps at CFL number `cfl`: 2 · 1.1 (k - 1) CFL (see [`crate::isph::Isph::new`]).
+/// `reuse_steps` steps at CFL number `cfl`: 2 · 1.1 (k - 1) CFL (see [`crate::schemes::isph::Isph::new`]).
 pub fn list_skin_in_h(reuse_steps: usize, cfl: f64) -> f64 {
     2.0 * 1.1 * reuse_steps.saturating_sub(1) as f64 * cfl
 }

@@ -1,11 +1,11 @@
 //! SPH approximations of the continuum operators, shared by both schemes.
 //!
 //! Notation (paper, section III): rₐᵦ = rₐ - rᵦ, vₐᵦ = vₐ - vᵦ, Vᵦ = mᵦ/ρᵦ and
-//! ∇ₐWₐᵦ = G(rₐᵦ) rₐᵦ with G = W'/r from [`crate::kernel`]. Each function evaluates one
+//! ∇ₐWₐᵦ = G(rₐᵦ) rₐᵦ with G = W'/r from [`crate::physics::kernel`]. Each function evaluates one
 //! operator for every owned particle (rows of the [`NeighborList`]), in parallel.
-use crate::kernel::GaussianKernel;
-use crate::neighbors::{NeighborList, PairSet};
-use crate::particles::Particles;
+use crate::physics::kernel::GaussianKernel;
+use crate::physics::neighbors::{NeighborList, PairSet};
+use crate::physics::particles::Particles;
 use nalgebra::{SMatrix, SVector};
 use rayon::prelude::*;
 
@@ -524,8 +524,8 @@ pub fn laplacian<const D: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::neighbors::CellGrid;
-    use crate::particles::Particle;
+    use crate::physics::neighbors::CellGrid;
+    use crate::physics::particles::Particle;
 
     #[test]
     fn each_pair_once_gives_the_sums_of_every_pair() {
@@ -691,7 +691,7 @@ mod tests {
     fn lattice_with(
         velocity: impl Fn(SVector<f64, 2>) -> SVector<f64, 2>,
     ) -> (Particles<2>, GaussianKernel<2>, NeighborList, NeighborList) {
-        let lattice = crate::lattice::RingLattice {
+        let lattice = crate::physics::lattice::RingLattice {
             radius: 5.0,
             rings: 60,
             boundary_rows: 3,
@@ -728,7 +728,7 @@ mod tests {
         // Lamb-Oseen, q = 0.5: ω = 2q e^{-r²}. What is left is the kernel's smoothing,
         // (h²/4)∇²ω = -h² at the centre: 1.2% of the peak at h = 0.11.
         let (particles, kernel, both, once) =
-            lattice_with(|x| crate::init::lamb_oseen_velocity(0.5, x));
+            lattice_with(|x| crate::physics::flows::lamb_oseen_velocity(0.5, x));
         let omega = vorticity(&particles, &both, &kernel);
         let worst = (0..particles.owned())
             .filter(|a| particles.position[*a].norm() < interior)
@@ -819,7 +819,7 @@ mod tests {
     #[test]
     fn artificial_stress_repels_close_pairs_at_negative_pressure_only() {
         let (mut particles, kernel, both, once) = lattice_with(|_| SVector::zeros());
-        let dp = crate::lattice::RingLattice {
+        let dp = crate::physics::lattice::RingLattice {
             radius: 5.0,
             rings: 60,
             boundary_rows: 3,

@@ -1,11 +1,11 @@
 //! The pressure matrix of eq. (9): the SPH Laplacian of every owned particle's row,
 //! assembled in the PETSc global numbering the decomposition assigned
-//! ([`crate::decomp::Decomposition::assign_rows`]), with the pinned particle eliminated
+//! ([`crate::parallel::decomposition::Decomposition::assign_rows`]), with the pinned particle eliminated
 //! and, on request, the rows of the near pairs the preconditioner is built from.
-use crate::kernel::GaussianKernel;
-use crate::neighbors::NeighborList;
-use crate::operators;
-use crate::particles::{Particles, SchemeField};
+use crate::physics::kernel::GaussianKernel;
+use crate::physics::neighbors::NeighborList;
+use crate::physics::operators;
+use crate::physics::particles::{Particles, SchemeField};
 use crate::petsc::Index;
 
 /// Each particle's global row of the pressure matrix (an integer, exact in f64), numbered
@@ -60,7 +60,7 @@ pub fn value_at_pinned_particle<const D: usize>(
         .filter(|&a| particles.id[a] == PINNED_PARTICLE)
         .map(|a| values[a])
         .sum();
-    crate::comm::sum(comm, local)
+    crate::parallel::comm::sum(comm, local)
 }
 
 /// Rows of the pressure matrix A = -L owned by this rank, in global column indices, where
@@ -273,10 +273,10 @@ struct SortScratch {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kernel::GaussianKernel;
-    use crate::lattice::RingLattice;
-    use crate::neighbors::CellGrid;
-    use crate::particles::Particle;
+    use crate::physics::kernel::GaussianKernel;
+    use crate::physics::lattice::RingLattice;
+    use crate::physics::neighbors::CellGrid;
+    use crate::physics::particles::Particle;
     use nalgebra::SVector;
     use std::collections::HashMap;
 

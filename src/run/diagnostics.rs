@@ -1,6 +1,6 @@
 //! Global flow diagnostics written every step (reduced over all ranks).
-use crate::comm;
-use crate::particles::Particles;
+use crate::parallel::comm;
+use crate::physics::particles::Particles;
 use mpi::topology::SimpleCommunicator;
 
 /// Flow quantities of one instant.
@@ -277,7 +277,7 @@ mod tests {
     #[test]
     fn impossible_particles_are_named_by_id() {
         let mut particles = Particles::from_particles((0..4).map(|k| {
-            crate::particles::Particle::at_rest(
+            crate::physics::particles::Particle::at_rest(
                 10 + k,
                 nalgebra::SVector::<f64, 2>::new(k as f64, 0.0),
                 1.0,
@@ -327,7 +327,7 @@ mod tests {
         let gain = first.expect("the slow rise is a gain");
         assert_eq!((gain.from_time, gain.to_time), (1.0, 4.0));
     }
-    use crate::particles::Particle;
+    use crate::physics::particles::Particle;
     use nalgebra::SVector;
 
     fn moving(vx: f64, y: f64) -> Particle<2> {

@@ -24,12 +24,12 @@
 //! The solver is its own PETSc KSP with the options prefix `viscous_` (`-viscous_ksp_type`,
 //! `-viscous_pc_type`, ...), so the pressure's `-ksp_*` options do not reach it.
 use super::pressure_solver::check_on_test_matrix;
-use crate::comm;
-use crate::neighbors::NeighborList;
-use crate::operators::{self, Pair};
-use crate::particles::Particles;
+use crate::parallel::comm;
+use crate::physics::neighbors::NeighborList;
+use crate::physics::operators::{self, Pair};
+use crate::physics::particles::Particles;
 use crate::petsc::{self, Index, Ksp, Matrix, Petsc, Rows, SolveInfo, SolveParams, Vector};
-use crate::viscosity::{axial_coupling, ViscosityModel, ViscosityParams};
+use crate::physics::viscosity::{axial_coupling, ViscosityModel, ViscosityParams};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use nalgebra::{SMatrix, SVector};
@@ -380,10 +380,10 @@ impl<const D: usize> ImplicitStep<'_, D> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kernel::GaussianKernel;
-    use crate::lattice::RingLattice;
-    use crate::neighbors::CellGrid;
-    use crate::particles::Particle;
+    use crate::physics::kernel::GaussianKernel;
+    use crate::physics::lattice::RingLattice;
+    use crate::physics::neighbors::CellGrid;
+    use crate::physics::particles::Particle;
     use std::collections::HashMap;
 
     /// A one-rank ring lattice (rows = ids) with a smooth swirling flow, at rest on the

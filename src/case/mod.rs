@@ -2,10 +2,10 @@
 //!
 //! Unknown keys and out-of-range values are errors that name the key, the value and what
 //! is allowed. Defaults are the paper's settings for the Lamb-Oseen dipole.
-use crate::lattice::RingLattice;
-use crate::operators::PressureGradientForm;
-use crate::shifting::ShiftingKind;
-use crate::viscosity::ViscosityModel;
+use crate::physics::lattice::RingLattice;
+use crate::physics::operators::PressureGradientForm;
+use crate::physics::shifting::ShiftingKind;
+use crate::physics::viscosity::ViscosityModel;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -136,7 +136,7 @@ pub enum Wall {
     #[default]
     Resting,
     /// Carrying, and moving with, the velocity the current vorticity induces in the
-    /// unbounded plane ([`crate::far_field`]): a boundary that behaves like the unbounded
+    /// unbounded plane ([`crate::boundary::far_field`]): a boundary that behaves like the unbounded
     /// plane.
     FarField,
 }
@@ -195,7 +195,7 @@ pub enum SphGradient {
     #[default]
     Difference,
     /// The difference form times the inverse of the same sum of the positions (Bonet
-    /// and Lok 1999, [`crate::operators::correction_inverses`]): exact for every linear
+    /// and Lok 1999, [`crate::physics::operators::correction_inverses`]): exact for every linear
     /// field on any particle arrangement.
     Corrected,
 }
@@ -242,7 +242,7 @@ pub enum Projection {
     /// carries the previous pressure's gradient (Goda 1979; van Kan 1986).
     Incremental,
     /// The same with the previous pressure's particle-scale part filtered out first
-    /// ([`crate::operators::shepard_average`]): the increment's equation restores what the
+    /// ([`crate::physics::operators::shepard_average`]): the increment's equation restores what the
     /// filter takes from the smooth part, and the modes the SPH gradient cannot see no
     /// longer pile up over the steps.
     IncrementalFiltered,
@@ -452,7 +452,7 @@ pub enum WcsphStart {
     #[default]
     RestDensity,
     /// The velocity projected as ISPH's first step does and the density of its pressure
-    /// ([`crate::balanced_start`]): no start-up sound wave.
+    /// ([`crate::schemes::wcsph::balanced_start`]): no start-up sound wave.
     Balanced,
 }
 
@@ -557,7 +557,7 @@ mod defaults {
         1
     }
     pub fn preconditioner_support() -> f64 {
-        crate::kernel::SUPPORT_IN_H
+        crate::physics::kernel::SUPPORT_IN_H
     }
     pub fn interval() -> f64 {
         1.0
@@ -865,14 +865,14 @@ impl Case {
         } else {
             usize::MAX
         };
-        if particles > crate::particles::MAX_SNAPSHOT_PARTICLES {
+        if particles > crate::physics::particles::MAX_SNAPSHOT_PARTICLES {
             return Err(invalid(
                 "domain.rings",
                 self.domain.rings,
                 &format!(
                     "at most {} particles (about π rings²): a snapshot is gathered with \
                      MPI's 32-bit counts",
-                    crate::particles::MAX_SNAPSHOT_PARTICLES
+                    crate::physics::particles::MAX_SNAPSHOT_PARTICLES
                 ),
             ));
         }
@@ -967,7 +967,7 @@ impl Case {
             ));
         }
         let skin =
-            crate::neighbors::list_skin_in_h(self.solver.reuse_preconditioner_steps, self.time.cfl);
+            crate::physics::neighbors::list_skin_in_h(self.solver.reuse_preconditioner_steps, self.time.cfl);
         if self.scheme == SchemeKind::Isph && skin > MAX_LIST_SKIN_IN_H {
             return Err(invalid(
                 "solver.reuse_preconditioner_steps",
@@ -980,7 +980,7 @@ impl Case {
             ));
         }
         let support = self.solver.preconditioner_support;
-        if !(1.0..=crate::kernel::SUPPORT_IN_H).contains(&support) {
+        if !(1.0..=crate::physics::kernel::SUPPORT_IN_H).contains(&support) {
             return Err(invalid(
                 "solver.preconditioner_support",
                 support,

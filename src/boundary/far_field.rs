@@ -22,9 +22,9 @@
 //! wall"). The dummies move by Δt u (explicit Euler):
 //! the field there is slow and smooth (|u| ≈ 0.005 at R = 20, about 0.07 over t = 14),
 //! so the wall layer keeps its shape.
-use crate::comm;
-use crate::operators;
-use crate::particles::Particles;
+use crate::parallel::comm;
+use crate::physics::operators;
+use crate::physics::particles::Particles;
 use mpi::topology::SimpleCommunicator;
 use nalgebra::{Complex, SVector};
 
@@ -174,7 +174,7 @@ mod tests {
     #[test]
     fn the_wall_carries_the_field_and_moves_with_it() {
         let mut particles = Particles::<2>::from_particles((0..3).map(|k| {
-            let mut particle = crate::particles::Particle::at_rest(
+            let mut particle = crate::physics::particles::Particle::at_rest(
                 k,
                 SVector::<f64, 2>::new(10.0 + k as f64, 0.0),
                 1.0,

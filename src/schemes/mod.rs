@@ -1,14 +1,19 @@
 //! What a scheme is to the time loop: the [`Scheme`] trait, the read-only [`Context`] of
 //! a run, the [`StepView`] of one step's lists and the [`StepReport`] a step returns.
 //! Both schemes and the time loop import this module; it imports neither.
+pub mod isph;
+pub mod stability;
+pub mod wcsph;
+
 use crate::case::Case;
-use crate::decomp::{Halo, ParticleOrder};
-use crate::kernel::GaussianKernel;
-use crate::neighbors::{NeighborList, PairSet};
-use crate::particles::Particles;
+use crate::parallel::decomposition::{Halo, ParticleOrder};
+use crate::physics::kernel::GaussianKernel;
+use crate::physics::neighbors::{NeighborList, PairSet};
+use crate::physics::particles::Particles;
 use crate::petsc::SolveInfo;
-use crate::stop::StopRequest;
-use crate::timestep::{ResumePoint, StabilityLimits};
+use crate::run::stop::StopRequest;
+use crate::run::resume::ResumePoint;
+use stability::StabilityLimits;
 use mpi::topology::SimpleCommunicator;
 
 /// What every part of a run reads and nobody changes.

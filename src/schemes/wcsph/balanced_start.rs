@@ -22,17 +22,17 @@
 //!    particles alike ([`TaitEquationOfState::density`]).
 //!
 //! The axial velocity of a Batchelor flow is left as it is: no pressure acts on it.
-use crate::comm;
-use crate::equation_of_state::TaitEquationOfState;
-use crate::isph::{settle_solve, PressureSolution, PressureSolver, ROW};
-use crate::neighbors::{CellGrid, NeighborList, PairSet};
-use crate::operators;
-use crate::particles::Particles;
-use crate::scheme::{Context, StepView};
+use crate::parallel::comm;
+use crate::physics::equation_of_state::TaitEquationOfState;
+use crate::schemes::isph::{settle_solve, PressureSolution, PressureSolver, ROW};
+use crate::physics::neighbors::{CellGrid, NeighborList, PairSet};
+use crate::physics::operators;
+use crate::physics::particles::Particles;
+use crate::schemes::{Context, StepView};
 use mpi::topology::SimpleCommunicator;
 
 /// The fields the balanced start adds to WCSPH's: the pressure matrix rows.
-pub const PARTICLE_FIELDS: &[crate::particles::SchemeField] = &[ROW];
+pub const PARTICLE_FIELDS: &[crate::physics::particles::SchemeField] = &[ROW];
 
 /// What the start measured, for the log and `summary.json`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -56,7 +56,7 @@ pub struct BalancedStart<'a> {
 impl BalancedStart<'_> {
     /// Balances the owned particles' velocity and density on the lists of the first
     /// step, and refreshes the ghosts (collective). The rows must have been numbered
-    /// ([`crate::isph::number_rows`], done by WCSPH's reorder hook while a start is
+    /// ([`crate::schemes::isph::number_rows`], done by WCSPH's reorder hook while a start is
     /// pending).
     pub fn apply<const D: usize>(
         &mut self,

@@ -1,4 +1,4 @@
-//! The initial flows of section IV on the ring lattice ([`crate::lattice`]).
+//! The initial flows of section IV on the ring lattice ([`crate::physics::lattice`]).
 use nalgebra::SVector;
 
 /// (1 - e^{-r²})/r², the Lamb-Oseen profile divided by r (its limit 1 at r = 0).
@@ -76,9 +76,9 @@ pub fn initial_particles<const D: usize>(
     case: &crate::case::Case,
     rank: usize,
     ranks: usize,
-) -> crate::particles::Particles<D> {
+) -> crate::physics::particles::Particles<D> {
     use crate::case::FlowKind;
-    use crate::particles::{Particle, Particles};
+    use crate::physics::particles::{Particle, Particles};
     let lattice = case.lattice();
     let rho0 = case.flow.density;
     let mass = rho0 * lattice.spacing() * lattice.spacing();
@@ -93,7 +93,7 @@ pub fn initial_particles<const D: usize>(
     };
     Particles::from_particles(
         lattice
-            // The sites crate::decomp::initial_rank gives this rank.
+            // The sites crate::parallel::decomposition::initial_rank gives this rank.
             .sites_of(rank, ranks)
             .map(|site| {
                 let x = site.position;

@@ -1,21 +1,21 @@
 //! The time loop shared by both schemes: neighbour lists, time step, the scheme's own
 //! step, diagnostics, blow-up checks and output. A scheme is its
-//! [`Scheme::advance`](crate::scheme::Scheme::advance).
+//! [`Scheme::advance`](crate::schemes::Scheme::advance).
 use crate::case::Wall;
-use crate::comm;
-use crate::decomp::Decomposition;
-use crate::diagnostics::{
+use crate::parallel::comm;
+use crate::parallel::decomposition::Decomposition;
+use crate::run::diagnostics::{
     blow_up, flow_diagnostics, impossible_particle, vorticity_diagnostics, EnergyGain, EnergyWatch,
     FlowDiagnostics, VorticityDiagnostics,
 };
-use crate::far_field::{self, VorticityMoments};
+use crate::boundary::far_field::{self, VorticityMoments};
 use crate::io::{DiagnosticsRow, OutputFiles, PhaseSeconds};
-use crate::neighborhood::{Lists, Neighborhood};
-use crate::operators;
-use crate::particles::Particles;
-use crate::progress::Progress;
-use crate::scheme::{Context, Scheme, StepReport, StepView};
-use crate::timestep::Clock;
+use crate::parallel::list_cache::{Lists, Neighborhood};
+use crate::physics::operators;
+use crate::physics::particles::Particles;
+use crate::run::progress::Progress;
+use crate::schemes::{Context, Scheme, StepReport, StepView};
+use crate::run::clock::Clock;
 use mpi::traits::*;
 use std::time::Instant;
 
@@ -29,7 +29,7 @@ pub struct RunTotals {
     /// Rebuilds of the halo and neighbour lists.
     pub list_builds: usize,
     /// The first output time at which the kinetic energy stood above its lowest earlier
-    /// value by more than [`crate::diagnostics::ENERGY_GAIN_TOLERANCE`].
+    /// value by more than [`crate::run::diagnostics::ENERGY_GAIN_TOLERANCE`].
     pub energy_gain: Option<EnergyGain>,
 }
 
@@ -321,7 +321,7 @@ pub fn run<const D: usize>(
             max_acceleration = comm::max(comm, local);
         }
     }
-    let fault = crate::fault::Fault::from_environment();
+    let fault = crate::io::fault::Fault::from_environment();
     while !clock.finished() {
         let step_started = Instant::now();
         let seconds_before = totals.seconds.clone();
@@ -378,7 +378,7 @@ pub fn run<const D: usize>(
 
         let started = Instant::now();
         let snapshot_due = clock.advance(dt);
-        crate::fault::Fault::strike(fault, comm.rank() as usize, clock.step);
+        crate::io::fault::Fault::strike(fault, comm.rank() as usize, clock.step);
         let flow = flow_diagnostics(comm, particles);
         energy_watch.observe(clock.time, flow.kinetic_energy);
         let impossible = impossible_particle(particles, case.domain.radius)

@@ -1,6 +1,6 @@
 //! The particle lattice of section IV: concentric rings of equally spaced particles, the
 //! outermost rows fixed as the wall. The case validates its particle count and wall radius
-//! with it, and the initial flows are set on its sites ([`crate::init`]).
+//! with it, and the initial flows are set on its sites ([`crate::physics::flows`]).
 use nalgebra::SVector;
 use std::f64::consts::PI;
 

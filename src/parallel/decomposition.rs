@@ -7,9 +7,9 @@
 //! about the same number of particles ([`Decomposition::rebalance`]). A particle belongs to the owner of its cell; since the
 //! cells are at least one support wide, its neighbours are in the 3^D stencil of cells,
 //! and the owners of those cells are exactly the ranks that need it as a ghost.
-use crate::comm::exchange;
-use crate::neighbors::CellGrid;
-use crate::particles::{FieldValue, FieldVisitor, Particles};
+use crate::parallel::comm::exchange;
+use crate::physics::neighbors::CellGrid;
+use crate::physics::particles::{FieldValue, FieldVisitor, Particles};
 use mpi::collective::SystemOperation;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
