@@ -22,11 +22,59 @@
 //! wall"). The dummies move by Δt u (explicit Euler):
 //! the field there is slow and smooth (|u| ≈ 0.005 at R = 20, about 0.07 over t = 14),
 //! so the wall layer keeps its shape.
+use super::Boundary;
 use crate::parallel::comm;
+use crate::physics::lattice::RingLattice;
 use crate::physics::operators;
 use crate::physics::particles::Particles;
 use mpi::topology::SimpleCommunicator;
 use nalgebra::{Complex, SVector};
+
+/// The far-field wall of a disc: its dummy particles carry the far field of the fluid
+/// whose kernel support does not reach them.
+#[derive(Debug, Clone, Copy)]
+pub struct FarFieldWall {
+    /// The fluid within this radius is the far field's source
+    /// ([`VorticityMoments::of_fluid`]).
+    sources_radius: f64,
+}
+
+impl FarFieldWall {
+    /// The wall of `lattice`'s dummy rings for a kernel of `support` radius.
+    pub fn around(lattice: &RingLattice, support: f64) -> Self {
+        FarFieldWall {
+            sources_radius: lattice.wall_radius() - support,
+        }
+    }
+}
+
+impl<const D: usize> Boundary<D> for FarFieldWall {
+    fn name(&self) -> &'static str {
+        "far_field"
+    }
+
+    /// They move with the unbounded plane's flow.
+    fn particles_rest(&self) -> bool {
+        false
+    }
+
+    /// The far field is that of the vorticity at the step's start.
+    fn needs_vorticity(&self) -> bool {
+        true
+    }
+
+    /// This step's wall: the far field of the vorticity at its start. Imposed here, not
+    /// when that vorticity was measured, so that a run resumed from a snapshot written
+    /// then takes the same wall.
+    fn before_step(&self, comm: &SimpleCommunicator, particles: &mut Particles<D>) {
+        let moments = VorticityMoments::of_fluid(comm, particles, self.sources_radius);
+        impose(particles, &moments);
+    }
+
+    fn after_step(&self, particles: &mut Particles<D>, dt: f64) {
+        move_wall(particles, dt);
+    }
+}
 
 /// The highest moment kept. From the dipole's vortices (|zⱼ| ≲ 5) to a wall at R = 20
 /// the truncation is (5/20)⁹ ≈ 4·10⁻⁶ of the field there.

@@ -204,12 +204,11 @@ impl SnapshotSeries {
         let parent = self.index.parent().unwrap_or(Path::new(".")).to_path_buf();
         let file = parent.join(snapshot_name(&self.index, self.steps.len()));
         write_atomically(&file, |temporary| {
-            vtkhdf::write_snapshot_file(temporary, snapshot, &crate::io::fault::write_point).map_err(
-                |cause| SeriesError::Hdf5 {
+            vtkhdf::write_snapshot_file(temporary, snapshot, &crate::io::fault::write_point)
+                .map_err(|cause| SeriesError::Hdf5 {
                     path: file.clone(),
                     cause,
-                },
-            )
+                })
         })?;
         let mut steps = self.steps.clone();
         steps.push(Step {

@@ -1,12 +1,12 @@
-//! Neighbour lists and halos that last several steps: rebuilt (with migration, the
-//! particles' order and the scheme's rebuild hook) only when a particle has moved more
-//! than half the skin since the last build, or the build has served its lifetime.
+//! The halo and neighbour lists a step works on, kept over several steps: rebuilt (with
+//! migration, the particles' order and the scheme's rebuild hook) only when a particle
+//! has moved more than half the skin since the last build, or the build has served its
+//! lifetime; in between the halo's ghosts and the lists' kernel values are refreshed.
 use crate::parallel::comm;
 use crate::parallel::decomposition::{Decomposition, Halo, ParticleOrder};
-use crate::io::PhaseSeconds;
+use crate::physics::kernel::Kernel;
 use crate::physics::neighbors::{NeighborList, PairSet};
 use crate::physics::particles::Particles;
-use crate::schemes::{Context, Scheme};
 use mpi::topology::SimpleCommunicator;
 use nalgebra::SVector;
 use std::time::Instant;
@@ -15,14 +15,40 @@ use std::time::Instant;
 pub struct Lists {
     pub halo: Halo,
     pub neighbors: NeighborList,
-    /// Number of this build (see [`crate::schemes::StepView::generation`]).
+    /// Number of this build: while it stays the same, no particle migrated or was
+    /// reordered.
     pub generation: usize,
+}
+
+/// How the lists of a cache are made: their kernel, skin, pairs and lifetime, the
+/// particles' order after a rebuild, and the rebuilds between load re-balancing.
+#[derive(Debug, Clone, Copy)]
+pub struct ListSettings<const D: usize> {
+    pub kernel: Kernel<D>,
+    /// Extra search radius beyond the kernel support (0: rebuilt every step).
+    pub skin: f64,
+    pub pairs: PairSet,
+    pub order: ParticleOrder,
+    /// Steps one build may serve at most.
+    pub lifetime: usize,
+    /// Builds between re-balancing the decomposition.
+    pub rebalance_interval: usize,
+}
+
+/// Wall seconds a [`NeighborListCache::prepare`] spent on the decomposition (migration,
+/// order, halo) and on the neighbour lists.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ListSeconds {
+    pub decomposition: f64,
+    pub neighbors: f64,
 }
 
 /// Keeps halo and neighbour lists across steps while no particle has moved more than half
 /// the skin since they were built; rebuilds them (migration, the particles' order, the
 /// scheme's numbering, halo, lists) otherwise. With no skin they are rebuilt every step.
-pub struct Neighborhood<const D: usize> {
+pub struct NeighborListCache<const D: usize> {
+    kernel: Kernel<D>,
+    rebalance_interval: usize,
     skin: f64,
     pairs: PairSet,
     order: ParticleOrder,
@@ -35,18 +61,20 @@ pub struct Neighborhood<const D: usize> {
     builds: usize,
 }
 
-impl<const D: usize> Neighborhood<D> {
+impl<const D: usize> NeighborListCache<D> {
     /// Builds of the lists so far.
     pub fn builds(&self) -> usize {
         self.builds
     }
 
-    pub fn new(skin: f64, pairs: PairSet, order: ParticleOrder, lifetime: usize) -> Self {
-        Neighborhood {
-            skin,
-            pairs,
-            order,
-            lifetime,
+    pub fn new(settings: ListSettings<D>) -> Self {
+        NeighborListCache {
+            kernel: settings.kernel,
+            rebalance_interval: settings.rebalance_interval,
+            skin: settings.skin,
+            pairs: settings.pairs,
+            order: settings.order,
+            lifetime: settings.lifetime,
             age: 0,
             lists: None,
             built_at: Vec::new(),
@@ -74,15 +102,16 @@ impl<const D: usize> Neighborhood<D> {
     }
 
     /// Makes the lists valid for the particles' current positions (collective).
+    /// `after_reorder` runs after a rebuild's migration and reordering, before the halo
+    /// exchange (where a scheme numbers what follows the particles' order).
     pub fn prepare(
         &mut self,
-        context: &Context<D>,
-        scheme: &mut dyn Scheme<D>,
+        comm: &SimpleCommunicator,
         decomposition: &mut Decomposition<D>,
         particles: &mut Particles<D>,
-        seconds: &mut PhaseSeconds,
-    ) {
-        let comm = context.comm;
+        after_reorder: &mut dyn FnMut(&SimpleCommunicator, &mut Particles<D>),
+    ) -> ListSeconds {
+        let mut seconds = ListSeconds::default();
         let moved = if self.lists.is_some() && self.skin > 0.0 {
             self.moved(comm, particles)
         } else {
@@ -100,30 +129,25 @@ impl<const D: usize> Neighborhood<D> {
             lists.halo.refresh(comm, particles);
             seconds.decomposition += started.elapsed().as_secs_f64();
             let started = Instant::now();
-            lists
-                .neighbors
-                .refresh(&context.kernel, &particles.position);
+            lists.neighbors.refresh(&self.kernel, &particles.position);
             seconds.neighbors += started.elapsed().as_secs_f64();
-            return;
+            return seconds;
         }
         let started = Instant::now();
         self.lists = None;
         particles.drop_ghosts();
-        if self
-            .builds
-            .is_multiple_of(context.case.parallel.rebalance_interval)
-        {
+        if self.builds.is_multiple_of(self.rebalance_interval) {
             decomposition.rebalance(comm, particles);
         }
         decomposition.migrate(comm, particles);
         decomposition.sort(particles, self.order);
-        scheme.after_reorder(comm, particles);
+        after_reorder(comm, particles);
         let halo = decomposition.exchange_halo(comm, particles);
         seconds.decomposition += started.elapsed().as_secs_f64();
         let started = Instant::now();
         let neighbors = NeighborList::build_with_skin(
             decomposition.grid(),
-            &context.kernel,
+            &self.kernel,
             &particles.position,
             particles.owned(),
             self.skin,
@@ -138,9 +162,10 @@ impl<const D: usize> Neighborhood<D> {
             neighbors,
             generation: self.builds,
         });
+        seconds
     }
 
-    /// The lists [`Neighborhood::prepare`] made valid.
+    /// The lists [`NeighborListCache::prepare`] made valid.
     pub fn lists(&self) -> &Lists {
         self.lists.as_ref().expect("prepared")
     }

@@ -1,5 +1,164 @@
-//! The initial flows of section IV on the ring lattice ([`crate::physics::lattice`]).
+//! The initial flows of section IV (`[flow]`), their exact solutions where one is
+//! known, and the initial particles: a flow set on a lattice's sites
+//! ([`crate::physics::lattice`]).
+use super::lattice::Lattice;
+use super::particles::{Particle, Particles};
+use super::InvalidValue;
 use nalgebra::SVector;
+use serde::{Deserialize, Serialize};
+
+/// The initial flow (`flow.kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FlowKind {
+    /// Counter-rotating Lamb-Oseen dipole, eqs. (14)-(15).
+    LambOseenDipole,
+    /// The same dipole with the axial flow of eq. (18), W (e^{-r₋²} + e^{-r₊²})
+    /// (section VII).
+    BatchelorDipole,
+    /// One Batchelor vortex at the origin: Lamb-Oseen swirl and the axial flow W e^{-r²}
+    /// (exact viscous decay known).
+    Batchelor,
+    /// One Lamb-Oseen vortex at the origin (exact viscous decay known).
+    LambOseen,
+    /// Fluid at rest.
+    Still,
+}
+
+impl FlowKind {
+    /// The pair of vortices at (±x₀, 0), with or without axial flow.
+    pub fn is_dipole(self) -> bool {
+        matches!(self, FlowKind::LambOseenDipole | FlowKind::BatchelorDipole)
+    }
+
+    /// A flow with axial velocity (`flow.axial_velocity` applies).
+    pub fn has_axial_flow(self) -> bool {
+        matches!(self, FlowKind::BatchelorDipole | FlowKind::Batchelor)
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            FlowKind::LambOseenDipole => "lamb_oseen_dipole",
+            FlowKind::BatchelorDipole => "batchelor_dipole",
+            FlowKind::Batchelor => "batchelor",
+            FlowKind::LambOseen => "lamb_oseen",
+            FlowKind::Still => "still",
+        }
+    }
+}
+
+/// The initial flow and the fluid (`[flow]`). Its vortices have core radius 1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Flow {
+    pub kind: FlowKind,
+    /// Swirl parameter q; each vortex has circulation Γ = 2πq.
+    #[serde(default = "Flow::default_swirl")]
+    pub swirl: f64,
+    /// x₀: the vortices of a dipole sit at (±x₀, 0).
+    #[serde(default = "Flow::default_half_separation")]
+    pub half_separation: f64,
+    /// Re = Γ/ν.
+    #[serde(default = "Flow::default_reynolds")]
+    pub reynolds: f64,
+    /// ρ₀.
+    #[serde(default = "Flow::default_density")]
+    pub density: f64,
+    /// W, the peak axial velocity of each Batchelor vortex (eq. (18)); the swirl ratio is
+    /// q/W (the paper's 0.5 with the defaults q = 0.5, W = 1). Only for the Batchelor flows.
+    #[serde(default = "Flow::default_axial_velocity")]
+    pub axial_velocity: f64,
+}
+
+impl Flow {
+    fn default_swirl() -> f64 {
+        0.5
+    }
+    fn default_half_separation() -> f64 {
+        2.0
+    }
+    fn default_reynolds() -> f64 {
+        100.0
+    }
+    fn default_density() -> f64 {
+        1.0
+    }
+    fn default_axial_velocity() -> f64 {
+        1.0
+    }
+
+    /// The paper's Lamb-Oseen dipole (section IV): q = 0.5, x₀ = 2, Re = 100, ρ₀ = 1.
+    pub fn lamb_oseen_dipole() -> Self {
+        Flow {
+            kind: FlowKind::LambOseenDipole,
+            swirl: Self::default_swirl(),
+            half_separation: Self::default_half_separation(),
+            reynolds: Self::default_reynolds(),
+            density: Self::default_density(),
+            axial_velocity: Self::default_axial_velocity(),
+        }
+    }
+
+    /// Kinematic viscosity ν = Γ/Re with Γ = 2π|q|.
+    pub fn kinematic_viscosity(&self) -> f64 {
+        2.0 * std::f64::consts::PI * self.swirl.abs() / self.reynolds
+    }
+
+    /// What is physical for each value, checked before anything else reads them. The
+    /// flows are set in units of the core radius 1 and a speed of order q: the ranges
+    /// keep every velocity, energy and ν a normal floating-point number.
+    pub fn check(&self) -> Result<(), InvalidValue> {
+        if !(self.swirl.is_finite() && (1e-6..=1e6).contains(&self.swirl.abs())) {
+            return Err(InvalidValue::new(
+                "flow.swirl",
+                self.swirl,
+                "allowed 1e-6 <= |swirl| <= 1e6: it sets the speeds and, with Re, the \
+                 viscosity ν = 2π|swirl|/Re",
+            ));
+        }
+        super::within(
+            "flow.half_separation",
+            self.half_separation,
+            1e-3,
+            1e6,
+            "the \
+             distance of each vortex from the axis, in core radii",
+        )?;
+        super::within(
+            "flow.reynolds",
+            self.reynolds,
+            1e-3,
+            1e9,
+            "Re = 2π|swirl|/ν",
+        )?;
+        super::within("flow.density", self.density, 1e-6, 1e6, "ρ₀")?;
+        if !(self.axial_velocity.is_finite() && self.axial_velocity.abs() <= 1e6) {
+            return Err(InvalidValue::new(
+                "flow.axial_velocity",
+                self.axial_velocity,
+                "allowed |axial_velocity| <= 1e6 (W of eq. (18))",
+            ));
+        }
+        Ok(())
+    }
+
+    /// A dipole's vortices (core radius 1, at ±x₀) must lie in the fluid, inside the
+    /// `wall_radius` where the dummy particles start.
+    pub fn check_inside(&self, wall_radius: f64) -> Result<(), InvalidValue> {
+        if self.kind.is_dipole() && self.half_separation + 1.0 >= wall_radius {
+            return Err(InvalidValue::new(
+                "flow.half_separation",
+                self.half_separation,
+                format!(
+                    "must be less than {:.4}: the fixed rings start at r = {wall_radius:.4}, \
+                     and each vortex's core (radius 1) must lie in the fluid",
+                    wall_radius - 1.0
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
 
 /// (1 - e^{-r²})/r², the Lamb-Oseen profile divided by r (its limit 1 at r = 0).
 fn lamb_oseen_profile(r2: f64) -> f64 {
@@ -68,26 +227,19 @@ pub fn lamb_oseen_exact_vmax(q: f64, nu: f64, t: f64) -> f64 {
     q * profile(0.5 * (lo + hi)) / spread
 }
 
-/// The case's initial particles of this rank, before decomposition: rank r takes the
-/// lattice sites with id ≡ r (mod ranks); the first migration sorts them out. The ring
-/// lattice and its flows are planar: in D > 2 they lie in the plane of the first two
-/// axes (the case refuses D = 3 until a 3D lattice exists).
+/// This rank's initial particles, before decomposition: rank r takes the lattice sites
+/// with id ≡ r (mod ranks); the first migration sorts them out. The flows are planar:
+/// their velocity lies in the plane of the first two axes, and the axial velocity of a
+/// Batchelor flow is the scalar `axial_velocity` in 2D.
 pub fn initial_particles<const D: usize>(
-    case: &crate::case::Case,
+    flow: &Flow,
+    lattice: &dyn Lattice<D>,
     rank: usize,
     ranks: usize,
-) -> crate::physics::particles::Particles<D> {
-    use crate::case::FlowKind;
-    use crate::physics::particles::{Particle, Particles};
-    let lattice = case.lattice();
-    let rho0 = case.flow.density;
-    let mass = rho0 * lattice.spacing() * lattice.spacing();
-    let (q, x0, w) = (
-        case.flow.swirl,
-        case.flow.half_separation,
-        case.flow.axial_velocity,
-    );
-    let kind = case.flow_kind();
+) -> Particles<D> {
+    let rho0 = flow.density;
+    let mass = rho0 * lattice.particle_volume();
+    let (q, x0, w) = (flow.swirl, flow.half_separation, flow.axial_velocity);
     let embed = |v: SVector<f64, 2>| {
         SVector::<f64, D>::from_fn(|axis, _| v.get(axis).copied().unwrap_or(0.0))
     };
@@ -96,8 +248,8 @@ pub fn initial_particles<const D: usize>(
             // The sites crate::parallel::decomposition::initial_rank gives this rank.
             .sites_of(rank, ranks)
             .map(|site| {
-                let x = site.position;
-                let (velocity, axial) = match kind {
+                let x = SVector::<f64, 2>::from_fn(|axis, _| site.position[axis]);
+                let (velocity, axial) = match flow.kind {
                     _ if site.boundary => (SVector::<f64, 2>::zeros(), 0.0),
                     FlowKind::LambOseenDipole => (lamb_oseen_dipole_velocity(q, x0, x), 0.0),
                     FlowKind::BatchelorDipole => (
@@ -113,11 +265,11 @@ pub fn initial_particles<const D: usize>(
                 };
                 Particle {
                     velocity: embed(velocity),
-                    // The ring lattice is planar: in 3D the axial flow is the third
-                    // component of the velocity, which no flow here sets.
+                    // In 3D the axial flow would be the third velocity component, which no
+                    // flow here sets (a 3D case is refused).
                     axial_velocity: if D == 2 { axial } else { 0.0 },
                     boundary: site.boundary,
-                    ..Particle::at_rest(site.id, embed(x), rho0, mass)
+                    ..Particle::at_rest(site.id, site.position, rho0, mass)
                 }
             }),
     )

@@ -1,17 +1,71 @@
-//! The particle lattice of section IV: concentric rings of equally spaced particles, the
-//! outermost rows fixed as the wall. The case validates its particle count and wall radius
-//! with it, and the initial flows are set on its sites ([`crate::physics::flows`]).
+//! Where the particles of a case start: the [`Lattice`] trait (the sites, their spacing
+//! and volume, the box that holds them), and the lattice of section IV, [`RingLattice`]:
+//! concentric rings of equally spaced particles, the outermost rows the wall's dummy
+//! particles. The initial flows are set on the sites ([`crate::physics::flows`]).
+//!
+//! A new lattice (a Cartesian box, a 3D one) is one more implementation of [`Lattice`].
 use nalgebra::SVector;
+use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
+
+/// One site of a lattice in D dimensions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LatticeSite<const D: usize> {
+    pub id: u64,
+    pub position: SVector<f64, D>,
+    /// A dummy particle of the boundary (not fluid).
+    pub boundary: bool,
+}
+
+/// A particle lattice: the sites, numbered 0, 1, ... by id, fluid and boundary alike.
+pub trait Lattice<const D: usize> {
+    /// The spacing Δp (the smoothing length is h = k·Δp).
+    fn spacing(&self) -> f64;
+    /// The volume each particle stands for (its mass is ρ₀ times it).
+    fn particle_volume(&self) -> f64;
+    /// Every site, boundary included.
+    fn particle_count(&self) -> usize;
+    /// The boundary's dummy particles.
+    fn boundary_count(&self) -> usize;
+    /// The sites with id ≡ `residue` (mod `modulus`), ids in order: one rank's share of
+    /// the initial lattice, or a sample of it.
+    fn sites_of(
+        &self,
+        residue: usize,
+        modulus: usize,
+    ) -> Box<dyn Iterator<Item = LatticeSite<D>> + '_>;
+    /// The corners of a box that holds every site.
+    fn bounds(&self) -> (SVector<f64, D>, SVector<f64, D>);
+    /// Whether a fluid particle at `x` is still inside the domain.
+    fn holds(&self, x: &SVector<f64, D>) -> bool;
+}
 
 /// The concentric ring lattice of section IV: one particle at the centre, then rings at
 /// radii k·Δp (k = 1..nr, Δp = R/nr), ring k holding nint(2π k Δp / Δp) = nint(2πk)
 /// equally spaced particles. The outermost `boundary_rows` rings are dummy particles.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RingLattice {
+    /// R, radius of the disc (`domain.radius`).
+    #[serde(default = "RingLattice::default_radius")]
     pub radius: f64,
+    /// nr, the number of rings: Δp = R/nr (`domain.rings`).
+    #[serde(default = "RingLattice::default_rings")]
     pub rings: usize,
+    /// The outermost rings, made of dummy particles (`domain.boundary_rows`).
+    #[serde(default = "RingLattice::default_boundary_rows")]
     pub boundary_rows: usize,
+}
+
+impl Default for RingLattice {
+    /// The paper's: R = 20, nr = 126, three rows of dummy particles.
+    fn default() -> Self {
+        RingLattice {
+            radius: Self::default_radius(),
+            rings: Self::default_rings(),
+            boundary_rows: Self::default_boundary_rows(),
+        }
+    }
 }
 
 /// One lattice site.
@@ -23,6 +77,16 @@ pub struct Site {
 }
 
 impl RingLattice {
+    fn default_radius() -> f64 {
+        20.0
+    }
+    fn default_rings() -> usize {
+        126
+    }
+    fn default_boundary_rows() -> usize {
+        3
+    }
+
     /// Ring spacing Δp = R/nr.
     pub fn spacing(&self) -> f64 {
         self.radius / self.rings as f64
@@ -91,6 +155,54 @@ impl RingLattice {
         std::iter::once(centre)
             .filter(move |_| residue % modulus == 0)
             .chain(rings)
+    }
+}
+
+/// The ring lattice lies in the plane of the first two axes.
+impl<const D: usize> Lattice<D> for RingLattice {
+    fn spacing(&self) -> f64 {
+        RingLattice::spacing(self)
+    }
+
+    /// Δp²: each ring of radius kΔp holds about 2πk sites, so a site stands for the area
+    /// 2πkΔp·Δp / 2πk.
+    fn particle_volume(&self) -> f64 {
+        RingLattice::spacing(self) * RingLattice::spacing(self)
+    }
+
+    fn particle_count(&self) -> usize {
+        RingLattice::particle_count(self)
+    }
+
+    fn boundary_count(&self) -> usize {
+        RingLattice::boundary_count(self)
+    }
+
+    fn sites_of(
+        &self,
+        residue: usize,
+        modulus: usize,
+    ) -> Box<dyn Iterator<Item = LatticeSite<D>> + '_> {
+        Box::new(
+            RingLattice::sites_of(self, residue, modulus).map(|site| LatticeSite {
+                id: site.id,
+                position: SVector::<f64, D>::from_fn(|axis, _| {
+                    site.position.get(axis).copied().unwrap_or(0.0)
+                }),
+                boundary: site.boundary,
+            }),
+        )
+    }
+
+    /// The square around the disc.
+    fn bounds(&self) -> (SVector<f64, D>, SVector<f64, D>) {
+        let extent = SVector::<f64, D>::from_fn(|axis, _| if axis < 2 { self.radius } else { 0.0 });
+        (-extent, extent)
+    }
+
+    /// Within the outermost ring.
+    fn holds(&self, x: &SVector<f64, D>) -> bool {
+        x.norm() <= self.radius
     }
 }
 

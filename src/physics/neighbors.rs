@@ -5,7 +5,7 @@
 //! parallel with rayon (every step, or with a skin for several steps) and hold every
 //! neighbour, no cap on their number: each pair from both ends, or each pair once
 //! ([`PairSet`]).
-use crate::physics::kernel::GaussianKernel;
+use crate::physics::kernel::Kernel;
 use nalgebra::SVector;
 use rayon::prelude::*;
 
@@ -37,12 +37,19 @@ impl<const D: usize> CellGrid<D> {
         }
     }
 
-    /// The grid over the disc of `radius` and the kernel's support beyond it (where the
-    /// dummy particles sit), with cells no smaller than the support plus `skin`.
-    pub fn of_domain(radius: f64, kernel: &GaussianKernel<D>, skin: f64) -> Self {
-        let margin = kernel.support_radius();
-        let extent = SVector::<f64, D>::repeat(radius + margin);
-        CellGrid::new(-extent, extent, margin + skin)
+    /// The grid over the box `[lower, upper]` of a lattice's sites and the kernel's
+    /// support beyond it, with cells no smaller than the support plus `skin`.
+    pub fn around(
+        (lower, upper): (SVector<f64, D>, SVector<f64, D>),
+        kernel: &Kernel<D>,
+        skin: f64,
+    ) -> Self {
+        let margin = SVector::<f64, D>::repeat(kernel.support_radius());
+        CellGrid::new(
+            lower - margin,
+            upper + margin,
+            kernel.support_radius() + skin,
+        )
     }
 
     pub fn dims(&self) -> [usize; D] {
@@ -269,7 +276,7 @@ impl NeighborList {
     /// then copied, also in parallel, into the compressed rows.
     pub fn build<const D: usize>(
         grid: &CellGrid<D>,
-        kernel: &GaussianKernel<D>,
+        kernel: &Kernel<D>,
         positions: &[SVector<f64, D>],
         rows: usize,
     ) -> Self {
@@ -282,7 +289,7 @@ impl NeighborList {
     /// inside). The grid's cells must be at least 3h + `skin` wide.
     pub fn build_with_skin<const D: usize>(
         grid: &CellGrid<D>,
-        kernel: &GaussianKernel<D>,
+        kernel: &Kernel<D>,
         positions: &[SVector<f64, D>],
         rows: usize,
         skin: f64,
@@ -342,11 +349,7 @@ impl NeighborList {
 
     /// Finds the listed pairs inside the kernel support for the current `positions`, and
     /// their G (same listed pairs; nothing to do for [`PairSet::Once`], which stores none).
-    pub fn refresh<const D: usize>(
-        &mut self,
-        kernel: &GaussianKernel<D>,
-        positions: &[SVector<f64, D>],
-    ) {
+    pub fn refresh<const D: usize>(&mut self, kernel: &Kernel<D>, positions: &[SVector<f64, D>]) {
         if self.pairs == PairSet::Once {
             return;
         }
@@ -449,7 +452,7 @@ mod tests {
 
     #[test]
     fn matches_brute_force() {
-        let kernel = GaussianKernel::<2>::new(0.13);
+        let kernel = Kernel::<2>::new(crate::physics::kernel::KernelKind::Gaussian, 0.13);
         let positions = scattered_positions(700);
         let grid = CellGrid::new(
             SVector::<f64, 2>::new(-1.5, 0.0),
@@ -473,7 +476,7 @@ mod tests {
 
     #[test]
     fn a_list_with_skin_refreshed_after_small_moves_matches_a_new_one() {
-        let kernel = GaussianKernel::<2>::new(0.13);
+        let kernel = Kernel::<2>::new(crate::physics::kernel::KernelKind::Gaussian, 0.13);
         let mut positions = scattered_positions(600);
         let skin = 0.05;
         let grid = CellGrid::new(

@@ -3,7 +3,7 @@
 //! Notation (paper, section III): rₐᵦ = rₐ - rᵦ, vₐᵦ = vₐ - vᵦ, Vᵦ = mᵦ/ρᵦ and
 //! ∇ₐWₐᵦ = G(rₐᵦ) rₐᵦ with G = W'/r from [`crate::physics::kernel`]. Each function evaluates one
 //! operator for every owned particle (rows of the [`NeighborList`]), in parallel.
-use crate::physics::kernel::GaussianKernel;
+use crate::physics::kernel::Kernel;
 use crate::physics::neighbors::{NeighborList, PairSet};
 use crate::physics::particles::Particles;
 use nalgebra::{SMatrix, SVector};
@@ -76,7 +76,7 @@ where
 pub fn sum_over_pairs_once<const D: usize, T, F>(
     particles: &Particles<D>,
     neighbors: &NeighborList,
-    kernel: &GaussianKernel<D>,
+    kernel: &Kernel<D>,
     zero: T,
     term: F,
 ) -> Vec<T>
@@ -140,7 +140,7 @@ where
 pub fn sum_over_neighbors<const D: usize, T, F>(
     particles: &Particles<D>,
     neighbors: &NeighborList,
-    kernel: &GaussianKernel<D>,
+    kernel: &Kernel<D>,
     zero: T,
     term: F,
 ) -> Vec<T>
@@ -271,7 +271,7 @@ impl<const D: usize> std::ops::AddAssign for GradientSums<D> {
 pub fn velocity_gradient<const D: usize>(
     particles: &Particles<D>,
     neighbors: &NeighborList,
-    kernel: &GaussianKernel<D>,
+    kernel: &Kernel<D>,
 ) -> Vec<SMatrix<f64, D, D>> {
     let zero = GradientSums {
         velocity: SMatrix::zeros(),
@@ -293,7 +293,7 @@ pub fn velocity_gradient<const D: usize>(
 pub fn vorticity<const D: usize>(
     particles: &Particles<D>,
     neighbors: &NeighborList,
-    kernel: &GaussianKernel<D>,
+    kernel: &Kernel<D>,
 ) -> Vec<f64> {
     velocity_gradient(particles, neighbors, kernel)
         .iter()
@@ -350,7 +350,7 @@ pub fn pressure_gradient_difference<const D: usize>(
 pub fn shepard_average<const D: usize>(
     particles: &Particles<D>,
     neighbors: &NeighborList,
-    kernel: &GaussianKernel<D>,
+    kernel: &Kernel<D>,
     field: &[f64],
 ) -> Vec<f64> {
     // For the Gaussian, W = -h² G / 2: the lists' G gives W without an exponential.
@@ -376,7 +376,7 @@ pub fn shepard_average<const D: usize>(
 pub fn concentration<const D: usize>(
     particles: &Particles<D>,
     neighbors: &NeighborList,
-    kernel: &GaussianKernel<D>,
+    kernel: &Kernel<D>,
 ) -> Vec<f64> {
     // For the Gaussian, W = -h² G / 2 (as in shepard_average).
     let value_per_factor = -0.5 * kernel.h() * kernel.h();
@@ -454,11 +454,7 @@ impl ArtificialStress {
     pub const EXPONENT: i32 = 4;
 
     /// ε (`wcsph.artificial_stress`) for particles spaced `spacing` apart; None for ε = 0.
-    pub fn new<const D: usize>(
-        epsilon: f64,
-        kernel: &GaussianKernel<D>,
-        spacing: f64,
-    ) -> Option<Self> {
+    pub fn new<const D: usize>(epsilon: f64, kernel: &Kernel<D>, spacing: f64) -> Option<Self> {
         (epsilon > 0.0).then(|| ArtificialStress {
             epsilon,
             spacing_factor: kernel.gradient_factor_from_squared(spacing * spacing),
@@ -549,7 +545,7 @@ mod tests {
             }
         }));
         let rows = 650;
-        let kernel = GaussianKernel::<2>::new(0.03);
+        let kernel = Kernel::<2>::new(crate::physics::kernel::KernelKind::Gaussian, 0.03);
         let skin = 0.2 * kernel.h();
         let grid = CellGrid::new(
             SVector::zeros(),
@@ -598,7 +594,7 @@ mod tests {
                 ..Particle::at_rest(i, position, 1.0, (1.0 + 0.5 * (t * 0.29).cos()) / 3000.0)
             }
         }));
-        let kernel = GaussianKernel::<2>::new(0.04);
+        let kernel = Kernel::<2>::new(crate::physics::kernel::KernelKind::Gaussian, 0.04);
         let grid = CellGrid::new(
             SVector::zeros(),
             SVector::repeat(1.0),
@@ -690,7 +686,7 @@ mod tests {
     /// and of each pair once.
     fn lattice_with(
         velocity: impl Fn(SVector<f64, 2>) -> SVector<f64, 2>,
-    ) -> (Particles<2>, GaussianKernel<2>, NeighborList, NeighborList) {
+    ) -> (Particles<2>, Kernel<2>, NeighborList, NeighborList) {
         let lattice = crate::physics::lattice::RingLattice {
             radius: 5.0,
             rings: 60,
@@ -701,7 +697,7 @@ mod tests {
             velocity: velocity(site.position),
             ..Particle::at_rest(site.id, site.position, 1.0, dp * dp)
         }));
-        let kernel = GaussianKernel::<2>::new(1.33 * dp);
+        let kernel = Kernel::<2>::new(crate::physics::kernel::KernelKind::Gaussian, 1.33 * dp);
         let extent = SVector::<f64, 2>::repeat(5.0 + kernel.support_radius());
         let grid = CellGrid::new(-extent, extent, kernel.support_radius());
         let (positions, owned) = (&particles.position, particles.owned());

@@ -513,6 +513,17 @@ impl<const D: usize> Particle<D> {
     }
 }
 
+impl<const D: usize> Particles<D> {
+    /// ½ Σ mᵢ |vᵢ|² over this rank's owned fluid particles, for `velocity` in place of
+    /// theirs (the velocity of a stage inside a step).
+    pub fn fluid_kinetic_energy(&self, velocity: &[SVector<f64, D>]) -> f64 {
+        (0..self.owned())
+            .filter(|&i| !self.boundary[i])
+            .map(|i| 0.5 * self.mass[i] * velocity[i].norm_squared())
+            .sum()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -23,7 +23,7 @@
 //! positions xⁿ⁺¹ gain δrₐ and the fields their Taylor correction (their gradients at
 //! xⁿ, an O(Δt δr) difference from those at xⁿ⁺¹). Dummy particles neither shift nor
 //! change, but take part in ∇C, which keeps fluid particles off the wall.
-use crate::physics::kernel::GaussianKernel;
+use crate::physics::kernel::Kernel;
 use crate::physics::neighbors::NeighborList;
 use crate::physics::operators::{correction_inverse, correction_term, sum_over_neighbors, volume};
 use crate::physics::particles::Particles;
@@ -52,7 +52,7 @@ pub const MAX_SHIFT_IN_H: f64 = 0.1;
 pub struct ParticleShifting<const D: usize> {
     /// A of δr = -A h |v| Δt ∇C (`sph.shifting_coefficient`).
     pub coefficient: f64,
-    pub kernel: GaussianKernel<D>,
+    pub kernel: Kernel<D>,
 }
 
 /// One particle's sums: ∇C, the position moment M = Σ Vᵦ (xᵦ - xₐ) ⊗ ∇ₐWₐᵦ and the
@@ -89,11 +89,7 @@ pub struct Shift<const D: usize> {
 impl<const D: usize> ParticleShifting<D> {
     /// The shifting of `kind` with coefficient A (`sph.shifting`,
     /// `sph.shifting_coefficient`), if any.
-    pub fn of_kind(
-        kind: ShiftingKind,
-        coefficient: f64,
-        kernel: GaussianKernel<D>,
-    ) -> Option<Self> {
+    pub fn of_kind(kind: ShiftingKind, coefficient: f64, kernel: Kernel<D>) -> Option<Self> {
         match kind {
             ShiftingKind::None => None,
             ShiftingKind::Fickian => Some(ParticleShifting {
@@ -215,7 +211,7 @@ mod tests {
         (Particles::from_particles(list), centre)
     }
 
-    fn lists(particles: &Particles<2>, kernel: &GaussianKernel<2>) -> NeighborList {
+    fn lists(particles: &Particles<2>, kernel: &Kernel<2>) -> NeighborList {
         let grid = CellGrid::new(
             SVector::<f64, 2>::new(-1.5, -1.5),
             SVector::<f64, 2>::new(1.5, 1.5),
@@ -233,7 +229,7 @@ mod tests {
 
     #[test]
     fn a_displaced_particle_is_pushed_back_towards_its_lattice_site() {
-        let kernel = GaussianKernel::<2>::new(1.33 * SPACING);
+        let kernel = Kernel::<2>::new(crate::physics::kernel::KernelKind::Gaussian, 1.33 * SPACING);
         let offset = SVector::<f64, 2>::new(0.02, -0.01);
         let uniform = |_| SVector::<f64, 2>::new(1.0, 0.0);
         let (particles, centre) = lattice(uniform, |_| 0.0, offset);
@@ -259,7 +255,7 @@ mod tests {
 
     #[test]
     fn shifting_carries_linear_fields_with_the_particle() {
-        let kernel = GaussianKernel::<2>::new(1.33 * SPACING);
+        let kernel = Kernel::<2>::new(crate::physics::kernel::KernelKind::Gaussian, 1.33 * SPACING);
         let offset = SVector::<f64, 2>::new(0.03, 0.02);
         // A rotation plus a shear, and a linear axial field: after the shift each
         // particle holds the field's value at its new position, to round-off.
@@ -284,7 +280,7 @@ mod tests {
 
     #[test]
     fn the_shift_is_capped() {
-        let kernel = GaussianKernel::<2>::new(1.33 * SPACING);
+        let kernel = Kernel::<2>::new(crate::physics::kernel::KernelKind::Gaussian, 1.33 * SPACING);
         let fast = |_| SVector::<f64, 2>::new(100.0, 0.0);
         let (particles, centre) = lattice(fast, |_| 0.0, SVector::<f64, 2>::new(0.04, 0.0));
         let neighbors = lists(&particles, &kernel);

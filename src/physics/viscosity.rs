@@ -5,7 +5,7 @@
 //! μ = ρν with the kinematic viscosity ν = Γ/Re. The 1/rₐᵦ² factors are used as printed,
 //! without the usual η² = 0.01h² regularisation (it costs about 1% accuracy on the ring
 //! lattice); a coincident pair (rₐᵦ = 0) contributes nothing.
-use crate::physics::kernel::GaussianKernel;
+use crate::physics::kernel::Kernel;
 use crate::physics::neighbors::NeighborList;
 use crate::physics::operators::{sum_over_pairs, Pair};
 use crate::physics::particles::Particles;
@@ -27,7 +27,7 @@ pub enum ViscosityModel {
 /// What the viscous terms need besides the particles.
 #[derive(Debug, Clone, Copy)]
 pub struct ViscosityParams<const D: usize> {
-    pub kernel: GaussianKernel<D>,
+    pub kernel: Kernel<D>,
     /// Kinematic viscosity ν.
     pub nu: f64,
 }
@@ -297,7 +297,7 @@ mod tests {
                 axial_velocity: 0.0,
             }
         }));
-        let kernel = GaussianKernel::<2>::new(h_over_dx * dp);
+        let kernel = Kernel::<2>::new(crate::physics::kernel::KernelKind::Gaussian, h_over_dx * dp);
         let grid = CellGrid::new(
             SVector::<f64, 2>::repeat(-1.6),
             SVector::<f64, 2>::repeat(1.6),

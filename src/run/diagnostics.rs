@@ -1,5 +1,6 @@
 //! Global flow diagnostics written every step (reduced over all ranks).
 use crate::parallel::comm;
+use crate::physics::lattice::Lattice;
 use crate::physics::particles::Particles;
 use mpi::topology::SimpleCommunicator;
 
@@ -56,18 +57,6 @@ fn local_sums<const D: usize>(particles: &Particles<D>) -> LocalSums {
         sums.axial_momentum += w * particles.mass[i];
     }
     sums
-}
-
-/// ½ Σ mᵢ |vᵢ|² over this rank's owned fluid particles, for `velocity` in place of
-/// theirs (the velocity of a stage inside a step).
-pub fn local_fluid_energy<const D: usize>(
-    particles: &Particles<D>,
-    velocity: &[nalgebra::SVector<f64, D>],
-) -> f64 {
-    (0..particles.owned())
-        .filter(|&i| !particles.boundary[i])
-        .map(|i| 0.5 * particles.mass[i] * velocity[i].norm_squared())
-        .sum()
 }
 
 /// Evaluates [`FlowDiagnostics`] over the owned particles of every rank (collective).
@@ -217,18 +206,19 @@ impl EnergyWatch {
 }
 
 /// The first owned particle (by id) in a state no flow reaches, and why: a non-finite
-/// value in any field, a non-positive density or volume, or a fluid particle beyond
-/// `radius` (the lattice's outermost ring: outside the wall).
+/// value in any field, a non-positive density or volume, or a fluid particle that left
+/// the `lattice`'s domain (for the ring lattice: beyond its outermost ring, outside the
+/// wall).
 pub fn impossible_particle<const D: usize>(
     particles: &Particles<D>,
-    radius: f64,
+    lattice: &dyn Lattice<D>,
 ) -> Option<String> {
     let why = |i: usize| -> Option<&'static str> {
         if !particles.is_finite(i) {
             Some("a non-finite value")
         } else if particles.density[i] <= 0.0 || particles.mass[i] <= 0.0 {
             Some("a non-positive density or volume")
-        } else if !particles.boundary[i] && particles.position[i].norm() > radius {
+        } else if !particles.boundary[i] && !lattice.holds(&particles.position[i]) {
             Some("it left the domain, beyond the wall")
         } else {
             None
@@ -284,20 +274,26 @@ mod tests {
                 1.0,
             )
         }));
-        assert_eq!(impossible_particle(&particles, 5.0), None);
+        // A disc of radius 5.
+        let lattice = crate::physics::lattice::RingLattice {
+            radius: 5.0,
+            rings: 10,
+            boundary_rows: 3,
+        };
+        assert_eq!(impossible_particle(&particles, &lattice), None);
         particles.position[3][0] = 6.0;
-        let outside = impossible_particle(&particles, 5.0).expect("outside");
+        let outside = impossible_particle(&particles, &lattice).expect("outside");
         assert!(outside.starts_with("particle 13 ") && outside.contains("left the domain"));
         particles.density[2] = 0.0;
         particles.velocity[1][1] = f64::NAN;
-        let first = impossible_particle(&particles, 5.0).expect("several");
+        let first = impossible_particle(&particles, &lattice).expect("several");
         assert!(
             first.starts_with("particle 11 ") && first.contains("non-finite"),
             "{first}"
         );
         particles.boundary[3] = true;
         particles.velocity[1][1] = 0.0;
-        let density = impossible_particle(&particles, 5.0).expect("density");
+        let density = impossible_particle(&particles, &lattice).expect("density");
         assert!(density.starts_with("particle 12 ") && density.contains("non-positive"));
     }
 

@@ -16,7 +16,6 @@ use crate::physics::particles::{Particles, SchemeField};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 
-
 /// Where a resumed run starts (read here, used by the time loop).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ResumePoint {
@@ -59,7 +58,8 @@ pub enum ResumeError {
     NonFinite(f64),
     #[error(
         "cannot resume: the case differs from the run's ({path}) in {keys} (only time.*, \
-         solver.*, output.* and parallel.* may change)"
+         the solvers' tables, isph.viscous_step, isph.projection, output.* and parallel.* \
+         may change)"
     )]
     CaseChanged { path: PathBuf, keys: String },
     #[error("cannot resume: {path} has no step at the last snapshot's time t = {time}")]
@@ -133,8 +133,18 @@ pub fn load<const D: usize>(
     Ok((particles, point))
 }
 
-/// Case keys a resumed run may change: when and what it writes, how it solves.
-const MAY_CHANGE: [&str; 5] = ["name", "time.", "solver.", "output.", "parallel."];
+/// Case keys a resumed run may change: when and what it writes, how it steps and solves.
+const MAY_CHANGE: [&str; 9] = [
+    "name",
+    "time.",
+    "isph.pressure_solver.",
+    "isph.viscous_solver.",
+    "isph.viscous_step",
+    "isph.projection",
+    "wcsph.balanced_start_solver.",
+    "output.",
+    "parallel.",
+];
 
 /// Dotted keys whose values differ between the case a run started with (TOML text) and
 /// `case`, leaving out those in [`MAY_CHANGE`].
@@ -151,8 +161,9 @@ fn changed_keys(started_with: &str, case: &Case) -> Result<Vec<String>, String> 
             }
         }
     }
-    // Through the schema first, so that a key added since (at its default) is no change.
-    let before: toml::Value = match toml::from_str::<Case>(started_with) {
+    // Through the schema first (with the keys of the previous release mapped), so that a
+    // key added since (at its default) is no change.
+    let before: toml::Value = match Case::of_run(started_with, std::path::Path::new("case.toml")) {
         Ok(case) => toml::Value::try_from(case).map_err(|e| e.to_string())?,
         Err(_) => toml::from_str(started_with).map_err(|e| e.to_string())?,
     };

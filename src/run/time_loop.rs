@@ -1,21 +1,29 @@
-//! The time loop shared by both schemes: neighbour lists, time step, the scheme's own
-//! step, diagnostics, blow-up checks and output. A scheme is its
-//! [`Scheme::advance`](crate::schemes::Scheme::advance).
-use crate::case::Wall;
+//! The time loop shared by both schemes, in named stages: [`TimeLoop::start`] (the
+//! initial or resumed state, its measures and first output), then per step
+//! [`TimeLoop::step`] (the boundary, the scheme's own step), [`TimeLoop::measure`] (the
+//! blow-up checks, the lists for the new positions, the vorticity when due) and
+//! [`TimeLoop::write`] (the diagnostics line, the snapshot when due), until the end or a
+//! stop ([`TimeLoop::stop`]). A scheme is its [`Scheme::advance`]; a boundary its
+//! [`Boundary::before_step`] and [`Boundary::after_step`]: the loop names neither.
+use super::clock::Clock;
+use super::diagnostics::{blow_up, flow_diagnostics, impossible_particle, EnergyGain, EnergyWatch};
+use super::measure::{measure_vorticity, row, Budget, Measures, VorticityClock};
+use super::progress::Progress;
+use super::resume::ResumePoint;
+use super::stop::StopRequest;
+use super::summary::PhaseSeconds;
+use crate::boundary::Boundary;
+use crate::io::fault::Fault;
+use crate::io::OutputFiles;
 use crate::parallel::comm;
 use crate::parallel::decomposition::Decomposition;
-use crate::run::diagnostics::{
-    blow_up, flow_diagnostics, impossible_particle, vorticity_diagnostics, EnergyGain, EnergyWatch,
-    FlowDiagnostics, VorticityDiagnostics,
-};
-use crate::boundary::far_field::{self, VorticityMoments};
-use crate::io::{DiagnosticsRow, OutputFiles, PhaseSeconds};
-use crate::parallel::list_cache::{Lists, Neighborhood};
-use crate::physics::operators;
+use crate::parallel::list_cache::{ListSeconds, ListSettings, NeighborListCache};
+use crate::physics::kernel::Kernel;
+use crate::physics::lattice::Lattice;
 use crate::physics::particles::Particles;
-use crate::run::progress::Progress;
-use crate::schemes::{Context, Scheme, StepReport, StepView};
-use crate::run::clock::Clock;
+use crate::schemes::stability::StabilityLimits;
+use crate::schemes::{Scheme, StepReport, StepView};
+use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use std::time::Instant;
 
@@ -33,6 +41,50 @@ pub struct RunTotals {
     pub energy_gain: Option<EnergyGain>,
 }
 
+/// How a run that did not fail ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// At the case's end time (or step limit).
+    Finished,
+    /// Early, on request ([`StopRequest`]), after writing a snapshot to resume from.
+    Stopped,
+}
+
+/// What the loop reads of the case.
+pub struct LoopSettings<'a, const D: usize> {
+    pub comm: &'a SimpleCommunicator,
+    pub kernel: Kernel<D>,
+    pub limits: StabilityLimits,
+    /// `time.end`, `output.interval`, `time.max_steps`.
+    pub end: f64,
+    pub output_interval: f64,
+    pub max_steps: Option<usize>,
+    /// `output.vorticity_interval`.
+    pub vorticity_interval: f64,
+    /// The radius of the disc the vorticity's circulation and centroid are taken over.
+    pub vorticity_region: f64,
+    /// ρ₀ (the axial flux is Σ m w/ρ₀).
+    pub rest_density: f64,
+    pub rebalance_interval: usize,
+    /// The lattice of the case: where fluid particles may be.
+    pub lattice: &'a dyn Lattice<D>,
+    /// Where the run resumes (`isph --resume`); `None` starts at t = 0.
+    pub resumed_from: Option<ResumePoint>,
+    /// Set by SIGUSR1: end after the current step, with a snapshot.
+    pub stop: &'a StopRequest,
+}
+
+/// What the loop works on.
+pub struct LoopParts<'a, 'p, const D: usize> {
+    pub scheme: &'a mut (dyn Scheme<D> + 'p),
+    pub boundary: &'a dyn Boundary<D>,
+    pub particles: &'a mut Particles<D>,
+    pub decomposition: &'a mut Decomposition<D>,
+    pub output: &'a mut OutputFiles,
+    pub progress: &'a mut Progress,
+    pub totals: &'a mut RunTotals,
+}
+
 /// Wall-clock seconds of a run, counting those of the parts it resumed from.
 struct RunClock {
     started: Instant,
@@ -45,446 +97,432 @@ impl RunClock {
     }
 }
 
-/// What a diagnostics line says of the flow: the instant's measures and, when the
-/// vorticity was measured at it, the vorticity's measures and the energy budget since the
-/// last such line.
-struct Measures {
-    flow: FlowDiagnostics,
-    vorticity: Option<(VorticityDiagnostics, Budget)>,
+/// The state of the loop between steps.
+pub struct TimeLoop<'s, 'a, 'p, const D: usize> {
+    settings: &'s LoopSettings<'s, D>,
+    parts: LoopParts<'a, 'p, D>,
+    lists: NeighborListCache<D>,
+    clock: Clock,
+    run_clock: RunClock,
+    vorticity_clock: VorticityClock,
+    /// The last line's measures (its vmax sets the next step's Δt).
+    measures: Measures,
+    initial_energy: f64,
+    /// The last step's largest acceleration (the next step's Δt criterion).
+    max_acceleration: f64,
+    energy_watch: EnergyWatch,
+    fault: Option<Fault>,
 }
 
-/// The energy budget between two vorticity measurements (one step apart when it is
-/// measured every step).
-#[derive(Debug, Clone, Copy)]
-struct Budget {
-    /// -dE/dt over the interval, measured: (E then - E now)/(t now - t then) (NaN at the
-    /// start).
-    dissipation: f64,
-    /// What viscosity removes: 2ν × the interval's mean enstrophy (trapezoidal).
-    viscous_dissipation: f64,
+/// One step's result for the stages after it.
+struct Stepped {
+    dt: f64,
+    limit: String,
+    report: StepReport,
+    started: Instant,
+    seconds_before: PhaseSeconds,
 }
 
-/// When the vorticity is measured (an SPH sum over the pairs, with the gradient
-/// correction: for WCSPH it costs about half as much as the step itself): at every step
-/// when `interval` is 0, else at the first step at or past each multiple of `interval`;
-/// and always at a snapshot, a stop and the end. Between measurements the vorticity
-/// columns of `diagnostics.csv` are `nan`.
-struct VorticityClock {
-    interval: f64,
-    /// Time of the last measurement and the simulated time since (summed from the
-    /// steps' Δt, so that measured every step the budget divides by the step's own Δt),
-    /// and its energy and enstrophy.
-    last_time: f64,
-    span: f64,
-    last_energy: f64,
-    last_enstrophy: f64,
-}
-
-impl VorticityClock {
-    /// The last measurement at `since` (of `energy` and `enstrophy`), the clock at `now`.
-    fn new(interval: f64, (since, now): (f64, f64), energy: f64, enstrophy: f64) -> Self {
-        Self {
-            interval,
-            last_time: since,
-            span: now - since,
-            last_energy: energy,
-            last_enstrophy: enstrophy,
-        }
-    }
-
-    /// Whether a measurement falls due at `time`, a step of `dt` after the last one.
-    fn advance(&mut self, time: f64, dt: f64) -> bool {
-        self.span += dt;
-        // A relative slack so that a step landing on a multiple to rounding counts.
-        let slot = |t: f64| (t / self.interval * (1.0 + 1e-12) + 1e-9).floor();
-        // (An interval so small that t / interval overflows means every step.)
-        self.interval == 0.0 || !slot(time).is_finite() || slot(time) > slot(self.last_time)
-    }
-
-    /// The budget since the last measurement, which `time`'s becomes.
-    fn measured(&mut self, time: f64, energy: f64, enstrophy: f64, nu: f64) -> Budget {
-        let budget = Budget {
-            dissipation: (self.last_energy - energy) / self.span,
-            viscous_dissipation: nu * (self.last_enstrophy + enstrophy),
-        };
-        *self = Self::new(self.interval, (time, time), energy, enstrophy);
-        budget
-    }
-}
-
-/// The vorticity columns of a line between measurements.
-const UNMEASURED: (VorticityDiagnostics, Budget) = (
-    VorticityDiagnostics {
-        circulation: f64::NAN,
-        x_c: f64::NAN,
-        y_c: f64::NAN,
-        enstrophy: f64::NAN,
-    },
-    Budget {
-        dissipation: f64::NAN,
-        viscous_dissipation: f64::NAN,
-    },
-);
-
-fn row(
-    rest_density: f64,
-    (step, time, dt): (usize, f64, f64),
-    measures: &Measures,
-    report: &StepReport,
-    (seconds, elapsed_seconds): (f64, f64),
-    limit: &str,
-) -> DiagnosticsRow {
-    let solve = report.solve.as_ref();
-    let flow = &measures.flow;
-    let (vorticity, budget) = measures.vorticity.as_ref().unwrap_or(&UNMEASURED);
-    DiagnosticsRow {
-        step,
-        time,
-        dt,
-        vmax: flow.vmax,
-        y_v: flow.y_v,
-        kinetic_energy: flow.kinetic_energy,
-        x_c: vorticity.x_c,
-        y_c: vorticity.y_c,
-        circulation: vorticity.circulation,
-        enstrophy: vorticity.enstrophy,
-        dissipation: budget.dissipation,
-        viscous_dissipation: budget.viscous_dissipation,
-        viscous_stage_dissipation: report
-            .stage_dissipation
-            .map_or(f64::NAN, |stages| stages.viscous),
-        projection_dissipation: report
-            .stage_dissipation
-            .map_or(f64::NAN, |stages| stages.projection),
-        max_axial_velocity: flow.max_axial_velocity,
-        axial_flux: flow.axial_momentum / rest_density,
-        max_shift: report.max_shift,
-        ksp_iterations: solve.map_or(0, |s| s.iterations),
-        ksp_residual: solve.map_or(0.0, |s| s.residual),
-        true_residual: solve.map_or(0.0, |s| s.true_residual),
-        ksp_reason: solve.map_or("-".to_string(), |s| s.reason_name.to_string()),
-        setup_seconds: report.setup_seconds,
-        solve_seconds: report.solve_seconds,
-        step_seconds: seconds,
-        dt_limit: limit.to_string(),
-        elapsed_seconds,
-    }
-}
-
-/// The vorticity of the current velocities on the lists just prepared, into the
-/// particles' `vorticity`, and its measures (collective).
-fn measure_vorticity<const D: usize>(
-    context: &Context<D>,
-    particles: &mut Particles<D>,
-    lists: &Lists,
-) -> VorticityDiagnostics {
-    let omega = operators::vorticity(particles, &lists.neighbors, &context.kernel);
-    let owned = particles.owned();
-    particles.vorticity[..owned].copy_from_slice(&omega[..owned]);
-    vorticity_diagnostics(context.comm, particles, 0.5 * context.case.domain.radius)
-}
-
-/// How a run that did not fail ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Outcome {
-    /// At the case's end time (or step limit).
-    Finished,
-    /// Early, on request ([`StopRequest`]), after writing a snapshot to resume from.
-    Stopped,
-}
-
-/// Runs `scheme` from the initial (or resumed, `context.resumed_from`) `particles` to the
-/// case's end time, or until a stop is requested (collective). On a failed step the state
-/// at the start of that step is written before the error is returned; `totals` holds
-/// what was done either way.
-///
-/// Each step: the scheme's step on the lists prepared for its start; the blow-up check;
-/// the lists for the new positions (which the next step uses, and on which the vorticity
-/// of the new state is measured); the diagnostics line and, when due, the snapshot.
+/// Runs the scheme from the initial (or resumed) particles to the end time, or until a
+/// stop is requested (collective). On a failed step the state at the start of that step
+/// is written before the error is returned; `parts.totals` holds what was done either
+/// way.
 pub fn run<const D: usize>(
-    context: &Context<D>,
-    scheme: &mut dyn Scheme<D>,
-    particles: &mut Particles<D>,
-    decomposition: &mut Decomposition<D>,
-    output: &mut OutputFiles,
-    progress: &mut Progress,
-    totals: &mut RunTotals,
+    settings: &LoopSettings<D>,
+    parts: LoopParts<'_, '_, D>,
 ) -> anyhow::Result<Outcome> {
-    let comm = context.comm;
-    let case = context.case;
-    let nu = context.limits.nu;
-    let mut clock = Clock::new(case.time.end, case.output.interval, case.time.max_steps);
-    let run_clock = RunClock {
-        started: Instant::now(),
-        before: context.resumed_from.map_or(0.0, |r| r.elapsed_seconds),
-    };
-    let mut neighborhood = Neighborhood::new(
-        scheme.neighbor_skin(),
-        scheme.neighbor_pairs(),
-        scheme.particle_order(),
-        scheme.neighbor_list_lifetime(),
-    );
-    neighborhood.prepare(
-        context,
-        scheme,
-        decomposition,
-        particles,
-        &mut totals.seconds,
-    );
-    if context.resumed_from.is_none() {
-        let lists = neighborhood.lists();
-        let view = StepView {
-            halo: &lists.halo,
-            neighbors: &lists.neighbors,
-            generation: lists.generation,
-        };
-        scheme.start(context, particles, &view)?;
+    let mut time_loop = TimeLoop::start(settings, parts)?;
+    while !time_loop.clock.finished() {
+        let stepped = time_loop.step()?;
+        let (snapshot_due, stopping) = time_loop.measure(&stepped)?;
+        time_loop.write(&stepped, snapshot_due)?;
+        if stopping {
+            return time_loop.stop(snapshot_due);
+        }
     }
-    let flow = flow_diagnostics(comm, particles);
-    let vorticity = measure_vorticity(context, particles, neighborhood.lists());
-    let far_field = case.domain.wall == Wall::FarField;
-    // The far field's sources: the fluid whose kernel support does not reach the wall.
-    let far_field_sources = case.lattice().wall_radius() - context.kernel.support_radius();
-    // The budget runs from the last measurement: this state's, or, resuming from a
-    // snapshot written after a failed step or a blow-up (whose vorticity is that of an
-    // earlier measurement), that line of diagnostics.csv.
-    let now = context.resumed_from.map_or(0.0, |r| r.time);
-    let (since, energy, enstrophy) = context
-        .resumed_from
-        .and_then(|r| r.last_vorticity_measurement)
-        .filter(|(time, _, _)| *time < now)
-        .unwrap_or((now, flow.kinetic_energy, vorticity.enstrophy));
-    let mut vorticity_clock = VorticityClock::new(
-        case.output.vorticity_interval,
-        (since, now),
-        energy,
-        enstrophy,
-    );
-    let mut measures = Measures {
-        flow,
-        vorticity: Some((
-            vorticity,
-            Budget {
-                dissipation: f64::NAN,
-                viscous_dissipation: 2.0 * nu * vorticity.enstrophy,
-            },
-        )),
-    };
-    totals.particles = measures.flow.particles;
-    let initial_energy = context
-        .resumed_from
-        .map_or(measures.flow.kinetic_energy, |r| r.initial_kinetic_energy);
-    let mut max_acceleration = 0.0;
-    // The lowest energy so far (over the run's earlier parts too), for the energy-gain
-    // check.
-    let mut energy_watch = EnergyWatch::new(
-        context
-            .resumed_from
-            .and_then(|r| r.lowest_kinetic_energy)
-            .unwrap_or((
-                context.resumed_from.map_or(0.0, |r| r.time),
-                measures.flow.kinetic_energy,
+    Ok(Outcome::Finished)
+}
+
+impl<'s, 'a, 'p, const D: usize> TimeLoop<'s, 'a, 'p, D> {
+    /// Start: the lists of the first step, the scheme's start (not when resumed), the
+    /// measures of the state and, for a new run, its diagnostics line and snapshot; for
+    /// a resumed one, the clock and the scheme's memory of the last step.
+    fn start(
+        settings: &'s LoopSettings<'s, D>,
+        parts: LoopParts<'a, 'p, D>,
+    ) -> anyhow::Result<Self> {
+        let comm = settings.comm;
+        let resumed = settings.resumed_from;
+        let scheme = &mut *parts.scheme;
+        let mut lists = NeighborListCache::new(ListSettings {
+            kernel: settings.kernel,
+            skin: scheme.neighbor_skin(),
+            pairs: scheme.neighbor_pairs(),
+            order: scheme.particle_order(),
+            lifetime: scheme.neighbor_list_lifetime(),
+            rebalance_interval: settings.rebalance_interval,
+        });
+        let seconds = lists.prepare(
+            comm,
+            parts.decomposition,
+            parts.particles,
+            &mut |comm, particles| scheme.after_reorder(comm, particles),
+        );
+        add_list_seconds(&mut parts.totals.seconds, seconds);
+        if resumed.is_none() {
+            let prepared = lists.lists();
+            let view = StepView {
+                halo: &prepared.halo,
+                neighbors: &prepared.neighbors,
+                generation: prepared.generation,
+            };
+            scheme.start(comm, parts.particles, &view)?;
+        }
+        let flow = flow_diagnostics(comm, parts.particles);
+        let vorticity = measure_vorticity(
+            comm,
+            &settings.kernel,
+            parts.particles,
+            &lists.lists().neighbors,
+            settings.vorticity_region,
+        );
+        // The budget runs from the last measurement: this state's, or, resuming from a
+        // snapshot written after a failed step or a blow-up (whose vorticity is that of an
+        // earlier measurement), that line of diagnostics.csv.
+        let now = resumed.map_or(0.0, |r| r.time);
+        let (since, energy, enstrophy) = resumed
+            .and_then(|r| r.last_vorticity_measurement)
+            .filter(|(time, _, _)| *time < now)
+            .unwrap_or((now, flow.kinetic_energy, vorticity.enstrophy));
+        let nu = settings.limits.nu;
+        let measures = Measures {
+            flow,
+            vorticity: Some((
+                vorticity,
+                Budget {
+                    dissipation: f64::NAN,
+                    viscous_dissipation: 2.0 * nu * vorticity.enstrophy,
+                },
             )),
-    );
-    match &context.resumed_from {
-        None => {
-            let start = ((0, 0.0, 0.0), &StepReport::default());
-            output.diagnostics(
-                comm,
-                &row(
-                    case.flow.density,
-                    start.0,
-                    &measures,
-                    start.1,
-                    (0.0, 0.0),
-                    "-",
-                ),
-            )?;
-            output.snapshot(comm, particles, 0.0)?;
+        };
+        parts.totals.particles = flow.particles;
+        // The lowest energy so far (over the run's earlier parts too), for the
+        // energy-gain check.
+        let lowest = resumed
+            .and_then(|r| r.lowest_kinetic_energy)
+            .unwrap_or((now, flow.kinetic_energy));
+        let mut time_loop = TimeLoop {
+            settings,
+            lists,
+            clock: Clock::new(settings.end, settings.output_interval, settings.max_steps),
+            run_clock: RunClock {
+                started: Instant::now(),
+                before: resumed.map_or(0.0, |r| r.elapsed_seconds),
+            },
+            vorticity_clock: VorticityClock::new(
+                settings.vorticity_interval,
+                (since, now),
+                energy,
+                enstrophy,
+            ),
+            initial_energy: resumed.map_or(flow.kinetic_energy, |r| r.initial_kinetic_energy),
+            measures,
+            max_acceleration: 0.0,
+            energy_watch: EnergyWatch::new(lowest),
+            fault: Fault::from_environment(),
+            parts,
+        };
+        match resumed {
+            None => time_loop.write_start()?,
+            Some(point) => time_loop.resume(point),
         }
-        Some(point) => {
-            clock.resume(point.time, point.step);
-            (totals.steps, totals.time) = (point.step, point.time);
-            if clock.finished() {
-                log::info!(
-                    "the run is already at t = {} (step {}): nothing to do",
-                    point.time,
-                    point.step
-                );
-            }
-            scheme.resume(point.last_dt);
-            // The next Δt's acceleration criterion: fluid particles keep the last step's.
-            let local = (0..particles.owned())
-                .filter(|&a| !particles.boundary[a])
-                .map(|a| particles.acceleration[a].norm())
-                .fold(0.0, f64::max);
-            max_acceleration = comm::max(comm, local);
-        }
+        Ok(time_loop)
     }
-    let fault = crate::io::fault::Fault::from_environment();
-    while !clock.finished() {
-        let step_started = Instant::now();
-        let seconds_before = totals.seconds.clone();
-        let (stable_dt, limit) = context.limits.dt(measures.flow.vmax, max_acceleration);
-        let dt = clock.clip(stable_dt);
-        let lists = neighborhood.lists();
-        let view = StepView {
-            halo: &lists.halo,
-            neighbors: &lists.neighbors,
-            generation: lists.generation,
-        };
-        if far_field {
-            // This step's wall: the far field of the vorticity at its start. Imposed here,
-            // not when that vorticity was measured, so that a run resumed from the
-            // snapshot written then takes the same wall.
-            let moments = VorticityMoments::of_fluid(comm, particles, far_field_sources);
-            far_field::impose(particles, &moments);
+
+    /// The initial state's diagnostics line and snapshot.
+    fn write_start(&mut self) -> anyhow::Result<()> {
+        let comm = self.settings.comm;
+        let line = row(
+            self.settings.rest_density,
+            (0, 0.0, 0.0),
+            &self.measures,
+            &StepReport::default(),
+            (0.0, 0.0),
+            "-",
+        );
+        self.parts.output.diagnostics(comm, &line)?;
+        self.parts.output.snapshot(comm, self.parts.particles, 0.0)
+    }
+
+    /// Continues from `point`: the clock, the scheme's memory of the last step and the
+    /// next Δt's acceleration criterion (the fluid particles keep the last step's).
+    fn resume(&mut self, point: ResumePoint) {
+        self.clock.resume(point.time, point.step);
+        (self.parts.totals.steps, self.parts.totals.time) = (point.step, point.time);
+        if self.clock.finished() {
+            log::info!(
+                "the run is already at t = {} (step {}): nothing to do",
+                point.time,
+                point.step
+            );
         }
+        self.parts.scheme.resume(point.last_dt);
+        let particles = &*self.parts.particles;
+        let local = (0..particles.owned())
+            .filter(|&a| !particles.boundary[a])
+            .map(|a| particles.acceleration[a].norm())
+            .fold(0.0, f64::max);
+        self.max_acceleration = comm::max(self.settings.comm, local);
+    }
+
+    /// Step: Δt from the last measures, the boundary's state for the step, the scheme's
+    /// step on the lists prepared for its start, the boundary's move. A failed step
+    /// writes the state at its start and returns the error.
+    fn step(&mut self) -> anyhow::Result<Stepped> {
+        let comm = self.settings.comm;
         let started = Instant::now();
-        let report = match scheme.advance(context, particles, &view, dt) {
-            Ok(report) => report,
-            Err(error) => {
-                particles.drop_ghosts();
-                log::error!(
-                    "step {} at t = {:.6} failed; writing the state at its start",
-                    clock.step + 1,
-                    clock.time
-                );
-                if let Err(write) = output.snapshot_if_new(comm, particles, clock.time) {
-                    log::error!("the state at the start of the failed step is lost: {write:#}");
-                }
-                return Err(error.context(format!(
-                    "step {} (t = {:.6}, dt = {dt:.3e})",
-                    clock.step + 1,
-                    clock.time
-                )));
-            }
+        let seconds_before = self.parts.totals.seconds.clone();
+        let (stable_dt, limit) = self
+            .settings
+            .limits
+            .dt(self.measures.flow.vmax, self.max_acceleration);
+        let dt = self.clock.clip(stable_dt);
+        let prepared = self.lists.lists();
+        let view = StepView {
+            halo: &prepared.halo,
+            neighbors: &prepared.neighbors,
+            generation: prepared.generation,
         };
-        let scheme_seconds = started.elapsed().as_secs_f64();
-        totals.seconds.assembly += report.assembly_seconds;
-        totals.seconds.preconditioner_setup += report.setup_seconds;
-        totals.seconds.ksp_solve += report.solve_seconds;
-        totals.seconds.viscous += report.viscous_seconds;
-        totals.seconds.rest += scheme_seconds
+        self.parts.boundary.before_step(comm, self.parts.particles);
+        let scheme_started = Instant::now();
+        let report = match self
+            .parts
+            .scheme
+            .advance(comm, self.parts.particles, &view, dt)
+        {
+            Ok(report) => report,
+            Err(error) => return Err(self.failed_step(error, dt)),
+        };
+        self.add_scheme_seconds(&report, scheme_started.elapsed().as_secs_f64());
+        self.max_acceleration = report.max_acceleration;
+        self.parts.totals.list_builds = self.lists.builds();
+        self.parts.boundary.after_step(self.parts.particles, dt);
+        Ok(Stepped {
+            dt,
+            limit: format!("{limit:?}").to_lowercase(),
+            report,
+            started,
+            seconds_before,
+        })
+    }
+
+    /// A step failed: the state at its start is written, and the error says which step.
+    fn failed_step(&mut self, error: anyhow::Error, dt: f64) -> anyhow::Error {
+        let comm = self.settings.comm;
+        self.parts.particles.drop_ghosts();
+        log::error!(
+            "step {} at t = {:.6} failed; writing the state at its start",
+            self.clock.step + 1,
+            self.clock.time
+        );
+        if let Err(write) =
+            self.parts
+                .output
+                .snapshot_if_new(comm, self.parts.particles, self.clock.time)
+        {
+            log::error!("the state at the start of the failed step is lost: {write:#}");
+        }
+        error.context(format!(
+            "step {} (t = {:.6}, dt = {dt:.3e})",
+            self.clock.step + 1,
+            self.clock.time
+        ))
+    }
+
+    /// The scheme's phases, and the rest of its step's `seconds`.
+    fn add_scheme_seconds(&mut self, report: &StepReport, seconds: f64) {
+        let totals = &mut self.parts.totals.seconds;
+        totals.assembly += report.assembly_seconds;
+        totals.preconditioner_setup += report.setup_seconds;
+        totals.ksp_solve += report.solve_seconds;
+        totals.viscous += report.viscous_seconds;
+        totals.rest += seconds
             - report.assembly_seconds
             - report.setup_seconds
             - report.solve_seconds
             - report.viscous_seconds;
-        max_acceleration = report.max_acceleration;
-        totals.list_builds = neighborhood.builds();
-        if far_field {
-            far_field::move_wall(particles, dt);
-        }
+    }
 
+    /// Measure: the clock, the flow's measures and the blow-up checks, the lists for the
+    /// new positions (which the next step uses), and the vorticity when it is due, when a
+    /// snapshot, a stop or the end is, and when the boundary needs it. Returns whether a
+    /// snapshot is due and whether the run stops after this step.
+    fn measure(&mut self, stepped: &Stepped) -> anyhow::Result<(bool, bool)> {
+        let comm = self.settings.comm;
         let started = Instant::now();
-        let snapshot_due = clock.advance(dt);
-        crate::io::fault::Fault::strike(fault, comm.rank() as usize, clock.step);
-        let flow = flow_diagnostics(comm, particles);
-        energy_watch.observe(clock.time, flow.kinetic_energy);
-        let impossible = impossible_particle(particles, case.domain.radius)
+        let snapshot_due = self.clock.advance(stepped.dt);
+        Fault::strike(self.fault, comm.rank() as usize, self.clock.step);
+        let flow = flow_diagnostics(comm, self.parts.particles);
+        self.energy_watch
+            .observe(self.clock.time, flow.kinetic_energy);
+        self.check_blow_up(&flow, stepped.dt)?;
+        self.parts.totals.seconds.output += started.elapsed().as_secs_f64();
+        if snapshot_due {
+            // A run resumed from this snapshot builds new lists: so does this one.
+            self.lists.expire();
+        }
+        let scheme = &mut *self.parts.scheme;
+        let seconds = self.lists.prepare(
+            comm,
+            self.parts.decomposition,
+            self.parts.particles,
+            &mut |comm, particles| scheme.after_reorder(comm, particles),
+        );
+        add_list_seconds(&mut self.parts.totals.seconds, seconds);
+        // Asked before the line is written, so that the state a stop writes has its
+        // vorticity measured.
+        let stopping = !self.clock.finished() && self.settings.stop.agreed(comm);
+        let started = Instant::now();
+        let due = self.vorticity_clock.advance(self.clock.time, stepped.dt);
+        let needed = due
+            || snapshot_due
+            || stopping
+            || self.clock.finished()
+            || self.parts.boundary.needs_vorticity();
+        let vorticity = needed.then(|| {
+            let vorticity = measure_vorticity(
+                comm,
+                &self.settings.kernel,
+                self.parts.particles,
+                &self.lists.lists().neighbors,
+                self.settings.vorticity_region,
+            );
+            let budget = self.vorticity_clock.measured(
+                self.clock.time,
+                flow.kinetic_energy,
+                vorticity.enstrophy,
+                self.settings.limits.nu,
+            );
+            (vorticity, budget)
+        });
+        self.parts.totals.seconds.vorticity += started.elapsed().as_secs_f64();
+        self.measures = Measures { flow, vorticity };
+        Ok((snapshot_due, stopping))
+    }
+
+    /// A non-finite or runaway flow, or a particle where none can be: the state goes to
+    /// the blow-up file and the run ends with the reason.
+    fn check_blow_up(
+        &mut self,
+        flow: &super::diagnostics::FlowDiagnostics,
+        dt: f64,
+    ) -> anyhow::Result<()> {
+        let comm = self.settings.comm;
+        let impossible = impossible_particle(self.parts.particles, self.settings.lattice)
             .map_or(Ok(()), |message| Err(anyhow::anyhow!(message)));
-        let reason = blow_up(&flow, initial_energy).or_else(|| {
+        let reason = blow_up(flow, self.initial_energy).or_else(|| {
             comm::agree(comm, impossible)
                 .err()
                 .map(|e| format!("{e:#}"))
         });
-        if let Some(reason) = reason {
-            // The particles' vorticity is that of its last measurement (the step's start
-            // when measured every step).
-            let written = match output.blowup_snapshot(comm, particles, clock.time) {
+        let Some(reason) = reason else {
+            return Ok(());
+        };
+        // The particles' vorticity is that of its last measurement (the step's start
+        // when measured every step).
+        let written =
+            match self
+                .parts
+                .output
+                .blowup_snapshot(comm, self.parts.particles, self.clock.time)
+            {
                 Ok(file) => format!("the state is in {}", file.display()),
                 Err(write) => format!("its state could not be written ({write:#})"),
             };
-            anyhow::bail!(
-                "the flow blew up at step {} (t = {:.6}, dt = {dt:.3e}): {reason}; {written}, \
-                 and --resume continues from the last snapshot (t = {})",
-                clock.step,
-                clock.time,
-                output.last_snapshot_time().unwrap_or(0.0),
-            );
-        }
-        totals.seconds.output += started.elapsed().as_secs_f64();
-        if snapshot_due {
-            // A run resumed from this snapshot builds new lists: so does this one.
-            neighborhood.expire();
-        }
-        neighborhood.prepare(
-            context,
-            scheme,
-            decomposition,
-            particles,
-            &mut totals.seconds,
+        anyhow::bail!(
+            "the flow blew up at step {} (t = {:.6}, dt = {dt:.3e}): {reason}; {written}, \
+             and --resume continues from the last snapshot (t = {})",
+            self.clock.step,
+            self.clock.time,
+            self.parts.output.last_snapshot_time().unwrap_or(0.0),
         );
-        // Asked before the line is written, so that the state a stop writes has its
-        // vorticity measured.
-        let stopping = !clock.finished() && context.stop.agreed(comm);
+    }
+
+    /// Write: the step's diagnostics line, the snapshot when due (with the energy-gain
+    /// check), the totals and the progress bar.
+    fn write(&mut self, stepped: &Stepped, snapshot_due: bool) -> anyhow::Result<()> {
+        let comm = self.settings.comm;
         let started = Instant::now();
-        let vorticity_due = vorticity_clock.advance(clock.time, dt);
-        // The far-field wall needs the vorticity at every step's start.
-        let vorticity =
-            (vorticity_due || snapshot_due || stopping || clock.finished() || far_field).then(
-                || {
-                    let vorticity = measure_vorticity(context, particles, neighborhood.lists());
-                    let budget = vorticity_clock.measured(
-                        clock.time,
-                        flow.kinetic_energy,
-                        vorticity.enstrophy,
-                        nu,
-                    );
-                    (vorticity, budget)
-                },
-            );
-        totals.seconds.vorticity += started.elapsed().as_secs_f64();
-        let started = Instant::now();
-        measures = Measures { flow, vorticity };
-        let seconds = step_started.elapsed().as_secs_f64();
-        output.diagnostics(
-            comm,
-            &row(
-                case.flow.density,
-                (clock.step, clock.time, dt),
-                &measures,
-                &report,
-                (seconds, run_clock.elapsed()),
-                &format!("{limit:?}").to_lowercase(),
-            ),
-        )?;
+        let seconds = stepped.started.elapsed().as_secs_f64();
+        let line = row(
+            self.settings.rest_density,
+            (self.clock.step, self.clock.time, stepped.dt),
+            &self.measures,
+            &stepped.report,
+            (seconds, self.run_clock.elapsed()),
+            &stepped.limit,
+        );
+        self.parts.output.diagnostics(comm, &line)?;
         if snapshot_due {
-            output.snapshot(comm, particles, clock.time)?;
-            if let Some(gain) = energy_watch.gain(clock.time, flow.kinetic_energy) {
-                if totals.energy_gain.is_none() && comm.rank() == 0 {
-                    log::warn!(
-                        "the kinetic energy rose by {:.3}% from its low at t = {} to t = {}, \
-                         though an unforced viscous flow only loses it: numerical noise is \
-                         feeding the flow (summary.json energy_gain)",
-                        100.0 * gain.relative_rise,
-                        gain.from_time,
-                        gain.to_time
-                    );
-                }
-                totals.energy_gain.get_or_insert(gain);
-            }
+            self.parts
+                .output
+                .snapshot(comm, self.parts.particles, self.clock.time)?;
+            self.watch_energy();
         }
+        let totals = &mut *self.parts.totals;
         totals.seconds.output += started.elapsed().as_secs_f64();
         log::debug!(
             "step {} seconds: {}",
-            clock.step,
-            totals.seconds.since(&seconds_before)
+            self.clock.step,
+            totals.seconds.since(&stepped.seconds_before)
         );
-        totals.steps = clock.step;
-        totals.time = clock.time;
-        progress.update(
-            clock.time,
-            clock.step,
-            dt,
-            report.solve.as_ref().map(|s| s.iterations),
+        totals.steps = self.clock.step;
+        totals.time = self.clock.time;
+        self.parts.progress.update(
+            self.clock.time,
+            self.clock.step,
+            stepped.dt,
+            stepped.report.solve.as_ref().map(|s| s.iterations),
         );
-        if stopping {
-            if !snapshot_due {
-                output.snapshot(comm, particles, clock.time)?;
-            }
-            return Ok(Outcome::Stopped);
-        }
+        Ok(())
     }
-    Ok(Outcome::Finished)
+
+    /// At a snapshot: the first rise of the kinetic energy above its low is warned about
+    /// once and kept for the summary.
+    fn watch_energy(&mut self) {
+        let energy = self.measures.flow.kinetic_energy;
+        let Some(gain) = self.energy_watch.gain(self.clock.time, energy) else {
+            return;
+        };
+        let totals = &mut *self.parts.totals;
+        if totals.energy_gain.is_none() && self.settings.comm.rank() == 0 {
+            log::warn!(
+                "the kinetic energy rose by {:.3}% from its low at t = {} to t = {}, \
+                 though an unforced viscous flow only loses it: numerical noise is \
+                 feeding the flow (summary.json energy_gain)",
+                100.0 * gain.relative_rise,
+                gain.from_time,
+                gain.to_time
+            );
+        }
+        totals.energy_gain.get_or_insert(gain);
+    }
+
+    /// Stop: the state of this step is written (if the step's snapshot did not), to
+    /// resume from.
+    fn stop(self, snapshot_written: bool) -> anyhow::Result<Outcome> {
+        if !snapshot_written {
+            self.parts.output.snapshot(
+                self.settings.comm,
+                self.parts.particles,
+                self.clock.time,
+            )?;
+        }
+        Ok(Outcome::Stopped)
+    }
+}
+
+fn add_list_seconds(totals: &mut PhaseSeconds, seconds: ListSeconds) {
+    totals.decomposition += seconds.decomposition;
+    totals.neighbors += seconds.neighbors;
 }

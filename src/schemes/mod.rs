@@ -1,31 +1,60 @@
-//! What a scheme is to the time loop: the [`Scheme`] trait, the read-only [`Context`] of
-//! a run, the [`StepView`] of one step's lists and the [`StepReport`] a step returns.
-//! Both schemes and the time loop import this module; it imports neither.
+//! The SPH formulations: the [`Scheme`] trait the time loop drives, the [`StepView`] of
+//! one step's lists and the [`StepReport`] a step returns; ISPH ([`isph`]) and WCSPH
+//! ([`wcsph`]), each with its own configuration table, solvers, particle fields and
+//! stability criteria ([`stability`]), and what both take from the rest of the case
+//! ([`SchemePhysics`]).
+//!
+//! Imports [`crate::physics`], [`crate::parallel`], [`crate::petsc`] and
+//! [`crate::boundary`].
 pub mod isph;
 pub mod stability;
 pub mod wcsph;
 
-use crate::case::Case;
 use crate::parallel::decomposition::{Halo, ParticleOrder};
-use crate::physics::kernel::GaussianKernel;
+use crate::petsc::SolveInfo;
 use crate::physics::neighbors::{NeighborList, PairSet};
 use crate::physics::particles::Particles;
-use crate::petsc::SolveInfo;
-use crate::run::stop::StopRequest;
-use crate::run::resume::ResumePoint;
-use stability::StabilityLimits;
+use crate::physics::shifting::ParticleShifting;
+use crate::physics::viscosity::{ViscosityModel, ViscosityParams};
 use mpi::topology::SimpleCommunicator;
+use serde::{Deserialize, Serialize};
 
-/// What every part of a run reads and nobody changes.
-pub struct Context<'a, const D: usize> {
-    pub comm: &'a SimpleCommunicator,
-    pub case: &'a Case,
-    pub kernel: GaussianKernel<D>,
-    pub limits: StabilityLimits,
-    /// Where the run resumes (`isph --resume`); `None` starts at t = 0.
-    pub resumed_from: Option<ResumePoint>,
-    /// Set by SIGUSR1: end after the current step, with a snapshot.
-    pub stop: &'a StopRequest,
+/// Which SPH formulation runs (`scheme`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SchemeKind {
+    /// Incompressible SPH, projection method (sections II, VI).
+    Isph,
+    /// Weakly compressible SPH (section V).
+    Wcsph,
+}
+
+impl SchemeKind {
+    /// The name the case file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            SchemeKind::Isph => "isph",
+            SchemeKind::Wcsph => "wcsph",
+        }
+    }
+}
+
+/// What both schemes take from the rest of the case: the viscous term and its kernel,
+/// the shifting, whether the flow carries an axial velocity, the lattice spacing, the
+/// rest density and the CFL number of the steps.
+#[derive(Debug, Clone, Copy)]
+pub struct SchemePhysics<const D: usize> {
+    pub viscosity: ViscosityModel,
+    pub params: ViscosityParams<D>,
+    pub shifting: Option<ParticleShifting<D>>,
+    /// The flow has an axial velocity to diffuse (the Batchelor flows).
+    pub axial: bool,
+    /// Δp.
+    pub spacing: f64,
+    /// ρ₀.
+    pub rest_density: f64,
+    /// `time.cfl`: with it a scheme sizes the skin of lists it keeps over steps.
+    pub cfl: f64,
 }
 
 /// This step's halo and neighbour lists, valid for the positions at the step's start.
@@ -77,7 +106,7 @@ pub trait Scheme<const D: usize> {
     /// Advances the owned particles by `dt` (collective).
     fn advance(
         &mut self,
-        context: &Context<D>,
+        comm: &SimpleCommunicator,
         particles: &mut Particles<D>,
         view: &StepView,
         dt: f64,
@@ -88,7 +117,7 @@ pub trait Scheme<const D: usize> {
     /// changed (collective). Most schemes take the initial state as it is.
     fn start(
         &mut self,
-        _context: &Context<D>,
+        _comm: &SimpleCommunicator,
         _particles: &mut Particles<D>,
         _view: &StepView,
     ) -> anyhow::Result<()> {

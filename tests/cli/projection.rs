@@ -53,7 +53,8 @@ fn the_incremental_projection_keeps_the_exact_vortex_decay() {
         ];
         run_case(2, "lamb_oseen_vortex.toml", dir.path(), &overrides);
         let vmax = *diagnostics(dir.path(), "vmax").last().unwrap();
-        let exact = isph::physics::flows::lamb_oseen_exact_vmax(0.5, std::f64::consts::PI / 100.0, 2.0);
+        let exact =
+            isph::physics::flows::lamb_oseen_exact_vmax(0.5, std::f64::consts::PI / 100.0, 2.0);
         vmax / exact - 1.0
     };
     let standard = vmax_error("standard");

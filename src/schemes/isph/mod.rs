@@ -3,18 +3,18 @@
 //! positions xⁿ:
 //!
 //! 1. intermediate velocity  v* = vⁿ + Δt Πₐ(vⁿ)   (viscosity, eq. (10), (11) or (13)),
-//!    or with `time.viscosity = "implicit"` from (I − Δt Π) v* = vⁿ
-//!    ([`implicit_viscosity`]);
+//!    or with `isph.viscous_step = "implicit"` from (I − Δt Π) v* = vⁿ
+//!    ([`implicit_viscous_step`]);
 //! 2. pressure Poisson equation  ∇²p = (ρ/Δt) ∇·v*, with the Laplacian of eq. (9),
 //!    assembled into a PETSc AIJ matrix and solved with KSP CG; p = 0 at the particle
 //!    initially at the centre (or a constant null space). With
-//!    `sph.density_relaxation = γ` > 0 the divergence gains γ(1 − Cₐ/Cₐ⁰)/Δt, Cₐ the
+//!    `isph.density_relaxation = γ` > 0 the divergence gains γ(1 − Cₐ/Cₐ⁰)/Δt, Cₐ the
 //!    particle concentration and Cₐ⁰ the particle's own at the start, so that the
 //!    projection also returns a fraction γ of the particles' drift from their initial
 //!    spacing (a density-invariance source; Asai et al. 2012);
 //! 3. projection  vⁿ⁺¹ = v* - (Δt/ρ) ∇p (the divergence of step 2 and this gradient in
-//!    the difference form, or kernel-gradient corrected with `sph.gradient = "corrected"`).
-//!    With `time.projection = "incremental"`, v* also carries -(Δt/ρ)∇pⁿ, the equation is
+//!    the difference form, or kernel-gradient corrected with `isph.gradient = "corrected"`).
+//!    With `isph.projection = "incremental"`, v* also carries -(Δt/ρ)∇pⁿ, the equation is
 //!    solved for the increment φ = pⁿ⁺¹ - pⁿ, and vⁿ⁺¹ = v* - (Δt/ρ)∇φ. Since the SPH
 //!    Laplacian of eq. (9) is not the divergence of the SPH gradient, the two differ:
 //!    the discrete divergence left in vⁿ⁺¹ is that of the increment, not of the pressure;
@@ -22,31 +22,34 @@
 //! 5. with `sph.shifting`, the particle shift planned from xⁿ ([`crate::physics::shifting`]).
 //!
 //! Dummy boundary particles take part in every sum and carry pressure unknowns, but the
-//! step neither moves them nor changes their velocity: zero at the resting wall, the
-//! unbounded plane's far field with `domain.wall = "far_field"` ([`crate::boundary::far_field`]).
-//! The homogeneous Neumann condition needs no extra term (eqs. (5)-(8)).
-pub mod implicit_viscosity;
+//! step neither moves them nor changes their velocity: their boundary does
+//! ([`crate::boundary`]). The homogeneous Neumann condition needs no extra term
+//! (eqs. (5)-(8)).
+//!
+//! The scheme's configuration is the `[isph]` table ([`config`]); it is built from it by
+//! [`Isph::new`].
+pub mod config;
+pub mod implicit_viscous_step;
 mod poisson;
 mod pressure_solver;
 
-pub use implicit_viscosity::ViscousSolver;
+pub use implicit_viscous_step::ViscousSolver;
 pub use poisson::{
     assemble_poisson_rows, number_rows, preconditioner_cutoff, PoissonRows, RowEntries,
     PINNED_PARTICLE, ROW,
 };
 pub use pressure_solver::{petsc_preconditioner, PressureSolution, PressureSolver};
 
-use crate::case::{Projection, SphGradient};
 use crate::parallel::comm;
 use crate::parallel::decomposition::ParticleOrder;
-use crate::run::diagnostics::local_fluid_energy;
+use crate::petsc;
 use crate::physics::neighbors::{list_skin_in_h, NeighborList};
 use crate::physics::operators;
 use crate::physics::particles::{Particles, SchemeField};
-use crate::petsc;
-use crate::schemes::{Context, Scheme, StageDissipation, StepReport, StepView};
 use crate::physics::shifting::ParticleShifting;
 use crate::physics::viscosity::{ViscosityModel, ViscosityParams};
+use crate::schemes::{Scheme, SchemePhysics, StageDissipation, StepReport, StepView};
+use config::{IsphConfig, Operator, Projection, ProjectionGradient, ViscousStep};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use nalgebra::{SMatrix, SVector};
@@ -59,13 +62,21 @@ pub const REFERENCE_CONCENTRATION: SchemeField = SchemeField {
     snapshot: true,
 };
 
-/// The particle fields ISPH adds to the shared ones: the pressure matrix row, and with
-/// the density-invariance source the reference concentration.
-pub fn particle_fields(density_relaxation: bool) -> &'static [SchemeField] {
-    if density_relaxation {
-        &[ROW, REFERENCE_CONCENTRATION]
-    } else {
-        &[ROW]
+impl IsphConfig {
+    /// The particle fields ISPH adds to the shared ones: the pressure matrix row, and
+    /// with the density-invariance source the reference concentration.
+    pub fn particle_fields(&self) -> Vec<SchemeField> {
+        if self.density_relaxation != 0.0 {
+            vec![ROW, REFERENCE_CONCENTRATION]
+        } else {
+            vec![ROW]
+        }
+    }
+
+    /// Whether the viscous criterion h²/ν limits the step: only for the explicit
+    /// viscous step (the implicit ones are unconditionally stable for the diffusion).
+    pub fn viscous_criterion(&self) -> bool {
+        self.viscous_step == ViscousStep::Explicit
     }
 }
 
@@ -137,10 +148,14 @@ enum ProjectionOperators<const D: usize> {
 }
 
 impl<const D: usize> ProjectionOperators<D> {
-    fn new(gradient: SphGradient, particles: &Particles<D>, neighbors: &NeighborList) -> Self {
+    fn new(
+        gradient: ProjectionGradient,
+        particles: &Particles<D>,
+        neighbors: &NeighborList,
+    ) -> Self {
         match gradient {
-            SphGradient::Difference => ProjectionOperators::Difference,
-            SphGradient::Corrected => {
+            ProjectionGradient::Difference => ProjectionOperators::Difference,
+            ProjectionGradient::Corrected => {
                 ProjectionOperators::Corrected(operators::correction_inverses(particles, neighbors))
             }
         }
@@ -185,25 +200,29 @@ pub struct Isph<'a, const D: usize> {
     pub skin: f64,
     /// Steps one build of the lists (and so one preconditioner) serves at most.
     pub lifetime: usize,
-    /// `solver.operator` and `solver.preconditioner_support`, for the summary.
-    pub operator: crate::case::Operator,
+    /// `isph.pressure_solver.operator` and `.preconditioner_support`, for the summary.
+    pub operator: Operator,
     pub preconditioner_support: f64,
     /// The flow has an axial velocity to diffuse (`flow.kind` a Batchelor flow).
     pub axial: bool,
     pub shifting: Option<ParticleShifting<D>>,
-    /// The implicit viscous step's solver (`time.viscosity = "implicit"`), or None for
-    /// the explicit step.
+    /// The implicit viscous step's solver (`isph.viscous_step = "implicit"` or
+    /// `"crank_nicolson"`), or None for the explicit step.
     pub viscous: Option<ViscousSolver<'a>>,
-    /// `time.projection`.
+    /// `isph.projection`.
     pub projection: Projection,
-    /// `sph.gradient`: the projection's divergence and pressure gradient.
-    pub gradient: SphGradient,
-    /// `sph.density_relaxation`: γ of the density-invariance source (0: none).
+    /// `isph.gradient`: the projection's divergence and pressure gradient.
+    pub gradient: ProjectionGradient,
+    /// `isph.density_relaxation`: γ of the density-invariance source (0: none).
     pub density_relaxation: f64,
     totals: SolveTotals,
 }
 
 impl<'a, const D: usize> Isph<'a, D> {
+    /// The scheme of `config` for `physics`, with its solvers: the pressure solver
+    /// (PETSc options prefix `-pressure_`) and, for an implicit viscous step, the viscous
+    /// one (`-viscous_`).
+    ///
     /// A preconditioner is only reusable while particles keep their rows, i.e. while the
     /// neighbour lists are. To reuse one over `reuse_steps` steps the lists need a skin
     /// of twice the distance a particle may travel meanwhile: the lists built at the
@@ -212,35 +231,52 @@ impl<'a, const D: usize> Isph<'a, D> {
     /// vmax is that of the step's start). The lists then live `reuse_steps` steps, so
     /// each rebuild of theirs is one of the preconditioner's.
     pub fn new(
-        case: &crate::case::Case,
-        params: ViscosityParams<D>,
-        solver: PressureSolver<'a>,
-        viscous: Option<ViscousSolver<'a>>,
-    ) -> Self {
-        let reuse_steps = case.solver.reuse_preconditioner_steps;
-        let skin = list_skin_in_h(reuse_steps, case.time.cfl) * params.kernel.h();
-        Isph {
-            viscosity: case.sph.viscosity,
-            params,
+        config: &IsphConfig,
+        physics: SchemePhysics<D>,
+        petsc: &'a petsc::Petsc<'_>,
+        comm: &'a SimpleCommunicator,
+    ) -> petsc::Result<Self> {
+        let kernel = physics.params.kernel;
+        let solver_config = &config.pressure_solver;
+        let solver = PressureSolver::new(
+            petsc,
+            comm,
+            solver_config,
+            PRESSURE_OPTIONS_PREFIX,
+            preconditioner_cutoff(&kernel, solver_config.preconditioner_support),
+        )?;
+        let viscous = match config.viscous_step.implicit_weight() {
+            None => None,
+            Some(theta) => Some(ViscousSolver::new(
+                petsc,
+                comm,
+                &config.viscous_solver,
+                theta,
+            )?),
+        };
+        let reuse_steps = solver_config.reuse_preconditioner_steps;
+        let skin = list_skin_in_h(reuse_steps, physics.cfl) * kernel.h();
+        Ok(Isph {
+            viscosity: physics.viscosity,
+            params: physics.params,
             solver,
             skin,
             lifetime: reuse_steps,
-            operator: case.solver.operator,
-            preconditioner_support: case.solver.preconditioner_support,
-            axial: case.flow_kind().has_axial_flow(),
-            shifting: ParticleShifting::of_kind(
-                case.sph.shifting,
-                case.sph.shifting_coefficient,
-                params.kernel,
-            ),
+            operator: solver_config.operator,
+            preconditioner_support: solver_config.preconditioner_support,
+            axial: physics.axial,
+            shifting: physics.shifting,
             viscous,
-            projection: case.time.projection,
-            gradient: case.sph.gradient,
-            density_relaxation: case.sph.density_relaxation,
+            projection: config.projection,
+            gradient: config.gradient,
+            density_relaxation: config.density_relaxation,
             totals: SolveTotals::default(),
-        }
+        })
     }
 }
+
+/// The PETSc options prefix of ISPH's pressure solver (`-pressure_ksp_type`, ...).
+pub const PRESSURE_OPTIONS_PREFIX: &str = "pressure_";
 
 /// Stage 1's result: v* of every particle slot and the owned particles' new axial
 /// velocity (for an axial flow).
@@ -276,7 +312,7 @@ impl<const D: usize> Isph<'_, D> {
             });
             return Ok((intermediate, axial));
         };
-        let step = implicit_viscosity::ImplicitStep {
+        let step = implicit_viscous_step::ImplicitStep {
             comm,
             particles,
             neighbors: view.neighbors,
@@ -293,7 +329,7 @@ impl<const D: usize> Isph<'_, D> {
             comm,
             solved,
             "viscous",
-            Some("the implicit viscous solve (options -viscous_ksp_*) did not converge"),
+            Some("the implicit viscous solve (isph.viscous_solver, options -viscous_*)"),
         )?;
         Ok((intermediate, axial))
     }
@@ -340,7 +376,9 @@ impl<const D: usize> Isph<'_, D> {
     }
 }
 
-fn reference_concentration<const D: usize>(particles: &Particles<D>) -> crate::physics::particles::FieldId {
+fn reference_concentration<const D: usize>(
+    particles: &Particles<D>,
+) -> crate::physics::particles::FieldId {
     particles
         .field_id(REFERENCE_CONCENTRATION.name)
         .expect("ISPH declares the reference concentration with the density-invariance source")
@@ -379,7 +417,7 @@ fn filter_pressure<const D: usize>(
     comm: &SimpleCommunicator,
     particles: &mut Particles<D>,
     view: &StepView,
-    kernel: &crate::physics::kernel::GaussianKernel<D>,
+    kernel: &crate::physics::kernel::Kernel<D>,
 ) {
     let filtered =
         operators::shepard_average(particles, view.neighbors, kernel, &particles.pressure);
@@ -395,7 +433,7 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
     /// becomes its reference.
     fn start(
         &mut self,
-        _context: &Context<D>,
+        _comm: &SimpleCommunicator,
         particles: &mut Particles<D>,
         view: &StepView,
     ) -> anyhow::Result<()> {
@@ -411,12 +449,11 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
 
     fn advance(
         &mut self,
-        context: &Context<D>,
+        comm: &SimpleCommunicator,
         particles: &mut Particles<D>,
         view: &StepView,
         dt: f64,
     ) -> anyhow::Result<StepReport> {
-        let comm = context.comm;
         let owned = particles.owned();
         let old_velocity: Vec<SVector<f64, D>> = particles.velocity[..owned].to_vec();
         let shift = self
@@ -429,8 +466,8 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
         let (mut intermediate, axial) = self.viscous_step(comm, particles, view, dt)?;
         let viscous_seconds = started.elapsed().as_secs_f64();
         let energies_before = [
-            local_fluid_energy(particles, &old_velocity),
-            local_fluid_energy(particles, &intermediate),
+            particles.fluid_kinetic_energy(&old_velocity),
+            particles.fluid_kinetic_energy(&intermediate),
         ];
         // The axial velocity takes only the viscous step: no pressure gradient acts on it.
         if let Some(axial) = axial {
@@ -475,7 +512,12 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             &rhs,
             guess,
         );
-        let solution = settle_solve(comm, solved, "pressure", None)?;
+        let solution = settle_solve(
+            comm,
+            solved,
+            "pressure",
+            Some("the pressure solve (isph.pressure_solver, options -pressure_*)"),
+        )?;
         self.totals.add(&solution);
         match previous_gradient {
             Some(_) => {
@@ -512,7 +554,7 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             [
                 energies_before[0],
                 energies_before[1],
-                local_fluid_energy(particles, &particles.velocity),
+                particles.fluid_kinetic_energy(&particles.velocity),
             ],
         );
         // 5. Particle shifting.

@@ -2,11 +2,11 @@
 //! assembled in the PETSc global numbering the decomposition assigned
 //! ([`crate::parallel::decomposition::Decomposition::assign_rows`]), with the pinned particle eliminated
 //! and, on request, the rows of the near pairs the preconditioner is built from.
-use crate::physics::kernel::GaussianKernel;
+use crate::petsc::Index;
+use crate::physics::kernel::Kernel;
 use crate::physics::neighbors::NeighborList;
 use crate::physics::operators;
 use crate::physics::particles::{Particles, SchemeField};
-use crate::petsc::Index;
 
 /// Each particle's global row of the pressure matrix (an integer, exact in f64), numbered
 /// after every rebuild of the lists ([`number_rows`]) and carried to ghosts with them.
@@ -165,10 +165,7 @@ pub fn assemble_poisson_rows<const D: usize>(
 /// The |G(r)| below which [`assemble_poisson_rows`] leaves a pair out of the matrix the
 /// preconditioner is built from: that of r = `support_in_h` h, so pairs closer than
 /// that are kept (`solver.preconditioner_support`). None for the whole kernel support.
-pub fn preconditioner_cutoff<const D: usize>(
-    kernel: &GaussianKernel<D>,
-    support_in_h: f64,
-) -> Option<f64> {
+pub fn preconditioner_cutoff<const D: usize>(kernel: &Kernel<D>, support_in_h: f64) -> Option<f64> {
     let radius = support_in_h * kernel.h();
     (radius < kernel.support_radius())
         .then(|| kernel.gradient_factor_from_squared(radius * radius).abs())
@@ -273,7 +270,7 @@ struct SortScratch {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::physics::kernel::GaussianKernel;
+    use crate::physics::kernel::{Kernel, KernelKind};
     use crate::physics::lattice::RingLattice;
     use crate::physics::neighbors::CellGrid;
     use crate::physics::particles::Particle;
@@ -298,7 +295,7 @@ mod tests {
         for (row, id) in rows.iter_mut().zip(ids) {
             *row = id as f64;
         }
-        let kernel = GaussianKernel::<2>::new(h_over_dx * dp);
+        let kernel = Kernel::<2>::new(KernelKind::Gaussian, h_over_dx * dp);
         let extent = SVector::<f64, 2>::repeat(5.0 + kernel.support_radius());
         let grid = CellGrid::new(-extent, extent, kernel.support_radius());
         let neighbors = NeighborList::build(&grid, &kernel, &particles.position, particles.owned());
@@ -433,7 +430,7 @@ mod tests {
     fn preconditioning_rows_are_the_laplacian_of_the_pairs_within_the_support() {
         let (particles, neighbors, support) = lattice(20, 1.33);
         let h = support / 3.0;
-        let kernel = GaussianKernel::<2>::new(h);
+        let kernel = Kernel::<2>::new(KernelKind::Gaussian, h);
         assert_eq!(preconditioner_cutoff(&kernel, 3.0), None);
         let cutoff = preconditioner_cutoff(&kernel, 2.0);
         assert_eq!(

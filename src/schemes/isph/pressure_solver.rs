@@ -1,19 +1,20 @@
 //! The PETSc solver of the pressure Poisson equation: KSP (CG) and PC configured from
-//! the case with PETSc's options last, the trial set-up before the run, preconditioner
-//! reuse across steps, and the checks of every solve (converged reason, true residual).
+//! its table ([`PressureSolverConfig`]) with PETSc's options (under the solver's own
+//! prefix) last, the trial set-up before the run, preconditioner reuse across steps, and
+//! the checks of every solve (converged reason, true residual).
+use super::config::{
+    InitialGuess, Operator, Preconditioner, PressureReference, PressureSolverConfig, ResidualNorm,
+};
 use super::poisson::{
     assemble_poisson_rows, value_at_pinned_particle, RowEntries, PINNED_PARTICLE,
 };
-use crate::case::{
-    InitialGuess, Operator, Preconditioner, PressureReference, ResidualNorm, SolverConfig,
-};
 use crate::parallel::comm;
-use crate::physics::neighbors::NeighborList;
-use crate::physics::particles::Particles;
 use crate::petsc::{
     self, Index, KrylovOperator, Ksp, Matrix, Petsc, Rows, SolveInfo, SolveParams,
     SymmetricOperator, Vector,
 };
+use crate::physics::neighbors::NeighborList;
+use crate::physics::particles::Particles;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use std::time::Instant;
@@ -160,25 +161,28 @@ pub(super) fn check_on_test_matrix(
 }
 
 impl<'a> PressureSolver<'a> {
-    /// Configures KSP and PC from the case; PETSc options (`-ksp_type`, `-pc_type`, ...)
+    /// Configures KSP and PC from `solver` under the PETSc options `prefix` (e.g.
+    /// "pressure_"); PETSc options (`-pressure_ksp_type`, `-pressure_pc_type`, ...)
     /// override it, since `KSPSetFromOptions` runs last.
     pub fn new(
         petsc: &'a Petsc<'_>,
         comm: &'a SimpleCommunicator,
-        solver: &SolverConfig,
-        ranks: usize,
+        solver: &PressureSolverConfig,
+        prefix: &str,
         preconditioner_cutoff: Option<f64>,
     ) -> petsc::Result<Self> {
         let petsc_comm = petsc::Comm::new(petsc, comm);
+        let ranks = comm.size() as usize;
         let (pc_type, defaults) = petsc_preconditioner(solver.pc, ranks);
+        let option = |name: &str| format!("-{prefix}{}", name.trim_start_matches('-'));
         // A user's `-pc_hypre_boomeramg_relax_type_all` must not be overridden by our
         // per-leg defaults (PETSc reads the legs after it).
-        let relax_all = petsc.has_option("-pc_hypre_boomeramg_relax_type_all")?;
+        let relax_all = petsc.has_option(&option("-pc_hypre_boomeramg_relax_type_all"))?;
         for (name, value) in defaults {
             if relax_all && name.starts_with("-pc_hypre_boomeramg_relax_type_") {
                 continue;
             }
-            petsc.set_default_option(name, value)?;
+            petsc.set_default_option(&option(name), value)?;
         }
         let params = SolveParams {
             ksp_type: solver.ksp.clone(),
@@ -188,7 +192,7 @@ impl<'a> PressureSolver<'a> {
             max_iterations: solver.max_iterations,
             initial_guess_nonzero: solver.initial_guess == InitialGuess::Previous,
             unpreconditioned_norm: solver.residual_norm == ResidualNorm::Unpreconditioned,
-            options_prefix: None,
+            options_prefix: Some(prefix.to_string()),
         };
         // Fail early, on every rank alike, if the options are unusable.
         let ksp = Ksp::new(petsc_comm, &params)?;
@@ -197,19 +201,19 @@ impl<'a> PressureSolver<'a> {
         let pc_type = ksp.pc_type()?;
         if ranks > 1
             && matches!(pc_type.as_str(), "icc" | "ilu")
-            && !petsc.has_option("-pc_factor_mat_solver_type")?
+            && !petsc.has_option(&option("-pc_factor_mat_solver_type"))?
         {
             return Err(petsc::PetscError::Invalid(format!(
-                "-pc_type {pc_type} has no parallel implementation in PETSc ({ranks} ranks): \
-                 use solver.pc = \"icc\" (block Jacobi with ICC(0) on each rank's block), \
-                 or -pc_type bjacobi -sub_pc_type {pc_type}"
+                "-{prefix}pc_type {pc_type} has no parallel implementation in PETSc ({ranks} \
+                 ranks): use pc = \"icc\" (block Jacobi with ICC(0) on each rank's block), \
+                 or -{prefix}pc_type bjacobi -{prefix}sub_pc_type {pc_type}"
             )));
         }
         check_on_test_matrix(
             petsc_comm,
             comm.rank() as usize,
             &params,
-            "the solver options",
+            &format!("the solver options (-{prefix}*)"),
         )?;
         if solver.pc == Preconditioner::Icc && ranks > 1 && pc_type == "bjacobi" {
             log::info!(

@@ -23,13 +23,22 @@
 //!
 //! The axial velocity of a Batchelor flow is left as it is: no pressure acts on it.
 use crate::parallel::comm;
+use crate::petsc::{self, Petsc};
 use crate::physics::equation_of_state::TaitEquationOfState;
-use crate::schemes::isph::{settle_solve, PressureSolution, PressureSolver, ROW};
+use crate::physics::kernel::Kernel;
 use crate::physics::neighbors::{CellGrid, NeighborList, PairSet};
 use crate::physics::operators;
 use crate::physics::particles::Particles;
-use crate::schemes::{Context, StepView};
+use crate::schemes::isph::config::PressureSolverConfig;
+use crate::schemes::isph::{
+    preconditioner_cutoff, settle_solve, PressureSolution, PressureSolver, ROW,
+};
+use crate::schemes::StepView;
 use mpi::topology::SimpleCommunicator;
+
+/// The PETSc options prefix of the balanced start's solver (`-balanced_start_ksp_type`,
+/// ...).
+pub const OPTIONS_PREFIX: &str = "balanced_start_";
 
 /// The fields the balanced start adds to WCSPH's: the pressure matrix rows.
 pub const PARTICLE_FIELDS: &[crate::physics::particles::SchemeField] = &[ROW];
@@ -48,27 +57,60 @@ pub struct BalanceReport {
     pub ksp_iterations: [usize; 2],
 }
 
-/// The two Poisson solves of the start and the solver that makes them.
-pub struct BalancedStart<'a> {
-    pub solver: PressureSolver<'a>,
+/// The two Poisson solves of the start, the solver that makes them
+/// (`[wcsph.balanced_start_solver]`), and the cell grid of their neighbour lists.
+pub struct BalancedStart<'a, const D: usize> {
+    solver: PressureSolver<'a>,
+    kernel: Kernel<D>,
+    grid: CellGrid<D>,
 }
 
-impl BalancedStart<'_> {
+impl<'a, const D: usize> BalancedStart<'a, D> {
+    /// The start's solver of `config` (PETSc options prefix `-balanced_start_`), with
+    /// the kernel and the grid (no skin) of its lists.
+    pub fn new(
+        petsc: &'a Petsc<'_>,
+        comm: &'a SimpleCommunicator,
+        config: &PressureSolverConfig,
+        kernel: Kernel<D>,
+        grid: CellGrid<D>,
+    ) -> petsc::Result<Self> {
+        let solver = PressureSolver::new(
+            petsc,
+            comm,
+            config,
+            OPTIONS_PREFIX,
+            preconditioner_cutoff(&kernel, config.preconditioner_support),
+        )?;
+        Ok(BalancedStart {
+            solver,
+            kernel,
+            grid,
+        })
+    }
+
     /// Balances the owned particles' velocity and density on the lists of the first
     /// step, and refreshes the ghosts (collective). The rows must have been numbered
     /// ([`crate::schemes::isph::number_rows`], done by WCSPH's reorder hook while a start is
     /// pending).
-    pub fn apply<const D: usize>(
+    pub fn apply(
         &mut self,
-        context: &Context<D>,
+        comm: &SimpleCommunicator,
         particles: &mut Particles<D>,
         view: &StepView,
         eos: &TaitEquationOfState,
     ) -> anyhow::Result<BalanceReport> {
-        let comm = context.comm;
         let owned = particles.owned();
-        // The pressure matrix and the divergence read every pair from both ends.
-        let neighbors = both_way_lists(context, particles);
+        // The pressure matrix and the divergence read every pair from both ends, on the
+        // particles and ghosts of the first step (no skin: they serve this start only).
+        let neighbors = NeighborList::build_with_skin(
+            &self.grid,
+            &self.kernel,
+            &particles.position,
+            particles.owned(),
+            0.0,
+            PairSet::Both,
+        );
 
         // 1. Projection, as ISPH's with Δt = 1: A φ = -ρ ∇·v, v ← v - ∇φ/ρ.
         let divergence = operators::divergence(particles, &neighbors, &particles.velocity);
@@ -88,8 +130,7 @@ impl BalancedStart<'_> {
         view.halo.update_vectors(comm, &mut particles.velocity);
 
         // 2. The pressure of the projected velocity: A p = ρ ∂ᵢvⱼ ∂ⱼvᵢ (A = -L).
-        let velocity_gradient =
-            operators::velocity_gradient(particles, &neighbors, &context.kernel);
+        let velocity_gradient = operators::velocity_gradient(particles, &neighbors, &self.kernel);
         let rhs: Vec<f64> = (0..owned)
             .map(|a| {
                 let g = &velocity_gradient[a];
@@ -133,7 +174,7 @@ impl BalancedStart<'_> {
         })
     }
 
-    fn solve<const D: usize>(
+    fn solve(
         &mut self,
         comm: &SimpleCommunicator,
         particles: &Particles<D>,
@@ -149,21 +190,7 @@ impl BalancedStart<'_> {
             comm,
             solved,
             "balanced start",
-            Some("a Poisson solve of the balanced start (wcsph.start) did not converge"),
+            Some("a Poisson solve of the balanced start (wcsph.balanced_start_solver, options -balanced_start_*)"),
         )
     }
-}
-
-/// Neighbour lists of every owned particle holding each pair from both ends, on the
-/// particles and ghosts of the first step (no skin: they serve this start only).
-fn both_way_lists<const D: usize>(context: &Context<D>, particles: &Particles<D>) -> NeighborList {
-    let grid = CellGrid::<D>::of_domain(context.case.domain.radius, &context.kernel, 0.0);
-    NeighborList::build_with_skin(
-        &grid,
-        &context.kernel,
-        &particles.position,
-        particles.owned(),
-        0.0,
-        PairSet::Both,
-    )
 }

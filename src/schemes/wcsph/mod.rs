@@ -19,21 +19,29 @@
 //! 6. with `sph.shifting`, the particle shift planned from xⁿ ([`crate::physics::shifting`]).
 //!
 //! With `wcsph.start = "balanced"` the initial velocity and density are first made
-//! consistent with the wall and with each other ([`crate::schemes::wcsph::balanced_start`]).
+//! consistent with the wall and with each other ([`balanced_start`]).
 //!
 //! Dummy boundary particles evolve their density by continuity like fluid, but the step
-//! neither moves them nor changes their velocity (that of the wall, `domain.wall`).
+//! neither moves them nor changes their velocity: their boundary does
+//! ([`crate::boundary`]).
+//!
+//! The scheme's configuration is the `[wcsph]` table ([`config`]); it is built from it by
+//! [`Wcsph::new`].
 pub mod balanced_start;
+pub mod config;
 
-use crate::schemes::wcsph::balanced_start::{BalanceReport, BalancedStart};
 use crate::parallel::comm;
 use crate::physics::equation_of_state::TaitEquationOfState;
 use crate::physics::neighbors::PairSet;
-use crate::physics::operators::{self, sum_over_pairs_once, ArtificialStress, Pair, PressureGradientForm};
+use crate::physics::operators::{
+    self, sum_over_pairs_once, ArtificialStress, Pair, PressureGradientForm,
+};
 use crate::physics::particles::{Particles, SchemeField};
-use crate::schemes::{Context, Scheme, StepReport, StepView};
 use crate::physics::shifting::ParticleShifting;
 use crate::physics::viscosity::{self, ViscosityModel, ViscosityParams};
+use crate::schemes::wcsph::balanced_start::{BalanceReport, BalancedStart};
+use crate::schemes::{Scheme, SchemePhysics, StepReport, StepView};
+use config::{WcsphConfig, WcsphStart};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use nalgebra::SVector;
@@ -52,13 +60,18 @@ pub const AXIAL_RATE: SchemeField = SchemeField {
     snapshot: true,
 };
 
-/// The particle fields WCSPH adds to the shared ones, for a flow with or without axial
-/// velocity.
-pub fn particle_fields(axial: bool) -> &'static [SchemeField] {
-    if axial {
-        &[DENSITY_RATE, AXIAL_RATE]
-    } else {
-        &[DENSITY_RATE]
+impl WcsphConfig {
+    /// The particle fields WCSPH adds to the shared ones, for a flow with or without
+    /// axial velocity; with the balanced start also its pressure matrix rows.
+    pub fn particle_fields(&self, axial: bool) -> Vec<SchemeField> {
+        let mut fields = vec![DENSITY_RATE];
+        if axial {
+            fields.push(AXIAL_RATE);
+        }
+        if self.start == WcsphStart::Balanced {
+            fields.extend_from_slice(balanced_start::PARTICLE_FIELDS);
+        }
+        fields
     }
 }
 
@@ -126,35 +139,38 @@ pub struct Wcsph<'a, const D: usize> {
     pub eos: TaitEquationOfState,
     pub shifting: Option<ParticleShifting<D>>,
     /// The balanced start still to make (`wcsph.start = "balanced"`), and what it did.
-    pub start: Option<BalancedStart<'a>>,
+    pub start: Option<BalancedStart<'a, D>>,
     balance: Option<BalanceReport>,
     previous_dt: f64,
 }
 
 impl<'a, const D: usize> Wcsph<'a, D> {
-    #[allow(clippy::too_many_arguments)]
+    /// The scheme of `config` for `physics` at the sound speed `sound_speed`
+    /// ([`WcsphConfig::sound_speed`]), with the balanced start still to make, if any.
     pub fn new(
-        viscosity: ViscosityModel,
-        params: ViscosityParams<D>,
-        eos: TaitEquationOfState,
-        shifting: Option<ParticleShifting<D>>,
-        density_diffusion: f64,
-        artificial_stress: Option<ArtificialStress>,
-        pressure_gradient: PressureGradientForm,
-        start: Option<BalancedStart<'a>>,
+        config: &WcsphConfig,
+        physics: SchemePhysics<D>,
+        sound_speed: f64,
+        start: Option<BalancedStart<'a, D>>,
     ) -> Self {
+        let kernel = physics.params.kernel;
+        let eos = TaitEquationOfState::new(physics.rest_density, sound_speed);
         // δ h c₀ from δ.
-        let density_diffusion = density_diffusion * params.kernel.h() * eos.sound_speed;
+        let density_diffusion = config.density_diffusion * kernel.h() * eos.sound_speed;
         Wcsph {
             terms: PairTerms {
-                pressure_gradient,
-                artificial_stress,
-                viscosity,
-                params,
+                pressure_gradient: config.pressure_gradient,
+                artificial_stress: ArtificialStress::new(
+                    config.artificial_stress,
+                    &kernel,
+                    physics.spacing,
+                ),
+                viscosity: physics.viscosity,
+                params: physics.params,
                 density_diffusion,
             },
             eos,
-            shifting,
+            shifting: physics.shifting,
             start,
             balance: None,
             previous_dt: 0.0,
@@ -166,15 +182,15 @@ impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
     /// The balanced start, if asked for; its solver is released after it.
     fn start(
         &mut self,
-        context: &Context<D>,
+        comm: &SimpleCommunicator,
         particles: &mut Particles<D>,
         view: &StepView,
     ) -> anyhow::Result<()> {
         let Some(mut start) = self.start.take() else {
             return Ok(());
         };
-        let report = start.apply(context, particles, view, &self.eos)?;
-        if context.comm.rank() == 0 {
+        let report = start.apply(comm, particles, view, &self.eos)?;
+        if comm.rank() == 0 {
             log::info!(
                 "balanced start: projection changed v by up to {:.3e}; pressure {:.4} to {:.4}, \
                  density within {:.3e} of rho0 (KSP {} + {} its)",
@@ -210,12 +226,11 @@ impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
 
     fn advance(
         &mut self,
-        context: &Context<D>,
+        comm: &SimpleCommunicator,
         particles: &mut Particles<D>,
         view: &StepView,
         dt: f64,
     ) -> anyhow::Result<StepReport> {
-        let comm = context.comm;
         let shift = self
             .shifting
             .map(|shifting| shifting.plan(particles, view.neighbors, dt));

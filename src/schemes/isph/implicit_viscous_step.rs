@@ -1,4 +1,4 @@
-//! The implicit viscous step (`time.viscosity = "implicit"` or `"crank_nicolson"`): the
+//! The implicit viscous step (`isph.viscous_step = "implicit"` or `"crank_nicolson"`): the
 //! intermediate velocity from the θ-scheme on the viscous term,
 //!
 //!   (I − θ Δt Π) v* = vⁿ + (1 − θ) Δt Π(vⁿ),   Πₐ(v) = Σᵦ Cₐᵦ (vₐ − vᵦ),
@@ -21,14 +21,16 @@
 //! interleaved (row D·a + i is component i of particle a). The axial velocity of the
 //! Batchelor flows is one more scalar system, with the model's axial coupling.
 //!
-//! The solver is its own PETSc KSP with the options prefix `viscous_` (`-viscous_ksp_type`,
-//! `-viscous_pc_type`, ...), so the pressure's `-ksp_*` options do not reach it.
+//! The solver is its own PETSc KSP, configured from `[isph.viscous_solver]` with the
+//! options prefix `viscous_` (`-viscous_ksp_type`, `-viscous_pc_type`, ...), so the
+//! pressure solver's options do not reach it.
+use super::config::ViscousSolverConfig;
 use super::pressure_solver::check_on_test_matrix;
 use crate::parallel::comm;
+use crate::petsc::{self, Index, Ksp, Matrix, Petsc, Rows, SolveInfo, SolveParams, Vector};
 use crate::physics::neighbors::NeighborList;
 use crate::physics::operators::{self, Pair};
 use crate::physics::particles::Particles;
-use crate::petsc::{self, Index, Ksp, Matrix, Petsc, Rows, SolveInfo, SolveParams, Vector};
 use crate::physics::viscosity::{axial_coupling, ViscosityModel, ViscosityParams};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
@@ -37,13 +39,6 @@ use rayon::prelude::*;
 
 /// Prefix of the viscous solver's PETSc options.
 pub const OPTIONS_PREFIX: &str = "viscous_";
-
-/// Defaults of the viscous solve, before the `-viscous_*` options: CG with Jacobi. The
-/// matrix is Vₐ(I − Δt Π), strongly diagonally dominant at the steps the other criteria
-/// allow (Δt ν/h² of order 1), so a few Jacobi-preconditioned iterations from vⁿ reach
-/// the tolerance; rtol 1e-10 on ‖b − A x‖ puts the solve's error far below the step's.
-const DEFAULT_RTOL: f64 = 1e-10;
-const DEFAULT_MAX_ITERATIONS: usize = 1000;
 
 /// This rank's rows of Vₐ(I − Δt Π) in PETSc's compressed-row form, B unknowns per
 /// particle, global columns.
@@ -197,15 +192,16 @@ impl<'a> ViscousSolver<'a> {
     pub fn new(
         petsc: &'a Petsc<'_>,
         comm: &'a SimpleCommunicator,
+        config: &ViscousSolverConfig,
         theta: f64,
     ) -> petsc::Result<Self> {
         let petsc_comm = petsc::Comm::new(petsc, comm);
         let params = SolveParams {
-            ksp_type: "cg".into(),
-            pc_type: "jacobi".into(),
-            rtol: DEFAULT_RTOL,
+            ksp_type: config.ksp.clone(),
+            pc_type: config.pc.clone(),
+            rtol: config.rtol,
             atol: 0.0,
-            max_iterations: DEFAULT_MAX_ITERATIONS,
+            max_iterations: config.max_iterations,
             initial_guess_nonzero: true,
             unpreconditioned_norm: true,
             options_prefix: Some(OPTIONS_PREFIX.into()),
@@ -380,7 +376,7 @@ impl<const D: usize> ImplicitStep<'_, D> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::physics::kernel::GaussianKernel;
+    use crate::physics::kernel::{Kernel, KernelKind};
     use crate::physics::lattice::RingLattice;
     use crate::physics::neighbors::CellGrid;
     use crate::physics::particles::Particle;
@@ -419,7 +415,7 @@ mod tests {
         for (row, id) in particles.field_mut(field).iter_mut().zip(ids) {
             *row = id as f64;
         }
-        let kernel = GaussianKernel::<2>::new(1.33 * dp);
+        let kernel = Kernel::<2>::new(KernelKind::Gaussian, 1.33 * dp);
         let extent = SVector::<f64, 2>::repeat(3.0 + kernel.support_radius());
         let grid = CellGrid::new(-extent, extent, kernel.support_radius());
         let neighbors = NeighborList::build(&grid, &kernel, &particles.position, particles.owned());
