@@ -234,6 +234,23 @@ impl<'u> Petsc<'u> {
     /// PETSc 3.18 reads only in PetscFinalize ([`READ_AT_FINALIZE`]). An option the
     /// case's defaults were checked against counts as read, even if its PC never reads it.
     pub fn unused_options(&self) -> Result<Vec<String>> {
+        let defaults = self.defaults.borrow();
+        Ok(self
+            .options_left()?
+            .into_iter()
+            .filter(|(name, _)| {
+                !(defaults.contains(name) || READ_AT_FINALIZE.contains(&name.as_str()))
+            })
+            .map(|(name, value)| match value {
+                Some(value) => format!("-{name} {value}"),
+                None => format!("-{name}"),
+            })
+            .collect())
+    }
+
+    /// Every option in the database that nothing has read so far, as (name without the
+    /// leading '-', value).
+    pub fn options_left(&self) -> Result<Vec<(String, Option<String>)>> {
         let mut count: Index = 0;
         let mut names: *mut *mut c_char = std::ptr::null_mut();
         let mut values: *mut *mut c_char = std::ptr::null_mut();
@@ -243,8 +260,7 @@ impl<'u> Petsc<'u> {
             ffi::PetscOptionsLeftGet(std::ptr::null_mut(), &mut count, &mut names, &mut values)
         };
         error::check("PetscOptionsLeftGet", code)?;
-        let defaults = self.defaults.borrow();
-        let mut unused = Vec::new();
+        let mut left = Vec::new();
         for k in 0..count.max(0) as usize {
             // SAFETY: both arrays hold `count` entries; names are NUL-terminated strings,
             // values NUL-terminated or NULL (an option without a value).
@@ -256,21 +272,61 @@ impl<'u> Petsc<'u> {
                         .then(|| CStr::from_ptr(value).to_string_lossy().into_owned()),
                 )
             };
-            let name = name.trim_start_matches('-').to_string();
-            if defaults.contains(&name) || READ_AT_FINALIZE.contains(&name.as_str()) {
-                continue;
-            }
-            unused.push(match value {
-                Some(value) => format!("-{name} {value}"),
-                None => format!("-{name}"),
-            });
+            left.push((name.trim_start_matches('-').to_string(), value));
         }
         // SAFETY: returns the arrays PetscOptionsLeftGet allocated, once.
         let code = unsafe {
             ffi::PetscOptionsLeftRestore(std::ptr::null_mut(), &mut count, &mut names, &mut values)
         };
         error::check("PetscOptionsLeftRestore", code)?;
-        Ok(unused)
+        Ok(left)
+    }
+
+    /// Gives every unprefixed solver option not read so far (`-ksp_*`, `-pc_*`, `-sub_*`,
+    /// `-mg_*`) to the solver of options `prefix`, as if it had been given under that
+    /// prefix (unless that was given too), and returns the (old, new) names.
+    pub fn prefix_solver_options(&self, prefix: &str) -> Result<Vec<(String, String)>> {
+        const SOLVER_OPTIONS: [&str; 4] = ["ksp_", "pc_", "sub_", "mg_"];
+        let mut moved = Vec::new();
+        for (name, value) in self.options_left()? {
+            if !SOLVER_OPTIONS.iter().any(|start| name.starts_with(start)) {
+                continue;
+            }
+            let (old, new) = (format!("-{name}"), format!("-{prefix}{name}"));
+            if self.has_option(&new)? {
+                continue;
+            }
+            self.rename_option(&old, &new, value.as_deref())?;
+            moved.push((old, new));
+        }
+        Ok(moved)
+    }
+
+    /// Moves the option `-from` to `-to` (its value with it) in the global database, as
+    /// if it had been given under that name.
+    pub fn rename_option(&self, from: &str, to: &str, value: Option<&str>) -> Result<()> {
+        let from = CString::new(from).map_err(|_| PetscError::invalid("option holds NUL"))?;
+        let to = CString::new(to).map_err(|_| PetscError::invalid("option holds NUL"))?;
+        let value = value
+            .map(CString::new)
+            .transpose()
+            .map_err(|_| PetscError::invalid("value holds NUL"))?;
+        // SAFETY: the strings are NUL-terminated and live across the calls; a NULL value
+        // sets an option without one; NULL options mean the global database.
+        unsafe {
+            error::check(
+                "PetscOptionsSetValue",
+                ffi::PetscOptionsSetValue(
+                    std::ptr::null_mut(),
+                    to.as_ptr(),
+                    value.as_ref().map_or(std::ptr::null(), |v| v.as_ptr()),
+                ),
+            )?;
+            error::check(
+                "PetscOptionsClearValue",
+                ffi::PetscOptionsClearValue(std::ptr::null_mut(), from.as_ptr()),
+            )
+        }
     }
 }
 

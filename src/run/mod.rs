@@ -134,6 +134,7 @@ fn run_in<const D: usize>(case: &Case, options: &RunOptions) -> anyhow::Result<R
     petsc_args.extend(options.petsc_options.iter().cloned());
     let petsc =
         Petsc::initialize(options.universe, &petsc_args).context("PETSc initialisation failed")?;
+    setup::route_unprefixed_solver_options(&petsc, case, resumed_from.is_some(), rank)?;
     let physics = setup::scheme_physics(case, kernel, &resolved);
     let resumed = resumed_from.is_some();
     let mut scheme = setup::build_scheme(case, physics, &petsc, comm, sound_speed, resumed)?;
@@ -203,10 +204,21 @@ fn run_in<const D: usize>(case: &Case, options: &RunOptions) -> anyhow::Result<R
         &totals,
         &result,
     );
-    let written = if rank == 0 {
+    end_run(comm, summary, &output.paths, result, &scheme.closing_note())
+}
+
+/// `summary.json` however the run ended (collective), and the closing log line.
+fn end_run(
+    comm: &SimpleCommunicator,
+    summary: RunSummary,
+    paths: &crate::io::OutputPaths,
+    result: anyhow::Result<Outcome>,
+    closing_note: &str,
+) -> anyhow::Result<RunSummary> {
+    let written = if comm.rank() == 0 {
         summary
-            .write(&output.paths.summary())
-            .with_context(|| format!("cannot write {}", output.paths.summary().display()))
+            .write(&paths.summary())
+            .with_context(|| format!("cannot write {}", paths.summary().display()))
     } else {
         Ok(())
     };
@@ -216,16 +228,15 @@ fn run_in<const D: usize>(case: &Case, options: &RunOptions) -> anyhow::Result<R
     match outcome {
         Outcome::Stopped => log::info!(
             "stopped on request (SIGUSR1) at t = {} (step {}) after a snapshot; continue with --resume",
-            totals.time,
-            totals.steps
+            summary.final_time,
+            summary.steps
         ),
         Outcome::Finished => log::info!(
-            "done: {} steps to t = {:.4} in {:.1} s{}; output in {}",
-            totals.steps,
-            totals.time,
+            "done: {} steps to t = {:.4} in {:.1} s{closing_note}; output in {}",
+            summary.steps,
+            summary.final_time,
             summary.wall_seconds,
-            scheme.closing_note(),
-            output.paths.dir.display()
+            paths.dir.display()
         ),
     }
     Ok(summary)

@@ -257,6 +257,34 @@ pub fn build_scheme<'p, const D: usize>(
     })
 }
 
+/// The solver the unprefixed PETSc solver options (`-ksp_type`, `-pc_type`, ...) reached
+/// before each solver had its own prefix, and still reach for one more release, each
+/// named in a warning line: ISPH's pressure solver, or WCSPH's balanced start.
+pub fn route_unprefixed_solver_options(
+    petsc: &Petsc,
+    case: &Case,
+    resumed: bool,
+    rank: usize,
+) -> anyhow::Result<()> {
+    let (prefix, solver) = match case.scheme {
+        SchemeKind::Isph => (crate::schemes::isph::PRESSURE_OPTIONS_PREFIX, "pressure solver"),
+        SchemeKind::Wcsph if case.wcsph.start == WcsphStart::Balanced && !resumed => (
+            crate::schemes::wcsph::balanced_start::OPTIONS_PREFIX,
+            "balanced start's solver",
+        ),
+        SchemeKind::Wcsph => return Ok(()),
+    };
+    for (old, new) in petsc.prefix_solver_options(prefix)? {
+        if rank == 0 {
+            log::warn!(
+                "{old} is now {new}: an unprefixed solver option reaches the {solver} for one \
+                 more release"
+            );
+        }
+    }
+    Ok(())
+}
+
 /// The output files, new or (resumed) reopened after the resumed step (collective).
 pub fn open_output(
     comm: &SimpleCommunicator,

@@ -24,7 +24,7 @@ pub struct StabilityLimits {
     /// The kinematic viscosity ν.
     pub nu: f64,
     /// Whether h²/ν limits the step: not when the viscous term is implicit
-    /// (`time.viscosity = "implicit"`).
+    /// (`isph.viscous_step = "implicit"`).
     pub viscous_criterion: bool,
     pub cfl: f64,
     pub sound_speed: Option<f64>,

@@ -58,17 +58,17 @@ fn bad_input_is_one_line_error_on_every_rank_count() {
             vec![
                 good.clone(),
                 "--set".into(),
-                "solver.reuse_preconditioner_steps=0".into(),
+                "isph.pressure_solver.reuse_preconditioner_steps=0".into(),
             ],
-            "solver.reuse_preconditioner_steps",
+            "isph.pressure_solver.reuse_preconditioner_steps",
         ),
         (
             vec![
                 good.clone(),
                 "--set".into(),
-                "solver.residual_norm=true".into(),
+                "isph.pressure_solver.residual_norm=true".into(),
             ],
-            "solver.residual_norm",
+            "isph.pressure_solver.residual_norm",
         ),
         (
             vec![dir.path().join("missing.toml").to_str().unwrap().into()],
@@ -125,11 +125,11 @@ fn wcsph_refuses_a_sound_speed_with_mach_above_0_3() {
 #[test]
 fn wcsph_refuses_the_isph_projection_options_with_the_reason() {
     for (option, reason) in [
-        ("time.viscosity=crank_nicolson", "sound-speed"),
-        ("time.viscosity=implicit", "sound-speed"),
-        ("time.projection=incremental", "no pressure projection"),
-        ("sph.gradient=corrected", "ISPH's projection"),
-        ("sph.density_relaxation=0.1", "continuity"),
+        ("isph.viscous_step=crank_nicolson", "sound-speed"),
+        ("isph.viscous_step=implicit", "sound-speed"),
+        ("isph.projection=incremental", "no pressure projection"),
+        ("isph.gradient=corrected", "ISPH's projection"),
+        ("isph.density_relaxation=0.1", "continuity"),
     ] {
         let dir = tempfile::tempdir().unwrap();
         let output = small_dipole(1, dir.path(), &["--set", "scheme=wcsph", "--set", option]);

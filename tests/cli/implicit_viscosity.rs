@@ -1,4 +1,4 @@
-//! The implicit viscous step (`time.viscosity = "implicit" | "crank_nicolson"`): the
+//! The implicit viscous step (`isph.viscous_step = "implicit" | "crank_nicolson"`): the
 //! exact vortex decay at steps past the viscous limit, every model; rank counts; the
 //! `-viscous_` options prefix of its solver (WCSPH's refusal is in `bad_input`).
 use crate::common::*;
@@ -10,7 +10,7 @@ fn low_reynolds_vortex(model: &str, viscosity: &str) -> (usize, Vec<String>, f64
     let dir = tempfile::tempdir().unwrap();
     let (model, viscosity) = (
         format!("sph.viscosity={model}"),
-        format!("time.viscosity={viscosity}"),
+        format!("isph.viscous_step={viscosity}"),
     );
     let overrides = [
         "domain.radius=10",
@@ -76,7 +76,7 @@ fn the_block_system_gives_the_same_particles_on_one_two_and_three_ranks() {
         "time.end=0.8",
         "output.interval=0.4",
         "sph.viscosity=monaghan_cleary",
-        "time.viscosity=crank_nicolson",
+        "isph.viscous_step=crank_nicolson",
     ];
     let (dirs, differences) = compare_rank_counts("lamb_oseen_dipole.toml", &overrides);
     for (dv, dp) in differences {
@@ -95,7 +95,7 @@ fn the_block_system_gives_the_same_particles_on_one_two_and_three_ranks() {
 /// directory (returned with the output).
 fn implicit_dipole(petsc: &[&str]) -> (tempfile::TempDir, std::process::Output) {
     let dir = tempfile::tempdir().unwrap();
-    let args = [&["--set", "time.viscosity=implicit", "--"][..], petsc].concat();
+    let args = [&["--set", "isph.viscous_step=implicit", "--"][..], petsc].concat();
     let output = small_dipole(2, dir.path(), &args);
     (dir, output)
 }

@@ -1,8 +1,8 @@
-//! The incremental pressure projections (`time.projection = "incremental"` and
+//! The incremental pressure projections (`isph.projection = "incremental"` and
 //! `"incremental_filtered"`): the same isolated-vortex decay, rank counts, and resume to
 //! the bit (the previous pressure is state they carry over the step), the latter also
-//! with the corrected operators (`sph.gradient = "corrected"`); and the
-//! density-invariance source (`sph.density_relaxation`), whose reference concentration
+//! with the corrected operators (`isph.gradient = "corrected"`); and the
+//! density-invariance source (`isph.density_relaxation`), whose reference concentration
 //! is state too. WCSPH's refusals are in `bad_input`.
 use crate::common::*;
 use crate::resume_and_stop::whole_and_resumed_runs;
@@ -10,16 +10,16 @@ use crate::resume_and_stop::whole_and_resumed_runs;
 #[test]
 fn projection_options_agree_over_ranks_and_resume_to_the_bit_on_one_rank() {
     // The two increments, the filtered one with the corrected operators
-    // (`sph.gradient`), whose Mₐ⁻¹ is the step's own, and the density source with
+    // (`isph.gradient`), whose Mₐ⁻¹ is the step's own, and the density source with
     // shifting, whose reference is each particle's concentration at t = 0.
     for options in [
-        &["time.projection=incremental"][..],
-        &["time.projection=incremental_filtered"],
+        &["isph.projection=incremental"][..],
+        &["isph.projection=incremental_filtered"],
         &[
-            "time.projection=incremental_filtered",
-            "sph.gradient=corrected",
+            "isph.projection=incremental_filtered",
+            "isph.gradient=corrected",
         ],
-        &["sph.density_relaxation=0.1", "sph.shifting=fickian"],
+        &["isph.density_relaxation=0.1", "sph.shifting=fickian"],
     ] {
         let name = options.join(" ");
         let overrides = [
@@ -33,7 +33,7 @@ fn projection_options_agree_over_ranks_and_resume_to_the_bit_on_one_rank() {
             assert!(dp < 1e-7, "{name}: pressure differs by {dp:e} (relative)");
         }
         // With the implicit viscous step too, whose solver starts from vⁿ.
-        let extra = [options, &["time.viscosity=crank_nicolson"]].concat();
+        let extra = [options, &["isph.viscous_step=crank_nicolson"]].concat();
         let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole.toml", 1, 48, 1.0, &extra);
         assert!(dv == 0.0 && dp == 0.0, "{name}, 1 rank: {dv:e}, {dp:e}");
     }
@@ -44,7 +44,7 @@ fn the_incremental_projection_keeps_the_exact_vortex_decay() {
     // R = 10, nr = 60, t = 2, Morris, 2 ranks (as the standard projection's test).
     let vmax_error = |projection: &str| {
         let dir = tempfile::tempdir().unwrap();
-        let projection = format!("time.projection={projection}");
+        let projection = format!("isph.projection={projection}");
         let overrides = [
             "domain.radius=10",
             "domain.rings=60",

@@ -1,6 +1,6 @@
 //! What the projection's options do at Re = 5000: the kernel-gradient-corrected
-//! operators (`sph.gradient = "corrected"`) and the density-invariance source
-//! (`sph.density_relaxation`). Their rank agreement and resume are checked with the
+//! operators (`isph.gradient = "corrected"`) and the density-invariance source
+//! (`isph.density_relaxation`). Their rank agreement and resume are checked with the
 //! incremental projections (`projection`), WCSPH's refusals in `bad_input`.
 use crate::common::*;
 use std::path::Path;
@@ -47,7 +47,7 @@ fn the_corrected_projection_and_the_density_source_dissipate_less_at_re5000() {
     let [plain, corrected, relaxed] = [(); 3].map(|_| tempfile::tempdir().unwrap());
     let common = [
         "domain.rings=63",
-        "solver.pc=icc",
+        "isph.pressure_solver.pc=icc",
         "output.interval=7",
         "sph.shifting=fickian",
     ];
@@ -57,13 +57,13 @@ fn the_corrected_projection_and_the_density_source_dissipate_less_at_re5000() {
         2,
         case,
         corrected.path(),
-        &[&common[..], &["sph.gradient=corrected"]].concat(),
+        &[&common[..], &["isph.gradient=corrected"]].concat(),
     );
     run_case(
         2,
         case,
         relaxed.path(),
-        &[&common[..], &["sph.density_relaxation=0.1"]].concat(),
+        &[&common[..], &["isph.density_relaxation=0.1"]].concat(),
     );
     let lost = [&plain, &corrected, &relaxed].map(|dir| energy_lost(dir.path()));
     let projection = [&plain, &corrected, &relaxed].map(|dir| projection_loss(dir.path()));

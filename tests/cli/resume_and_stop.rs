@@ -170,10 +170,10 @@ fn a_resumed_run_continues_as_if_never_stopped() {
     // Reuse 3: the snapshot at t = 1 falls inside a reuse period (with 4 it ends one,
     // and the test would pass without the rebuild).
     let reuse = [
-        "solver.pc=hypre",
-        "solver.initial_guess=previous",
-        "solver.reuse_preconditioner_steps=3",
-        "solver.preconditioner_support=2.5",
+        "isph.pressure_solver.pc=hypre",
+        "isph.pressure_solver.initial_guess=previous",
+        "isph.pressure_solver.reuse_preconditioner_steps=3",
+        "isph.pressure_solver.preconditioner_support=2.5",
     ];
     let (dv, dp) = whole_and_resumed_runs("lamb_oseen_dipole.toml", 1, 48, 1.0, &reuse);
     assert!(

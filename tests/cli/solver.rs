@@ -36,7 +36,7 @@ fn the_residual_norm_reaches_petsc_and_every_solve_reports_its_true_residual() {
     for (extra, norm) in [
         (&[][..], "preconditioned"),
         (
-            &["--set", "solver.residual_norm=unpreconditioned"][..],
+            &["--set", "isph.pressure_solver.residual_norm=unpreconditioned"][..],
             "unpreconditioned",
         ),
         (&["--", "-ksp_norm_type", "natural"][..], "natural"),
@@ -180,7 +180,7 @@ fn cg_with_restricted_additive_schwarz_warns_that_it_is_not_symmetric() {
 #[test]
 fn a_failed_pressure_solve_stops_with_a_message_after_writing_the_state() {
     let dir = tempfile::tempdir().unwrap();
-    let output = small_dipole(2, dir.path(), &["--set", "solver.max_iterations=3"]);
+    let output = small_dipole(2, dir.path(), &["--set", "isph.pressure_solver.max_iterations=3"]);
     assert!(!output.status.success());
     let text = stderr(&output);
     let error = text
@@ -251,9 +251,9 @@ fn boomeramg_with_the_null_space_is_warned_about() {
         dir.path(),
         &[
             "--set",
-            "solver.pc=hypre",
+            "isph.pressure_solver.pc=hypre",
             "--set",
-            "solver.pressure_reference=nullspace",
+            "isph.pressure_solver.pressure_reference=nullspace",
             "--set",
             "time.max_steps=1",
         ],
@@ -261,7 +261,7 @@ fn boomeramg_with_the_null_space_is_warned_about() {
     // Whether this first step converges or not, the user was told beforehand.
     let text = stderr(&output);
     assert!(
-        text.contains("BoomerAMG with solver.pressure_reference = \"nullspace\""),
+        text.contains("BoomerAMG with isph.pressure_solver.pressure_reference = \"nullspace\""),
         "{text}"
     );
 }
@@ -273,9 +273,9 @@ fn a_reused_preconditioner_gives_the_same_flow_with_fewer_set_ups() {
     // interval, since every snapshot ends the lists' life.
     let common = [
         "--set",
-        "solver.pc=hypre",
+        "isph.pressure_solver.pc=hypre",
         "--set",
-        "solver.initial_guess=previous",
+        "isph.pressure_solver.initial_guess=previous",
         "--set",
         "time.end=2.4",
         "--set",
@@ -285,7 +285,7 @@ fn a_reused_preconditioner_gives_the_same_flow_with_fewer_set_ups() {
     assert_success(&small_dipole(2, fresh.path(), &common));
     let reused = tempfile::tempdir().unwrap();
     let mut args = common.to_vec();
-    args.extend(["--set", "solver.reuse_preconditioner_steps=4"]);
+    args.extend(["--set", "isph.pressure_solver.reuse_preconditioner_steps=4"]);
     assert_success(&small_dipole(2, reused.path(), &args));
 
     let (steps, fresh_setups) = (
@@ -322,7 +322,7 @@ fn the_null_space_gives_the_pinned_pressure_field() {
     let pinned = tempfile::tempdir().unwrap();
     assert_success(&small_dipole(2, pinned.path(), &[]));
     let free = tempfile::tempdir().unwrap();
-    let args = ["--set", "solver.pressure_reference=nullspace"];
+    let args = ["--set", "isph.pressure_solver.pressure_reference=nullspace"];
     assert_success(&small_dipole(2, free.path(), &args));
     let (_, _, pressure) = last_snapshot(pinned.path());
     let (_, _, other_pressure) = last_snapshot(free.path());
@@ -338,7 +338,7 @@ fn the_symmetric_operator_gives_the_flow_and_iterations_of_petsc_aij() {
     // Three ranks: rows coupled to both other ranks' columns go through the ghost scatter.
     let runs: Vec<tempfile::TempDir> = (0..2).map(|_| tempfile::tempdir().unwrap()).collect();
     for (dir, operator) in runs.iter().zip(["symmetric", "aij"]) {
-        let set = format!("solver.operator={operator}");
+        let set = format!("isph.pressure_solver.operator={operator}");
         assert_success(&small_dipole(3, dir.path(), &["--set", &set]));
         assert_eq!(summary(dir.path())["krylov_operator"], operator);
     }
@@ -364,12 +364,12 @@ fn a_preconditioner_from_the_near_pairs_changes_iterations_not_the_flow() {
     let runs: Vec<tempfile::TempDir> = (0..3).map(|_| tempfile::tempdir().unwrap()).collect();
     let settings: [&[&str]; 3] = [
         &[],
-        &["--set", "solver.preconditioner_support=2"],
+        &["--set", "isph.pressure_solver.preconditioner_support=2"],
         &[
             "--set",
-            "solver.preconditioner_support=2",
+            "isph.pressure_solver.preconditioner_support=2",
             "--set",
-            "solver.operator=aij",
+            "isph.pressure_solver.operator=aij",
         ],
     ];
     for (dir, extra) in runs.iter().zip(settings) {

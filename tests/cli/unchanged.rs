@@ -32,8 +32,8 @@ const RUNS: &[(&str, &str, &[&str])] = &[
         &[
             "time.end=1",
             "output.interval=0.5",
-            "sph.gradient=corrected",
-            "sph.density_relaxation=0.1",
+            "isph.gradient=corrected",
+            "isph.density_relaxation=0.1",
             "sph.shifting=fickian",
         ],
     ),

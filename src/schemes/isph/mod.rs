@@ -85,17 +85,17 @@ impl IsphConfig {
 pub struct SolverSummary {
     pub mean_ksp_iterations: f64,
     pub max_ksp_iterations: usize,
-    /// The norm `solver.rtol` was measured in (`solver.residual_norm`, or
+    /// The norm `isph.pressure_solver.rtol` was measured in (its `residual_norm`, or
     /// `-ksp_norm_type`; "-" before a solve).
     pub residual_norm: String,
     /// Largest ‖b - A p‖ / ‖b‖ over the pressure solves.
     pub max_true_residual: f64,
     pub preconditioner: String,
-    /// How CG multiplies by the pressure matrix (`solver.operator`).
+    /// How CG multiplies by the pressure matrix (`isph.pressure_solver.operator`).
     pub krylov_operator: String,
     /// Nonzeros of the last pressure matrix.
     pub pressure_matrix_nonzeros: usize,
-    /// `solver.preconditioner_support` in units of h.
+    /// `isph.pressure_solver.preconditioner_support` in units of h.
     pub preconditioner_support: f64,
     /// Nonzeros of the last matrix the preconditioner was built from: A's, or fewer with
     /// `preconditioner_support` < 3.
@@ -139,7 +139,7 @@ impl SolveTotals {
     }
 }
 
-/// The projection's divergence of v* and pressure gradient (`sph.gradient`): the
+/// The projection's divergence of v* and pressure gradient (`isph.gradient`): the
 /// paper's difference forms, or both kernel-gradient corrected with the step's Mₐ⁻¹
 /// (the positions do not move before the projection).
 enum ProjectionOperators<const D: usize> {
@@ -336,6 +336,89 @@ impl<const D: usize> Isph<'_, D> {
 }
 
 impl<const D: usize> Isph<'_, D> {
+    /// Stage 2: A p = -(ρ/Δt) ∇·v* (with the density-invariance source, if any), solved
+    /// from the previous pressure (or, for the increment, from 0); the particles'
+    /// pressure becomes the solution (or gains it) and the ghosts are refreshed.
+    fn pressure_stage(
+        &mut self,
+        comm: &SimpleCommunicator,
+        particles: &mut Particles<D>,
+        view: &StepView,
+        (operators, intermediate): (&ProjectionOperators<D>, &[SVector<f64, D>]),
+        dt: f64,
+    ) -> anyhow::Result<PressureSolution> {
+        let owned = particles.owned();
+        let mut divergence = operators.divergence(particles, view.neighbors, intermediate);
+        self.add_density_error(comm, particles, view, dt, &mut divergence);
+        let rhs: Vec<f64> = (0..owned)
+            .map(|a| -particles.density[a] / dt * divergence[a])
+            .collect();
+        let incremental = self.projection.is_incremental();
+        // The increment's guess is 0; the pressure's the previous pressure.
+        let zeros;
+        let guess: &[f64] = if incremental {
+            zeros = vec![0.0; owned];
+            &zeros
+        } else {
+            &particles.pressure[..owned]
+        };
+        let solved = self.solver.solve(
+            comm,
+            particles,
+            view.neighbors,
+            view.generation,
+            &rhs,
+            guess,
+        );
+        let solution = settle_solve(
+            comm,
+            solved,
+            "pressure",
+            Some("the pressure solve (isph.pressure_solver, options -pressure_*)"),
+        )?;
+        self.totals.add(&solution);
+        if incremental {
+            for (p, increment) in particles.pressure.iter_mut().zip(&solution.pressure) {
+                *p += increment;
+            }
+        } else {
+            particles.pressure[..owned].copy_from_slice(&solution.pressure);
+        }
+        view.halo.update_scalars(comm, &mut particles.pressure);
+        Ok(solution)
+    }
+}
+
+/// Stages 3 and 4 for the owned fluid particles: vⁿ⁺¹ = v* − (Δt/ρ)(∇pⁿ⁺¹ − ∇pⁿ) (the
+/// second term only for the incremental projection, whose v* carries it), the
+/// acceleration (vⁿ⁺¹ − vⁿ)/Δt kept for the next step's criterion, and the trapezoidal
+/// positions xⁿ⁺¹ = xⁿ + Δt (vⁿ + vⁿ⁺¹)/2. Returns the largest acceleration on this rank.
+fn project<const D: usize>(
+    particles: &mut Particles<D>,
+    (intermediate, old_velocity): (&[SVector<f64, D>], &[SVector<f64, D>]),
+    (gradient, previous_gradient): (&[SVector<f64, D>], Option<&[SVector<f64, D>]>),
+    dt: f64,
+) -> f64 {
+    let mut max_acceleration = 0.0f64;
+    for a in 0..particles.owned() {
+        if particles.boundary[a] {
+            continue;
+        }
+        let mut change = gradient[a];
+        if let Some(previous) = previous_gradient {
+            change -= previous[a];
+        }
+        let new_velocity = intermediate[a] - change * (dt / particles.density[a]);
+        // Kept (and written) for the next step's acceleration criterion.
+        particles.acceleration[a] = (new_velocity - old_velocity[a]) / dt;
+        max_acceleration = max_acceleration.max(particles.acceleration[a].norm());
+        particles.position[a] += (old_velocity[a] + new_velocity) * (0.5 * dt);
+        particles.velocity[a] = new_velocity;
+    }
+    max_acceleration
+}
+
+impl<const D: usize> Isph<'_, D> {
     /// The density-invariance source: γ(1 − Cₐ/Cₐ⁰)/Δt added to each fluid particle's
     /// divergence of v*, so that vⁿ⁺¹ converges where the particles have spread apart
     /// from their initial spacing and diverges where they have crowded, closing a
@@ -487,68 +570,23 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
         });
         view.halo.update_vectors(comm, &mut intermediate);
 
-        // 2. Pressure Poisson equation, eq. (9): A p = -(ρ/Δt) ∇·v*, for the pressure
-        //    itself or (incremental) its change over the step.
-        let mut divergence =
-            projection_operators.divergence(particles, view.neighbors, &intermediate);
-        self.add_density_error(comm, particles, view, dt, &mut divergence);
-        let rhs: Vec<f64> = (0..owned)
-            .map(|a| -particles.density[a] / dt * divergence[a])
-            .collect();
-        // The increment's guess is 0; the pressure's the previous pressure.
-        let zeros;
-        let guess: &[f64] = match previous_gradient {
-            Some(_) => {
-                zeros = vec![0.0; owned];
-                &zeros
-            }
-            None => &particles.pressure[..owned],
-        };
-        let solved = self.solver.solve(
+        // 2. Pressure Poisson equation, eq. (9), for the pressure itself or (incremental)
+        //    its change over the step.
+        let solution = self.pressure_stage(
             comm,
             particles,
-            view.neighbors,
-            view.generation,
-            &rhs,
-            guess,
-        );
-        let solution = settle_solve(
-            comm,
-            solved,
-            "pressure",
-            Some("the pressure solve (isph.pressure_solver, options -pressure_*)"),
+            view,
+            (&projection_operators, &intermediate),
+            dt,
         )?;
-        self.totals.add(&solution);
-        match previous_gradient {
-            Some(_) => {
-                for (p, increment) in particles.pressure.iter_mut().zip(&solution.pressure) {
-                    *p += increment;
-                }
-            }
-            None => particles.pressure[..owned].copy_from_slice(&solution.pressure),
-        }
-        view.halo.update_scalars(comm, &mut particles.pressure);
-
-        // 3. Projection onto (discretely) divergence-free velocities: by the new pressure's
-        //    gradient, less the previous one's already in v* (incremental).
+        // 3. Projection onto (discretely) divergence-free velocities, 4. positions.
         let gradient = projection_operators.pressure_gradient(particles, view.neighbors);
-        let mut max_acceleration = 0.0f64;
-        for a in 0..owned {
-            if particles.boundary[a] {
-                continue;
-            }
-            let mut change = gradient[a];
-            if let Some(previous) = &previous_gradient {
-                change -= previous[a];
-            }
-            let new_velocity = intermediate[a] - change * (dt / particles.density[a]);
-            // Kept (and written) for the next step's acceleration criterion.
-            particles.acceleration[a] = (new_velocity - old_velocity[a]) / dt;
-            max_acceleration = max_acceleration.max(particles.acceleration[a].norm());
-            // 4. Trapezoidal position update.
-            particles.position[a] += (old_velocity[a] + new_velocity) * (0.5 * dt);
-            particles.velocity[a] = new_velocity;
-        }
+        let max_acceleration = project(
+            particles,
+            (&intermediate, &old_velocity),
+            (&gradient, previous_gradient.as_deref()),
+            dt,
+        );
         let [start, viscous, projected] = comm::sums(
             comm,
             [

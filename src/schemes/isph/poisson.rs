@@ -164,7 +164,7 @@ pub fn assemble_poisson_rows<const D: usize>(
 
 /// The |G(r)| below which [`assemble_poisson_rows`] leaves a pair out of the matrix the
 /// preconditioner is built from: that of r = `support_in_h` h, so pairs closer than
-/// that are kept (`solver.preconditioner_support`). None for the whole kernel support.
+/// that are kept (`preconditioner_support` of the solver). None for the whole kernel support.
 pub fn preconditioner_cutoff<const D: usize>(kernel: &Kernel<D>, support_in_h: f64) -> Option<f64> {
     let radius = support_in_h * kernel.h();
     (radius < kernel.support_radius())
