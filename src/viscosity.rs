@@ -307,35 +307,143 @@ mod tests {
         (particles, neighbors, ViscosityParams { kernel, nu: 0.1 })
     }
 
+    /// What the three models give on the square lattice (spacing `dp`, a site at the
+    /// origin), computed from the Gaussian alone, without the neighbour lists or the pair
+    /// terms: the untruncated Gaussian W = e^{-r²/h²}/(πh²) has the lattice sums
+    /// Σᵦ Δp² f(xᵦ) = Σₘ f̂(2πm/Δp) (Poisson summation, Ŵ(k) = e^{-k²h²/4}), whose terms
+    /// m ≠ 0 are of size e^{-π²(h/Δp)²} (2.6e-8 at h/dx = 1.33, 1.3e-14 at 1.8), and the
+    /// kernel is W cut at 3h and multiplied by 1/(1 - e^{-9}). So each prediction is a
+    /// closed form, less the sum over the sites beyond the cut
+    /// ([`Lattice::beyond_support`]), times that factor.
+    struct Lattice {
+        h: f64,
+        dp: f64,
+    }
+
+    impl Lattice {
+        fn w(&self, x: f64, y: f64) -> f64 {
+            let h2 = self.h * self.h;
+            (-(x * x + y * y) / h2).exp() / (std::f64::consts::PI * h2)
+        }
+
+        /// ∇²W = (4r²/h⁴ - 4/h²) W.
+        fn laplacian_w(&self, x: f64, y: f64) -> f64 {
+            let h2 = self.h * self.h;
+            (4.0 * (x * x + y * y) / (h2 * h2) - 4.0 / h2) * self.w(x, y)
+        }
+
+        /// ∂²W/∂x² = (4x²/h⁴ - 2/h²) W.
+        fn dxx_w(&self, x: f64, y: f64) -> f64 {
+            let h2 = self.h * self.h;
+            (4.0 * x * x / (h2 * h2) - 2.0 / h2) * self.w(x, y)
+        }
+
+        /// 1/(1 - e^{-9}): the kernel's renormalisation on its support.
+        fn renormalisation(&self) -> f64 {
+            1.0 / (1.0 - (-9.0f64).exp())
+        }
+
+        /// Σ Δp² f(iΔp, jΔp) over the sites at r ≥ 3h (to 8h; W < e^{-64} beyond): what
+        /// the kernel's cut takes from a lattice sum.
+        fn beyond_support(&self, f: impl Fn(f64, f64) -> f64) -> f64 {
+            let n = (8.0 * self.h / self.dp).ceil() as i64;
+            let mut sum = 0.0;
+            for i in -n..=n {
+                for j in -n..=n {
+                    let (x, y) = (i as f64 * self.dp, j as f64 * self.dp);
+                    if (x * x + y * y).sqrt() >= 3.0 * self.h {
+                        sum += self.dp * self.dp * f(x, y);
+                    }
+                }
+            }
+            sum
+        }
+    }
+
+    /// The particle nearest `point`.
+    fn nearest(particles: &Particles<2>, point: SVector<f64, 2>) -> usize {
+        (0..particles.owned())
+            .min_by(|&a, &b| {
+                let da = (particles.position[a] - point).norm();
+                let db = (particles.position[b] - point).norm();
+                da.partial_cmp(&db).unwrap()
+            })
+            .unwrap()
+    }
+
     #[test]
     fn every_model_gives_nu_laplacian_of_a_divergence_free_field() {
-        // v = (sin y, 0)·... : a shear field with ν∇²v = -ν (sin y, 0) and ∇·v = 0.
-        for (h_over_dx, tolerance) in [(1.33, 0.07), (2.0, 0.025)] {
+        // v = (sin y, 0): a shear field with ν∇²v = -ν (sin y, 0) and ∇·v = 0, at the
+        // site (0, 0.5). h/dx = 1.8 rather than 2, whose cut at 3h = 6Δp passes through
+        // the sites (±6, 0), (0, ±6): round-off in their positions decides which count
+        // ((-6, 0) and (0, -6) do, the other two not), and the odd part of v no longer
+        // cancels.
+        //
+        // Morris (and Takeda) from the Gaussian alone ([`Lattice`]): with η = yᵦ - yₐ the
+        // odd part of sin(yₐ + η) cancels over the lattice, and
+        //   Morris  Πₓ = 2ν Σ Vᵦ G (1 - cos η) sin yₐ = -(4ν/h²)(1 - e^{-h²/4}) sin yₐ,
+        //   Takeda  Πₓ = -ν Σ Vᵦ (∇²W + ⅓∂ₓₓW)(1 - cos η) sin yₐ = -ν e^{-h²/4} sin yₐ
+        // for the untruncated Gaussian, less the sites beyond 3h. Their error against
+        // ν∇²v: the continuum's h²/8 and h²/4 (0.06% and 0.11% at h/dx = 1.33) and the cut
+        // (together 0.26% and 2.1% at h/dx = 1.33, 0.16% and 0.93% at 1.8).
+        // Monaghan-Cleary-Gingold's weight x²/r² is not smooth at r = 0, so its lattice
+        // sum has no such closed form: its bound is a regression guard, the measured error
+        // (6.35% at h/dx = 1.33, 1.99% at 1.8) plus a tenth.
+        for (h_over_dx, monaghan_cleary_bound) in [(1.33, 0.07), (1.8, 0.022)] {
             let (particles, neighbors, params) =
                 square(h_over_dx, |x| SVector::<f64, 2>::new(x[1].sin(), 0.0));
-            let centre = (0..particles.owned())
-                .min_by(|&a, &b| {
-                    let da = (particles.position[a] - SVector::<f64, 2>::new(0.0, 0.5)).norm();
-                    let db = (particles.position[b] - SVector::<f64, 2>::new(0.0, 0.5)).norm();
-                    da.partial_cmp(&db).unwrap()
-                })
-                .unwrap();
-            let exact = -params.nu * particles.position[centre][1].sin();
-            for model in [
-                ViscosityModel::Morris,
-                ViscosityModel::MonaghanCleary,
-                ViscosityModel::Takeda,
+            let centre = nearest(&particles, SVector::<f64, 2>::new(0.0, 0.5));
+            let y = particles.position[centre][1];
+            let exact = -params.nu * y.sin();
+            let lattice = Lattice {
+                h: params.kernel.h(),
+                dp: 0.05,
+            };
+            let (h2, nu, spread) = (
+                lattice.h * lattice.h,
+                params.nu,
+                (-lattice.h * lattice.h / 4.0).exp(),
+            );
+            let morris = nu
+                * lattice.renormalisation()
+                * y.sin()
+                * (-(4.0 / h2) * (1.0 - spread)
+                    + (4.0 / h2)
+                        * lattice.beyond_support(|x, y| lattice.w(x, y) * (1.0 - y.cos())));
+            let takeda = -nu
+                * lattice.renormalisation()
+                * y.sin()
+                * (spread
+                    - lattice.beyond_support(|x, y| {
+                        (lattice.laplacian_w(x, y) + lattice.dxx_w(x, y) / 3.0) * (1.0 - y.cos())
+                    }));
+            for (model, predicted) in [
+                (ViscosityModel::Morris, Some(morris)),
+                (ViscosityModel::MonaghanCleary, None),
+                (ViscosityModel::Takeda, Some(takeda)),
             ] {
                 let acceleration = model.acceleration(&particles, &neighbors, &params)[centre];
                 let error = (acceleration[0] - exact).abs() / exact.abs();
                 eprintln!("{model:?} h/dx {h_over_dx}: relative error {error:.4}");
+                match predicted {
+                    // Within 1e-4 of ν∇²v: the Poisson terms m ≠ 0, e^{-π²(h/Δp)²} times a
+                    // polynomial in π²(h/Δp)², measured 1.7e-6 (Morris) and 2.6e-5
+                    // (Takeda) at h/dx = 1.33, below 1e-10 at 1.8.
+                    Some(predicted) => assert!(
+                        (acceleration[0] - predicted).abs() < 1e-4 * exact.abs(),
+                        "{model:?}: {} against the lattice's {predicted}",
+                        acceleration[0]
+                    ),
+                    None => assert!(
+                        error < monaghan_cleary_bound,
+                        "{model:?}: {} vs {exact}",
+                        acceleration[0]
+                    ),
+                }
+                // No y part, by the lattice's mirror symmetry x -> -x (measured: 2e-13 of
+                // ν∇²v, the round-off of the sites' positions).
                 assert!(
-                    error < tolerance,
-                    "{model:?}: {} vs {exact}",
-                    acceleration[0]
-                );
-                assert!(
-                    acceleration[1].abs() < 1e-3 * exact.abs(),
+                    acceleration[1].abs() < 1e-11 * exact.abs(),
                     "{model:?}: spurious y {}",
                     acceleration[1]
                 );
@@ -348,35 +456,68 @@ mod tests {
         // w = 1 + x² + 2y² - xy: ν∇²w = 6ν everywhere. Beside it, the in-plane term of the
         // same models on the divergence-free v = (y², x²) (ν∇²v = (2ν, 2ν)) for the
         // accuracy the in-plane terms reach on the same lattice.
+        //
+        // On a quadratic field f, fₐ - fᵦ = -∇f·r - ½ rᵀHr (r = xᵦ - xₐ, H the Hessian), the
+        // odd part cancels over the lattice, and the untruncated Gaussian's moments are
+        // Σ Vᵦ W rᵢrⱼ = (h²/2)δᵢⱼ and Σ Vᵦ ∇²W rᵢrⱼ = 2δᵢⱼ, Σ Vᵦ ∂ₓₓW y² = 0 ([`Lattice`]):
+        // every form below is exact but for the sites beyond the cut at 3h, which give the
+        // whole error.
+        //   Morris = Monaghan-Cleary-Gingold, axial: ν (tr H - (2/h²) Σ' Vᵦ W rᵀHr),
+        //   Takeda, axial:                          ν (tr H - ½ Σ' Vᵦ ∇²W rᵀHr),
+        //   Morris, in-plane x:                     ν (2 - (2/h²) Σ' Vᵦ W 2y²),
+        //   Takeda, in-plane x:                     ν (2 - Σ' Vᵦ (∇²W + ⅓∂ₓₓW) y²),
+        // Σ' the sum beyond the cut, each times the renormalisation: 0.21% for Morris (both),
+        // 1.91% and 1.98% for Takeda. Monaghan-Cleary-Gingold's in-plane term has no such
+        // form (its weight x²/r²): its 6.32% is a measured value, kept only as the bound the
+        // axial term must stay within.
         let (mut particles, neighbors, params) =
             square(1.33, |x| SVector::<f64, 2>::new(x[1] * x[1], x[0] * x[0]));
         for a in 0..particles.owned() {
             let x = particles.position[a];
             particles.axial_velocity[a] = 1.0 + x[0] * x[0] + 2.0 * x[1] * x[1] - x[0] * x[1];
         }
-        let centre = (0..particles.owned())
-            .min_by(|&a, &b| {
-                let (da, db) = (particles.position[a].norm(), particles.position[b].norm());
-                da.partial_cmp(&db).unwrap()
-            })
-            .unwrap();
-        for model in [
-            ViscosityModel::Morris,
-            ViscosityModel::MonaghanCleary,
-            ViscosityModel::Takeda,
+        let centre = nearest(&particles, SVector::zeros());
+        let lattice = Lattice {
+            h: params.kernel.h(),
+            dp: 0.05,
+        };
+        let (h2, scale) = (lattice.h * lattice.h, params.nu * lattice.renormalisation());
+        let hessian = |x: f64, y: f64| 2.0 * x * x + 4.0 * y * y - 2.0 * x * y;
+        let morris_axial = scale
+            * (6.0 - 2.0 / h2 * lattice.beyond_support(|x, y| lattice.w(x, y) * hessian(x, y)));
+        let takeda_axial = scale
+            * (6.0
+                - 0.5 * lattice.beyond_support(|x, y| lattice.laplacian_w(x, y) * hessian(x, y)));
+        let morris_planar =
+            scale * (2.0 - 2.0 / h2 * lattice.beyond_support(|x, y| lattice.w(x, y) * 2.0 * y * y));
+        let takeda_planar = scale
+            * (2.0
+                - lattice.beyond_support(|x, y| {
+                    (lattice.laplacian_w(x, y) + lattice.dxx_w(x, y) / 3.0) * y * y
+                }));
+        for (model, axial_predicted, planar_predicted) in [
+            (ViscosityModel::Morris, morris_axial, Some(morris_planar)),
+            (ViscosityModel::MonaghanCleary, morris_axial, None),
+            (ViscosityModel::Takeda, takeda_axial, Some(takeda_planar)),
         ] {
             let axial = model.axial_acceleration(&particles, &neighbors, &params)[centre];
             let axial_error = (axial - 6.0 * params.nu).abs() / (6.0 * params.nu);
             let planar = model.acceleration(&particles, &neighbors, &params)[centre][0];
             let planar_error = (planar - 2.0 * params.nu).abs() / (2.0 * params.nu);
             eprintln!("{model:?}: axial error {axial_error:.2e}, in-plane {planar_error:.2e}");
-            // Measured: Morris 0.21% (in-plane 0.21%), Monaghan-Cleary-Gingold 0.21%
-            // (6.3%), Takeda 1.9% (2.0%): no model diffuses w worse than it does v.
+            // Within 1e-4 of ν∇²: the Poisson terms m ≠ 0, measured 1.7e-6 (Morris) and
+            // 2.7e-5 (Takeda).
             assert!(
-                axial_error < 0.025,
-                "{model:?}: {axial} against {}",
-                6.0 * params.nu
+                (axial - axial_predicted).abs() < 1e-4 * 6.0 * params.nu,
+                "{model:?}: {axial} against the lattice's {axial_predicted}"
             );
+            if let Some(planar_predicted) = planar_predicted {
+                assert!(
+                    (planar - planar_predicted).abs() < 1e-4 * 2.0 * params.nu,
+                    "{model:?}: in-plane {planar} against the lattice's {planar_predicted}"
+                );
+            }
+            // No model diffuses w worse than it does v.
             assert!(
                 axial_error <= 1.1 * planar_error,
                 "{model:?}: axial error {axial_error} beyond the in-plane {planar_error}"
@@ -395,11 +536,22 @@ mod tests {
     }
 
     /// The particle-scale (checkerboard) mode v = e (-1)^(i+j) of the square lattice:
-    /// Πₐ = λ vₐ, and -λ is the rate at which the model damps particle noise. The exact
-    /// ν∇² gives λ = -2π² ν/Δp²; Morris's first-derivative (Brookshaw) form damps it at
-    /// about 2.3 ν/Δp² at h/dx = 1.33, while Takeda's eq. (13), built on the kernel's
-    /// second derivative, whose near pairs are anti-diffusive, almost cancels on it
-    /// (-0.010 ν/Δp²): it leaves particle noise undamped (docs/validation.md, Fig. 3).
+    /// Πₐ = λ vₐ, and -λ is the rate at which the model damps particle noise; the exact
+    /// ν∇² gives λ = -2π² ν/Δp². With sᵦ = 1 - (-1)^(i+j) the lattice sums are
+    /// Σ Vᵦ sᵦ f(xᵦ) = Σₘ f̂(2πm/Δp) - Σₘ f̂((2m + (1, 1))π/Δp) ([`Lattice`]), the second
+    /// led by four terms of size e^{-π²(h/Δp)²/2}, and
+    /// - Morris, eq. (11): λ = 2ν Σ Vᵦ G sᵦ = -(4ν/h²)(1 + 4e^{-π²(h/Δp)²}
+    ///   - 4e^{-π²(h/Δp)²/2}): -2.2598 ν/Δp² at h/dx = 1.33;
+    /// - Monaghan-Cleary-Gingold, eq. (10): λ = 8ν Σ Vᵦ G sᵦ x²/r², which the lattice's
+    ///   symmetry x <-> y makes 4ν Σ Vᵦ G sᵦ, twice Morris's;
+    /// - Takeda, eq. (13): λ = -ν Σ Vᵦ sᵦ (∇²W + ⅓∂ₓₓW), whose f̂(k) = -(k² + kₓ²/3) Ŵ(k)
+    ///   vanishes at k = 0: λ = -(28π²/3)(ν/Δp²) e^{-π²(h/Δp)²/2} (1 - 2e^{-π²(h/Δp)²/2})
+    ///   (the last term from the unshifted sum's m = (±1, 0), (0, ±1)): -0.0149 ν/Δp²,
+    ///   and -0.0104 with the cut at 3h;
+    ///
+    /// each less the sites beyond the cut. Takeda's term, built on the kernel's second
+    /// derivative, whose near pairs are anti-diffusive, almost cancels on the mode: it
+    /// leaves particle noise undamped (docs/validation.md, Fig. 3).
     #[test]
     fn takeda_barely_damps_the_particle_scale_mode() {
         let dp = 0.05;
@@ -407,12 +559,7 @@ mod tests {
             let (i, j) = ((x[0] / dp).round() as i64, (x[1] / dp).round() as i64);
             SVector::<f64, 2>::new(if (i + j) % 2 == 0 { 1.0 } else { -1.0 }, 0.0)
         });
-        let centre = (0..particles.owned())
-            .min_by(|&a, &b| {
-                let (da, db) = (particles.position[a].norm(), particles.position[b].norm());
-                da.partial_cmp(&db).unwrap()
-            })
-            .unwrap();
+        let centre = nearest(&particles, SVector::zeros());
         let rate = |model: ViscosityModel| {
             let acceleration = model.acceleration(&particles, &neighbors, &params)[centre];
             let v = particles.velocity[centre][0];
@@ -425,12 +572,49 @@ mod tests {
             rate(ViscosityModel::Takeda),
         );
         eprintln!("λ Δp²/ν: Morris {morris:.4}, Monaghan-Cleary-Gingold {monaghan_cleary:.4}, Takeda {takeda:.4}");
-        assert!((-2.4..-2.1).contains(&morris), "Morris {morris}");
+        let lattice = Lattice {
+            h: params.kernel.h(),
+            dp,
+        };
+        let pi2 = std::f64::consts::PI.powi(2);
+        let q2 = (lattice.h / dp).powi(2);
+        let (alias, shifted) = ((-pi2 * q2).exp(), (-pi2 * q2 / 2.0).exp());
+        let sign = |x: f64, y: f64| {
+            let (i, j) = ((x / dp).round() as i64, (y / dp).round() as i64);
+            if (i + j) % 2 == 0 {
+                0.0
+            } else {
+                2.0
+            }
+        };
+        let (h2, dp2) = (lattice.h * lattice.h, dp * dp);
+        let expected_morris = -(4.0 * dp2 / h2)
+            * lattice.renormalisation()
+            * (1.0 + 4.0 * alias
+                - 4.0 * shifted
+                - lattice.beyond_support(|x, y| lattice.w(x, y) * sign(x, y)));
+        let expected_takeda = -lattice.renormalisation()
+            * ((28.0 * pi2 / 3.0) * shifted * (1.0 - 2.0 * shifted)
+                - dp2
+                    * lattice.beyond_support(|x, y| {
+                        (lattice.laplacian_w(x, y) + lattice.dxx_w(x, y) / 3.0) * sign(x, y)
+                    }));
+        // Measured: each within 3e-13 of its prediction, the round-off of the sites'
+        // positions (the Poisson terms left out are below 1e-14).
         assert!(
-            monaghan_cleary < -1.0,
-            "Monaghan-Cleary-Gingold {monaghan_cleary}"
+            (morris - expected_morris).abs() < 1e-9,
+            "Morris {morris} against {expected_morris}"
         );
-        assert!((-0.05..=0.0).contains(&takeda), "Takeda {takeda}");
+        assert!(
+            (monaghan_cleary - 2.0 * expected_morris).abs() < 2e-9,
+            "Monaghan-Cleary-Gingold {monaghan_cleary} against {}",
+            2.0 * expected_morris
+        );
+        assert!(
+            (takeda - expected_takeda).abs() < 1e-9,
+            "Takeda {takeda} against {expected_takeda}"
+        );
+        assert!(takeda.abs() < 0.01 * morris.abs(), "Takeda {takeda}");
     }
 
     #[test]
