@@ -231,6 +231,41 @@ mod tests {
         )
     }
 
+    /// ∇C of a particle displaced by `offset` from a site of the infinite square lattice
+    /// (spacing [`SPACING`], volumes Δp², h = `h`), from the Gaussian alone. With the
+    /// untruncated W = e^{-r²/h²}/(πh²), the sum over every site of Vᵦ W(x - xᵦ) is
+    /// S(x) = Σₘ Ŵ(2πm/Δp) e^{2πi m·x/Δp} = 1 + 2e^{-π²(h/Δp)²} (cos 2πx/Δp + cos 2πy/Δp),
+    /// to terms of size e^{-2π²(h/Δp)²} (Poisson summation, Ŵ(k) = e^{-k²h²/4}); the
+    /// particle's own site is not a neighbour, and the kernel is W cut at 3h and
+    /// renormalised by 1/(1 - e^{-9}), so
+    ///
+    ///   ∇C = (∇S(δ) - Vₐ∇W(δ) - Σ' Vᵦ∇W(δ - xᵦ)) / (1 - e^{-9}),
+    ///
+    /// Σ' over the sites at 3h or more from the particle (to 8h; W < e^{-64} beyond).
+    fn displaced_concentration_gradient(offset: SVector<f64, 2>, h: f64) -> SVector<f64, 2> {
+        let (dp, h2) = (SPACING, h * h);
+        let pi = std::f64::consts::PI;
+        let gradient = |r: SVector<f64, 2>| {
+            r * (-2.0 / h2 * (-r.norm_squared() / h2).exp() / (pi * h2) * dp * dp)
+        };
+        let ripple = -(4.0 * pi / dp) * (-(pi * h / dp).powi(2)).exp();
+        let lattice_sum = SVector::<f64, 2>::new(
+            ripple * (2.0 * pi * offset[0] / dp).sin(),
+            ripple * (2.0 * pi * offset[1] / dp).sin(),
+        );
+        let n = (8.0 * h / dp).ceil() as i64 + 1;
+        let mut beyond = SVector::<f64, 2>::zeros();
+        for i in -n..=n {
+            for j in -n..=n {
+                let r = offset - SVector::<f64, 2>::new(i as f64 * dp, j as f64 * dp);
+                if r.norm() >= 3.0 * h {
+                    beyond += gradient(r);
+                }
+            }
+        }
+        (lattice_sum - gradient(offset) - beyond) / (1.0 - (-9.0f64).exp())
+    }
+
     #[test]
     fn a_displaced_particle_is_pushed_back_towards_its_lattice_site() {
         let kernel = GaussianKernel::<2>::new(1.33 * SPACING);
@@ -245,9 +280,18 @@ mod tests {
         let dt = 0.01;
         let shift = shifting.plan(&particles, &neighbors, dt);
         let displacement = shift.displacement[centre];
-        // Against the offset, and a fraction of the step's travel |v| Δt.
+        // δr = -A h |v| Δt ∇C with ∇C from the Gaussian alone: the missing site's
+        // -Vₐ∇W(δ), which points along the offset, is nearly all of it (0.02% is the
+        // sites at the cut), so the particle moves back by 12% of its travel |v| Δt.
+        let expected =
+            -displaced_concentration_gradient(offset, kernel.h()) * (2.0 * kernel.h() * dt);
+        // Measured: within 4e-13 of it, the round-off (the Poisson terms left out are of
+        // size e^{-2π²(h/Δp)²}).
+        assert!(
+            (displacement - expected).norm() < 1e-10 * expected.norm(),
+            "{displacement:?} against {expected:?}"
+        );
         assert!(displacement.dot(&offset) < 0.0, "{displacement:?}");
-        assert!(displacement.norm() < dt, "{displacement:?}");
         // A uniform velocity has no gradient: shifting leaves it alone.
         assert!(shift.velocity[centre].norm() < 1e-12);
         // On the ideal lattice nothing moves (far from the lattice's edge).
@@ -293,6 +337,14 @@ mod tests {
             kernel,
         };
         let shift = shifting.plan(&particles, &neighbors, 1.0);
+        // Uncapped, -A h |v| Δt ∇C would move it by 149h.
+        let uncapped =
+            displaced_concentration_gradient(SVector::<f64, 2>::new(0.04, 0.0), kernel.h()).norm()
+                * (2.0 * kernel.h() * 100.0);
+        assert!(
+            uncapped > 1000.0 * MAX_SHIFT_IN_H * kernel.h(),
+            "{uncapped}"
+        );
         let length = shift.displacement[centre].norm();
         assert!(
             (length - MAX_SHIFT_IN_H * kernel.h()).abs() < 1e-12,
