@@ -129,8 +129,13 @@ mod tests {
 
     #[test]
     fn dipole_propels_downward_and_is_antisymmetric() {
+        // At the origin each vortex, at distance x₀, adds q (1 - e^{-x₀²})/x₀ towards -y.
         let v0 = lamb_oseen_dipole_velocity(0.5, 2.0, SVector::<f64, 2>::zeros());
-        assert!(v0[1] < -0.3 && v0[0].abs() < 1e-15);
+        let expected = -2.0 * 0.5 * (1.0 - (-4.0f64).exp()) / 2.0;
+        assert!(
+            (v0[1] - expected).abs() < 1e-15 && v0[0].abs() < 1e-15,
+            "{v0}"
+        );
         let p = SVector::<f64, 2>::new(1.3, 0.7);
         let mirror = SVector::<f64, 2>::new(-1.3, 0.7);
         let (a, b) = (
@@ -138,15 +143,30 @@ mod tests {
             lamb_oseen_dipole_velocity(0.5, 2.0, mirror),
         );
         assert!((a[0] + b[0]).abs() < 1e-14 && (a[1] - b[1]).abs() < 1e-14);
-        // Counter-clockwise vortex at +x0: above its centre the flow goes to -x.
+        // Counter-clockwise vortex at the origin: at (0, 1) the flow is q (1 - e^{-1}) to -x.
         let above = lamb_oseen_velocity(0.5, SVector::<f64, 2>::new(0.0, 1.0));
-        assert!(above[0] < 0.0);
+        let expected = -0.5 * (1.0 - (-1.0f64).exp());
+        assert!((above[0] - expected).abs() < 1e-15 && above[1].abs() < 1e-15);
     }
 
     #[test]
     fn exact_vmax() {
-        assert!((lamb_oseen_exact_vmax(0.5, 0.0, 0.0) - 0.5 * 0.6381726).abs() < 1e-6);
+        // The peak of (1 - e^{-s²})/s is where its derivative vanishes, e^{s²} = 1 + 2s²:
+        // solved here by Newton's method (s* = 1.12091, peak 0.638173), not by the
+        // function's own search of the profile.
+        let mut s = 1.0f64;
+        for _ in 0..50 {
+            let (g, dg) = (
+                (s * s).exp() - 1.0 - 2.0 * s * s,
+                2.0 * s * (s * s).exp() - 4.0 * s,
+            );
+            s -= g / dg;
+        }
+        let peak = -(-s * s).exp_m1() / s;
+        assert!((s - 1.12091).abs() < 1e-5 && (peak - 0.638173).abs() < 1e-6);
+        // vθ(r, t) = q (1 - e^{-r²/(1+4νt)})/r: the same peak, 1/√(1+4νt) as high.
+        assert!((lamb_oseen_exact_vmax(0.5, 0.0, 0.0) - 0.5 * peak).abs() < 1e-14);
         let decayed = lamb_oseen_exact_vmax(0.5, 0.01, 10.0);
-        assert!((decayed - 0.5 * 0.6381726 / 1.4f64.sqrt()).abs() < 1e-6);
+        assert!((decayed - 0.5 * peak / 1.4f64.sqrt()).abs() < 1e-14);
     }
 }
