@@ -105,12 +105,22 @@ mod tests {
             rings: 590,
             boundary_rows: 3,
         };
-        assert!(lattice.particle_count() > 1_090_000 && lattice.particle_count() < 1_100_000);
+        // 1 + Σₖ nint(2πk) is 1 + π nr(nr + 1) to within nr/2 (each ring rounds by at
+        // most ½): 1 095 442.9 ± 295 for nr = 590 (the count is 1 095 444).
+        let smooth = 1.0 + std::f64::consts::PI * 590.0 * 591.0;
+        assert!(
+            (lattice.particle_count() as f64 - smooth).abs() <= 295.0,
+            "{}",
+            lattice.particle_count()
+        );
         let small = RingLattice {
             radius: 1.0,
             rings: 4,
             boundary_rows: 1,
         };
+        // By hand: nint(2π) = 6, nint(4π) = 13, nint(6π) = 19, nint(8π) = 25.
+        assert_eq!(small.particle_count(), 1 + 6 + 13 + 19 + 25);
+        assert_eq!(small.boundary_count(), 25);
         let sites: Vec<Site> = small.sites().collect();
         assert_eq!(sites.len(), small.particle_count());
         assert_eq!(
