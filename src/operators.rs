@@ -666,10 +666,12 @@ mod tests {
             pair.kernel_gradient() * particles.mass[pair.b]
         });
         for &a in &interior {
-            // Level-blind difference form, close to -∇p.
+            // Level-blind difference form, close to -∇p: off by 0.3 times the ring
+            // lattice's departure of Σᵦ Vᵦ (xᵦ - xₐ) ⊗ ∇ₐWₐᵦ from -I, which has no closed
+            // form (a regression guard: measured 0.0135 at worst, bound 0.015).
             assert!((negative[2][a] - positive[2][a]).norm() < 1e-12);
             assert!(
-                (negative[2][a] - expected).norm() < 0.02,
+                (negative[2][a] - expected).norm() < 0.015,
                 "{}",
                 negative[2][a]
             );
@@ -746,8 +748,11 @@ mod tests {
 
     #[test]
     fn concentration_is_one_on_the_lattice_and_follows_a_spread() {
-        // The ring lattice's particles fill space as their volumes Δp² say: C = 1 to the
-        // lattice's own irregularity, away from the edge (no dummies here).
+        // The ring lattice's particles fill space as their volumes Δp² say: ring k holds
+        // nint(2πk) particles in an annulus of area 2πk Δp², so the mean C is 1 up to the
+        // rounding and the rings' irregularity, away from the edge (no dummies here).
+        // Measured: 6e-5 from 1, against the bound 2e-4; single particles near the
+        // centre's short rings are off by up to 6%.
         let (mut particles, kernel, both, _) = lattice_with(|_| SVector::zeros());
         let interior = 5.0 - kernel.support_radius() - 0.2;
         let inside: Vec<usize> = (0..particles.owned())
@@ -755,8 +760,9 @@ mod tests {
             .collect();
         let before = concentration(&particles, &both, &kernel);
         let mean = inside.iter().map(|&a| before[a]).sum::<f64>() / inside.len() as f64;
-        assert!((mean - 1.0).abs() < 2e-3, "mean concentration {mean}");
-        // Spread uniformly by 1% in each direction: C falls by the area's 2%.
+        assert!((mean - 1.0).abs() < 2e-4, "mean concentration {mean}");
+        // Spread uniformly by 1% in each direction: C falls by the area's 2%, to the
+        // change of the lattice's irregularity with Δp/h (measured: 9.8e-4 at worst).
         for x in particles.position.iter_mut() {
             *x *= 1.01;
         }
@@ -797,10 +803,14 @@ mod tests {
             .filter(|&a| particles.position[a].norm() < interior)
             .map(|a| (averaged[a] - smooth[a]).abs())
             .fold(0.0, f64::max);
-        // (h²/4)|∇²e^{-r²}| ≤ h² at the centre: 1.2% of the peak at h = 0.11.
-        assert!(worst < 0.015, "smooth field changed by {worst}");
-        // Particle-scale noise, ±1 from one particle to the next: its mean square falls
-        // below 1e-3 (2.4e-4 here).
+        // (h²/4)|∇²e^{-r²}| ≤ h² at the centre: 1.2% of the peak at h = 0.11 (measured
+        // 1.15%).
+        assert!(worst < 0.013, "smooth field changed by {worst}");
+        // Particle-scale noise, ±1 from one particle to the next: a ±1 alternation along
+        // each ring alone would keep the Gaussian's Ŵ(π/Δp) = e^{-π²(h/Δp)²/4} = 0.013 of
+        // its amplitude (mean square 1.6e-4); from ring to ring the ids' parity has no
+        // regular phase, so no closed form: a regression guard, measured 2.4e-4, bound
+        // 5e-4.
         let noise: Vec<f64> = (0..owned)
             .map(|a| if particles.id[a] % 2 == 0 { 1.0 } else { -1.0 })
             .collect();
@@ -811,7 +821,7 @@ mod tests {
             .collect();
         let mean_square = inner.iter().sum::<f64>() / inner.len() as f64;
         assert!(
-            mean_square < 1e-3,
+            mean_square < 5e-4,
             "noise kept a mean square of {mean_square}"
         );
     }
@@ -894,8 +904,11 @@ mod tests {
             .filter(|(a, _)| particles.position[*a].norm() < interior)
             .map(|(_, d)| (d / (4.0 * epsilon) - 1.0).abs())
             .fold(0.0, f64::max);
-        // 3.4% on this ring lattice (h/Δp = 1.33): the Morris form's discretisation error.
-        assert!(worst < 0.05, "worst relative error {worst}");
+        // The Morris form's discretisation error on this ring lattice (h/Δp = 1.33): the
+        // truncated Gaussian's continuum 9e^{-9}/(1 - e^{-9}) = 0.11%, and the lattice's
+        // irregularity, worst near the centre's short rings, which has no closed form: a
+        // regression guard, measured 3.36%, bound 4%.
+        assert!(worst < 0.04, "worst relative error {worst}");
         // Σ Vₐ Dₐ = 0: density moves between particles.
         let total: f64 = diffusion(&particles)
             .iter()

@@ -321,8 +321,12 @@ mod tests {
             .collect();
         let mean = values.iter().sum::<f64>() / values.len() as f64;
         let worst = values.iter().map(|v| (v - 4.0).abs()).fold(0.0, f64::max);
-        assert!((mean - 4.0).abs() < 0.02, "mean {mean}");
-        assert!(worst < 0.25, "worst deviation {worst}");
+        // In the continuum the truncated Gaussian gives 4 (1 - 9e^{-9}/(1 - e^{-9})) =
+        // 3.9956 (its second moment within 3h); the rest is the ring lattice's
+        // irregularity, worst near the centre's short rings, which has no closed form: a
+        // regression guard, measured mean -0.0132 and worst 0.134, bounds 0.016 and 0.16.
+        assert!((mean - 4.0).abs() < 0.016, "mean {mean}");
+        assert!(worst < 0.16, "worst deviation {worst}");
     }
 
     #[test]
@@ -462,9 +466,13 @@ mod tests {
             );
             kept += usize::from(distance < 2.0 * h);
         }
+        // The pairs within 2h of those within 3h: (2/3)² = 4/9 of them by area, to the
+        // lattice points near the two circles and the dummies' missing neighbours
+        // (measured 0.4532, 0.0088 above 4/9).
         let off_diagonal = full_entries.len() - full.offsets.len() + 1;
+        let fraction = kept as f64 / off_diagonal as f64;
         assert!(
-            kept > off_diagonal / 3 && kept < off_diagonal / 2,
+            (fraction - 4.0 / 9.0).abs() < 0.015,
             "{kept} of {off_diagonal}"
         );
         // The pin eliminates the centre's row and column from both.
