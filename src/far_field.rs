@@ -158,15 +158,26 @@ mod tests {
         let (mx, my) = (moments.0[1].re, moments.0[1].im);
         assert!((mx - (3.0 * 2.1 + 3.0 * 1.9 + 0.2 * 0.3)).abs() < 1e-13);
         assert!((my - (-3.0 * 1.4 + 3.0 * 1.6 + 0.2 * 0.8)).abs() < 1e-13);
+        // The terms left out, k > ORDER, of Γⱼ/(z - zⱼ) = Γⱼ Σₖ zⱼᵏ/zᵏ⁺¹ sum to at most
+        // Σⱼ |Γⱼ|/(2π|z|) ρⱼ^(ORDER+1)/(1 - ρⱼ), ρⱼ = |zⱼ|/|z|: 4.1e-10 at |z| = 20, a
+        // bound the expansion must meet (measured: 3.2e-10 at worst, 9e-8 of the field).
+        let radius = 20.0;
+        let bound: f64 = vortices
+            .iter()
+            .map(|&([xj, yj], gamma)| {
+                let rho = xj.hypot(yj) / radius;
+                gamma.abs() / (2.0 * std::f64::consts::PI * radius) * rho.powi(ORDER as i32 + 1)
+                    / (1.0 - rho)
+            })
+            .sum();
+        assert!(bound < 5e-10, "{bound}");
         for angle in [0.0, 0.7, 2.0, 3.5, 5.1] {
-            let x = [20.0 * f64::cos(angle), 20.0 * f64::sin(angle)];
+            let x = [radius * f64::cos(angle), radius * f64::sin(angle)];
             let (expanded, exact) = (moments.velocity(x), direct(&vortices, x));
-            let size = exact[0].hypot(exact[1]);
             let error = (expanded[0] - exact[0]).hypot(expanded[1] - exact[1]);
-            // (2.6/20)^9 ≈ 1e-8 of the leading term.
             assert!(
-                error < 1e-6 * size,
-                "at {x:?}: {expanded:?} against {exact:?}"
+                error <= bound + 1e-15,
+                "at {x:?}: {expanded:?} against {exact:?}, error {error:e} above {bound:e}"
             );
         }
     }
