@@ -1243,6 +1243,7 @@ mod tests {
         ] {
             assert!(load(MINIMAL, &[fine]).is_ok(), "{fine}");
         }
+        // The lists' skin for 16 steps at CFL 1/2: 2 · 1.1 · 15 · 0.5 = 16.5h.
         let skin = error_of(
             MINIMAL,
             &["solver.reuse_preconditioner_steps=16", "time.cfl=0.5"],

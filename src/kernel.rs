@@ -123,10 +123,15 @@ mod tests {
 
     #[test]
     fn integrates_to_one_in_2d_and_3d() {
+        // The midpoint rule of a smooth, fast-decaying function is exact to far below
+        // round-off; what is left is the cells the support's edge cuts, at most W(3h) times
+        // the edge's measure times a cell's width: 0.06 e^{-9} = 7e-6 in 2D (cells of
+        // h/100), 36 · 0.05 e^{-9}/√π = 1.3e-4 in 3D (cells of h/20). Measured: 1.9e-7
+        // and 5.2e-7, the cut cells' errors of either sign mostly cancelling.
         let k2 = GaussianKernel::<2>::new(0.7);
-        assert!((grid_integral(&k2, 600) - 1.0).abs() < 1e-4);
+        assert!((grid_integral(&k2, 600) - 1.0).abs() < 1e-5);
         let k3 = GaussianKernel::<3>::new(1.3);
-        assert!((grid_integral(&k3, 120) - 1.0).abs() < 1e-3);
+        assert!((grid_integral(&k3, 120) - 1.0).abs() < 2e-4);
     }
 
     #[test]
