@@ -1,4 +1,4 @@
-//! Output files: snapshot times.
+//! Output files: snapshot times, and the vorticity diagnostics written.
 use crate::common::*;
 
 #[test]
@@ -85,4 +85,67 @@ fn the_vorticity_measured_at_an_interval_is_that_of_every_step() {
     let vorticity =
         |dir: &tempfile::TempDir| read_dataset::<f64>(dir.path(), "PointData/vorticity");
     assert_eq!(vorticity(&every), vorticity(&sparse));
+}
+
+/// The vorticity diagnostics at t = 0 of the R = 20 dipole (nr = 126, h = 0.211) against
+/// the exact Lamb-Oseen pair, ω = e^{-r₊²} - e^{-r₋²}, as the SPH vorticity sees it: that
+/// of the field smoothed by the kernel, ω + (h²/4)∇²ω (the operators' unit test checks
+/// this on one vortex). Over the half plane x > 0 (the inner disc holds all but e^{-64}):
+/// - Γ₊ = π erf 2 exactly; the smoothing adds (h²/4) ∫ ∇²ω = -(h²/4) ∫ ∂ₓω(0, y) dy
+///   = -2√π h² e^{-4};
+/// - the x-moment is 2π exactly (the part of ω₋ on x > 0 is ω₊'s on x < 0 mirrored),
+///   and the smoothing adds (h²/4) ∫ ω(0, y) dy = 0, so x_c = 2π/Γ₊: 2/erf 2 = 2.0094
+///   exactly, 2.0113 smoothed;
+/// - the enstrophy ½ ∫ ω² = (π/2)(1 - e^{-8}); the smoothing takes (h²/4) ∫ |∇ω|² =
+///   (π/2) h² from it, 4.5%.
+#[test]
+fn the_vorticity_diagnostics_at_the_start_are_the_exact_dipoles_smoothed_by_the_kernel() {
+    let dir = tempfile::tempdir().unwrap();
+    run_case(
+        1,
+        "lamb_oseen_dipole.toml",
+        dir.path(),
+        &["time.max_steps=1", "output.vorticity_interval=0"],
+    );
+    let start = |name| diagnostics(dir.path(), name)[0];
+    let (circulation, x_c, enstrophy) = (start("circulation"), start("x_c"), start("enstrophy"));
+    let pi = std::f64::consts::PI;
+    // erf 2 by Simpson's rule (error far below 1e-12).
+    let intervals = 2000;
+    let step = 2.0 / intervals as f64;
+    let integrand = |k: usize| (-(k as f64 * step).powi(2)).exp();
+    let simpson: f64 = (0..=intervals)
+        .map(|k| {
+            let weight = if k == 0 || k == intervals {
+                1.0
+            } else if k % 2 == 1 {
+                4.0
+            } else {
+                2.0
+            };
+            weight * integrand(k)
+        })
+        .sum::<f64>()
+        * step
+        / 3.0;
+    let erf2 = 2.0 / pi.sqrt() * simpson;
+    let h2 = (1.33 * 20.0 / 126.0f64).powi(2);
+    let expected_circulation = pi * erf2 - 2.0 * pi.sqrt() * h2 * (-4.0f64).exp();
+    let expected_x_c = 2.0 * pi / expected_circulation;
+    let expected_enstrophy = pi / 2.0 * ((1.0 - (-8.0f64).exp()) - h2);
+    // Measured: Γ₊ 3.12499 (3.2e-4 above the smoothed value, 6.1e-4 below the exact),
+    // x_c 2.01138 (5.8e-5 above), the enstrophy 1.50478 (3.0e-3 above: 2.0e-3 the
+    // smoothing's next term, as the Gaussian's own convolution (π/2)/(1 + h²) has it,
+    // and 5.5e-4 the fluid next to the resting wall, whose slip the SPH vorticity sees);
+    // the bounds are these and a margin.
+    for (name, got, expected, bound) in [
+        ("circulation", circulation, expected_circulation, 5e-4),
+        ("x_c", x_c, expected_x_c, 1e-4),
+        ("enstrophy", enstrophy, expected_enstrophy, 4e-3),
+    ] {
+        assert!(
+            (got / expected - 1.0).abs() < bound,
+            "{name} at t = 0: {got} against {expected}"
+        );
+    }
 }
