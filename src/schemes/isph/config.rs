@@ -526,6 +526,7 @@ mod tests {
         assert!(error.contains("`isph.pressure_solver.rtol`"), "{error}");
         let mut config = IsphConfig::default();
         config.pressure_solver.reuse_preconditioner_steps = 16;
+        // The lists' skin for 16 steps at CFL 1/2: 2 · 1.1 · 15 · 0.5 = 16.5h.
         let error = config.check_list_skin(0.5).unwrap_err().to_string();
         assert!(
             error.contains("`isph.pressure_solver.reuse_preconditioner_steps`")
