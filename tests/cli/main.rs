@@ -2,6 +2,7 @@
 //! in modules by topic; the helpers they share are in `common`.
 mod common;
 
+mod accuracy;
 mod axial;
 mod bad_input;
 mod balanced_start;
