@@ -161,7 +161,7 @@ fn the_exact_lamb_oseen_peak_is_0_638_q() {
 /// accurate" row "the paper's disc R = 20" (nr = 126: largest |vmax error| 1.77%, y_c
 /// +0.060, x_c +0.064 at t = 14) and docs/validation.md's "The dipole against the
 /// reference" (its nr = 63 row: 3.96%, +0.090, +0.080), at the cheapest spacing of that
-/// table: `cases/lamb_oseen_dipole.toml` (the paper's settings) at nr = 63 to t = 14, 119
+/// table: `cases/lamb_oseen_dipole.toml` (the paper's settings) at nr = 63 to t = 14, 113
 /// steps, about 15 s. Measured (docs/validation.md's "At Re = 100" paragraph of the
 /// corrected projection has the same run: 4.04% (11.7), +0.080, +0.091): largest vmax
 /// error −4.038% (t = 11.7), y_c(14) − ref +0.0912, x_c(14) − ref +0.0803. Bounds: 5%
@@ -203,6 +203,36 @@ fn the_far_field_dipole_at_nr63_keeps_its_errors_against_the_reference() {
         ("largest vmax error", errors.largest_vmax, 0.0275),
         ("y_c(14) - ref", errors.y_c, 0.0167),
         ("x_c(14) - ref", errors.x_c, 0.0834),
+    ]);
+}
+
+/// **Guards the free-space dipole target**: docs/validation.md's "Targets" row
+/// "free-space dipole, ISPH, Δp = 20/186: vmax within 0.3% for all t ≤ 14, |y_c − ref| ≤
+/// 0.005 and |x_c − ref| ≤ 0.02 at t = 14" and README's last two "How accurate" rows
+/// (R = 20, far-field wall, h/dx = 1.8, `sph.shifting = "fickian"`,
+/// `time.projection = "incremental_filtered"`: 0.32%, +0.003, +0.008 at nr = 186), at
+/// that setting but nr = 63 to t = 14, 85 steps, about 24 s. Measured: largest vmax
+/// error −1.954% (t = 11.0), y_c(14) − ref +0.0171, x_c(14) − ref +0.0487 (the far-field
+/// run at h/dx = 1.33 without shifting, the test above: −2.615%, +0.0159, +0.0794).
+/// Bounds: 5% above each.
+#[test]
+fn the_free_space_target_setting_at_nr63_keeps_its_errors_against_the_reference() {
+    let dir = run(
+        "lamb_oseen_dipole_far_field.toml",
+        &[
+            "domain.rings=63",
+            "output.interval=14",
+            "sph.h_over_dx=1.8",
+            "sph.shifting=fickian",
+            "time.projection=incremental_filtered",
+        ],
+    );
+    let errors = dipole_errors(dir.path());
+    eprintln!("largest vmax error at t = {:.1}", errors.largest_at);
+    assert_within(&[
+        ("largest vmax error", errors.largest_vmax, 0.0206),
+        ("y_c(14) - ref", errors.y_c, 0.0180),
+        ("x_c(14) - ref", errors.x_c, 0.0512),
     ]);
 }
 
