@@ -62,15 +62,20 @@ fn vortex_decay_error(scheme: &str, model: &str) -> f64 {
     run_case(2, "lamb_oseen_vortex.toml", dir.path(), &overrides);
     let vmax = *diagnostics(dir.path(), "vmax").last().unwrap();
     let exact = isph::init::lamb_oseen_exact_vmax(0.5, std::f64::consts::PI / 100.0, 2.0);
+    eprintln!(
+        "{scheme} {model}: vmax error {:+.4}%",
+        100.0 * (vmax / exact - 1.0)
+    );
     (vmax - exact).abs() / exact
 }
 
 #[test]
 fn lamb_oseen_vortex_decays_as_the_exact_solution_with_morris() {
     let error = vortex_decay_error("isph", "morris");
-    // Measured 0.6%.
+    // Measured −0.685% (2 ranks); bound 5% above it. The guards of the headline numbers
+    // in `accuracy` run this vortex to t = 14.
     assert!(
-        error < 0.02,
+        error < 0.0072,
         "ISPH Morris vmax off by {:.2}%",
         100.0 * error
     );
@@ -107,11 +112,18 @@ fn still_fluid_stays_still_in_both_schemes() {
 
 #[test]
 fn wcsph_lamb_oseen_vortex_decays_as_the_exact_solution() {
-    for model in ["morris", "monaghan_cleary", "takeda"] {
+    // Measured: Morris −0.599%, Monaghan-Cleary −0.065%, Takeda −0.182% (2 ranks).
+    // Bounds: each 0.03 points above, as t = 2 is within the start-up's sound ringing
+    // (the vortex at R = 20, nr = 63: −0.52% at t = 1.1, +0.01% at 2.3), whose phase moves
+    // the value at a fixed time by a few hundredths of a point without changing the decay.
+    for (model, bound) in [
+        ("morris", 0.0063),
+        ("monaghan_cleary", 0.00095),
+        ("takeda", 0.0022),
+    ] {
         let error = vortex_decay_error("wcsph", model);
-        // Measured: Morris 0.6%, Monaghan-Cleary 0.06%, Takeda 0.2%.
         assert!(
-            error < 0.015,
+            error < bound,
             "WCSPH {model}: vmax off by {:.2}%",
             100.0 * error
         );

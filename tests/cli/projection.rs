@@ -64,9 +64,12 @@ fn the_incremental_projection_keeps_the_exact_vortex_decay() {
             100.0 * standard,
             100.0 * incremental
         );
-        assert!(incremental.abs() < 0.02, "{projection}: {incremental}");
+        // Measured: standard −0.685%, both increments −0.636%. Bounds: the error 5% above
+        // it, and its change from the standard projection's 0.05 points above the
+        // measured 0.049 (a difference of two errors, which the first bound already holds).
+        assert!(incremental.abs() < 0.0067, "{projection}: {incremental}");
         assert!(
-            (incremental - standard).abs() < 0.005,
+            (incremental - standard).abs() < 0.001,
             "{projection}: {incremental} against {standard}"
         );
     }
