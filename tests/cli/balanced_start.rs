@@ -111,6 +111,10 @@ fn a_balanced_vortex_starts_with_its_exact_pressure_and_sheds_no_sound() {
         .map(|f| (f.1 - exact.at(f.0) - offset).abs())
         .fold(0.0, f64::max);
     let depth = -exact.at(0.0);
+    eprintln!(
+        "balanced pressure off by {:.2}% of the core's depth",
+        100.0 * error / depth
+    );
     assert!(
         error < 0.05 * depth,
         "pressure off by {error:.3e}, {:.1}% of the core's depth {depth:.4}",
@@ -129,10 +133,12 @@ fn a_balanced_vortex_starts_with_its_exact_pressure_and_sheds_no_sound() {
         .fold(0.0, f64::max);
     assert!(spread < 1e-9, "density and pressure disagree by {spread:e}");
     // Without the start, the vortex first builds its pressure deficit with a sound wave
-    // that takes 0.8% of vmax in one time unit; balanced it keeps vmax to 0.04%.
+    // that takes 0.74% of vmax in one time unit; balanced it keeps vmax to 0.043%
+    // (measured −4.26e-4; bound 5% above it).
     let (kept, lost) = (vmax_change(balanced), vmax_change(runs[1].path()));
+    eprintln!("vmax change over t = 1: balanced {kept:+.3e}, from rest density {lost:+.3e}");
     assert!(
-        kept.abs() < 0.002,
+        kept.abs() < 4.5e-4,
         "balanced vortex: vmax changed by {kept:e}"
     );
     assert!(

@@ -86,7 +86,9 @@ fn the_far_field_wall_carries_the_dipoles_field_and_moves_with_it() {
     eprintln!("far-field wall: error {error:e} of {speed:e}, moved {moved:e}");
     // |v| ≈ 2μ/(2πR²) ≈ 0.005 at R = 20, so the dummies move ≈ 0.01 by t = 2.
     assert!(speed > 0.003 && speed < 0.01, "{speed}");
-    assert!(error < 0.01 * speed, "{error} against {speed}");
+    // Measured 0.347% of the wall's largest speed (1.83e-5 of 5.28e-3): what the one-step
+    // lag and the series' truncation leave. Bound 5% above.
+    assert!(error < 0.00365 * speed, "{error} against {speed}");
     assert!(moved > 1.2 * speed && moved < 2.4 * speed, "{moved}");
 }
 

@@ -37,10 +37,18 @@ fn low_reynolds_vortex(model: &str, viscosity: &str) -> (usize, Vec<String>, f64
 
 #[test]
 fn implicit_steps_past_the_viscous_limit_follow_the_exact_vortex_decay() {
-    for model in ["morris", "monaghan_cleary", "takeda"] {
+    // Bounds on the vmax error's change from the explicit run's (0.059%, 2.085%, 0.916%),
+    // 5% above the measured: Crank-Nicolson 0.123, 0.051 and 0.108 points, backward Euler
+    // 1.056, 0.984 and 1.090 points (it damps less than the exact exponential over a long
+    // step).
+    for (model, crank_nicolson, implicit) in [
+        ("morris", 0.0013, 0.0111),
+        ("monaghan_cleary", 0.00054, 0.0104),
+        ("takeda", 0.00114, 0.0115),
+    ] {
         let (explicit_steps, explicit_limits, explicit) = low_reynolds_vortex(model, "explicit");
         assert!(explicit_limits.iter().all(|l| l == "viscous"), "{model}");
-        for (viscosity, bound) in [("crank_nicolson", 0.003), ("implicit", 0.015)] {
+        for (viscosity, bound) in [("crank_nicolson", crank_nicolson), ("implicit", implicit)] {
             let (steps, limits, error) = low_reynolds_vortex(model, viscosity);
             eprintln!(
                 "{model} {viscosity}: {steps} steps (explicit {explicit_steps}), vmax error \
@@ -57,9 +65,6 @@ fn implicit_steps_past_the_viscous_limit_follow_the_exact_vortex_decay() {
                 4 * steps <= explicit_steps,
                 "{model} {viscosity}: {steps} steps"
             );
-            // Measured: Crank-Nicolson within 0.13 points of the explicit run's error
-            // (0.06%, 2.09%, 0.92%), backward Euler 0.98-1.09 points above it (it damps
-            // less than the exact exponential over a long step).
             assert!(
                 (error - explicit).abs() < bound,
                 "{model} {viscosity}: vmax error {error} against the explicit {explicit}"
