@@ -50,14 +50,25 @@ fn shifting_keeps_the_re5000_dipole_from_gaining_speed() {
         .windows(2)
         .all(|pair| pair[1] <= pair[0] * (1.0 + 1e-4)));
     assert!(summary(shifted.path())["energy_gain"].is_null());
-    // The dipole keeps its width (x_c stays near 2: viscosity barely spreads it at
-    // Re = 5000) and travels as at Re = 100 (y_c(14) ≈ -1.6).
+    // The dipole keeps its width and travels on. The expected values are the exact flow's,
+    // from the free-space reference at Re = 100 (data/reference/):
+    // - x_c: the half plane's impulse Γ₊ x_c = Γ x₀ = 2π is conserved (the reference keeps
+    //   it to 1e-6) and the wall does not move x_c (docs/validation.md, "The wall"); Γ₊
+    //   loses 7.2% through x = 0 by t = 14 at Re = 100, less than 0.15% with fifty times
+    //   less viscosity, so x_c(14) is the initial 2.0094 raised by at most 0.15%: 2.011.
+    // - y_c: the reference's initial speed 0.1234, slowed by less than 1.5% by t = 14 as
+    //   the cores grow by 4νt = 0.035 (at Re = 100 by 12% at t = 7, 4νt = 0.28), carries the
+    //   dipole 1.715 in free space; the wall's image flow, μ/R² = 0.005 against the motion
+    //   (the reference's README), holds it back by 0.07: −1.645, uncertain by about 0.02.
+    // Measured at nr = 63: x_c(14) = 2.0337 (+0.023, of which +0.010 the kernel's smoothing
+    // at t = 0) and y_c(14) = −1.6180 (0.027 behind).
     let (x_c, y_c) = (
         *diagnostics(shifted.path(), "x_c").last().unwrap(),
         *diagnostics(shifted.path(), "y_c").last().unwrap(),
     );
-    assert!((x_c - 2.03).abs() < 0.03, "x_c(14) = {x_c}");
-    assert!((y_c + 1.62).abs() < 0.05, "y_c(14) = {y_c}");
+    eprintln!("x_c(14) = {x_c:.4}, y_c(14) = {y_c:.4}");
+    assert!((x_c - 2.011).abs() < 0.03, "x_c(14) = {x_c}");
+    assert!((y_c + 1.645).abs() < 0.05, "y_c(14) = {y_c}");
 }
 
 #[test]
