@@ -12,8 +12,11 @@
 //! - **One snapshot, at the end** (`output.interval` = the end time): a snapshot time cuts
 //!   the step before it short, so the interval changes the step sequence and with it the
 //!   errors (the isolated vortex's vmax error at nr = 63 is −3.18% with one snapshot and
-//!   −2.74% with the case's one per time unit). The docs' numbers for these runs were
-//!   taken the same way.
+//!   −2.74% with the case's one per time unit). Where docs/validation.md has the same
+//!   numbers (the dipole's "At Re = 100" paragraph, the vortex's −3.18%, the first table
+//!   of the Re = 5000 stages) its runs were these; the runs of its other tables write a
+//!   snapshot every time unit, so their numbers differ from these by up to 0.4 points.
+//! - **Times**: each test's doc gives its CPU seconds on one core of the 2-core VM.
 //! - **Margins**: 5% of the measured error unless a test says otherwise. That is above
 //!   what a change of the step sequence alone moved the dipole's errors (2-3%, one
 //!   snapshot against fourteen) and below what the changes of docs/validation.md that
@@ -162,7 +165,7 @@ fn the_exact_lamb_oseen_peak_is_0_638_q() {
 /// +0.060, x_c +0.064 at t = 14) and docs/validation.md's "The dipole against the
 /// reference" (its nr = 63 row: 3.96%, +0.090, +0.080), at the cheapest spacing of that
 /// table: `cases/lamb_oseen_dipole.toml` (the paper's settings) at nr = 63 to t = 14, 113
-/// steps, about 15 s. Measured (docs/validation.md's "At Re = 100" paragraph of the
+/// steps, about 12 s. Measured (docs/validation.md's "At Re = 100" paragraph of the
 /// corrected projection has the same run: 4.04% (11.7), +0.080, +0.091): largest vmax
 /// error −4.038% (t = 11.7), y_c(14) − ref +0.0912, x_c(14) − ref +0.0803. Bounds: 5%
 /// above each.
@@ -185,7 +188,7 @@ fn the_dipole_at_nr63_keeps_its_errors_against_the_reference() {
 /// (nr = 126: 0.36%, −0.014, +0.063) and docs/validation.md's "The far-field wall" (no
 /// image flow: vmax at t = 1 −0.08% off the reference against the resting wall's
 /// −1.16%; the wall's share of y_c(14) 0.0028 against the resting wall's 0.077), with
-/// that case at nr = 63 to t = 14, 114 steps, about 15 s. Measured: vmax error at t = 1
+/// that case at nr = 63 to t = 14, 114 steps, about 14 s. Measured: vmax error at t = 1
 /// −0.1285% (the resting wall at the same spacing, the test above: −1.258%), largest
 /// vmax error −2.615% (t = 11.8), y_c(14) − ref +0.0159 (resting +0.0912), x_c(14) −
 /// ref +0.0794. Bounds: 5% above each; a wall that let its image flow back would fail
