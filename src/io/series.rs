@@ -11,6 +11,12 @@
 //!
 //! The index rewrites only metadata (a virtual dataset maps each snapshot file's
 //! arrays), so writing it costs little next to a snapshot; the bulk data is written once.
+//!
+//! After the index, the same way, `particles.hdf.series`: ParaView's file-series list
+//! (JSON) of the snapshot files with their times, for a ParaView whose VTKHDF reader
+//! knows no time steps (5.11, Debian 12's; it registers `.hdf` and `.hdf.series`, not
+//! `.vtkhdf`). It lags the index by at most the snapshot being written, and is
+//! rewritten from the index when the series is reopened.
 use super::vtkhdf::{self, Snapshot, Step};
 use crate::particles::ColumnSpec;
 use std::path::{Path, PathBuf};
@@ -41,6 +47,31 @@ pub enum SeriesError {
 /// named for it without extension (`particles.vtkhdf` → `particles/`).
 pub fn snapshot_directory(index: &Path) -> PathBuf {
     index.with_extension("")
+}
+
+/// The ParaView file series beside the index `index` (`particles.vtkhdf` →
+/// `particles.hdf.series`): the snapshot files and their times.
+pub fn series_file(index: &Path) -> PathBuf {
+    index.with_extension("hdf.series")
+}
+
+/// The text of a ParaView file series (`.series`, JSON) of the files `files` (relative
+/// to its directory) at the times of `steps`, one file a line.
+fn series_text(steps: &[Step], files: &[String]) -> String {
+    let entries: Vec<String> = steps
+        .iter()
+        .zip(files)
+        .map(|(step, file)| {
+            let entry = serde_json::json!({ "name": file, "time": step.time });
+            format!("    {entry}")
+        })
+        .collect();
+    let files = if entries.is_empty() {
+        String::new()
+    } else {
+        format!("\n{}\n  ", entries.join(",\n"))
+    };
+    format!("{{\n  \"file-series-version\": \"1.0\",\n  \"files\": [{files}]\n}}\n")
 }
 
 /// The name of the `k`-th snapshot file, relative to the index's directory.
@@ -126,11 +157,13 @@ impl SnapshotSeries {
         };
         series.remove_files_from(0)?;
         series.write_index(&[], &[])?;
+        series.write_series(&[])?;
         Ok(series)
     }
 
     /// Reopens the series at `index` to append after its last snapshot, removing what a
-    /// write cut short left (temporary files, snapshot files the index does not list).
+    /// write cut short left (temporary files, snapshot files the index does not list),
+    /// and rewrites the file series from the index.
     pub fn open(index: &Path) -> Result<Self, SeriesError> {
         let read = |cause| SeriesError::Read {
             path: index.to_path_buf(),
@@ -151,6 +184,7 @@ impl SnapshotSeries {
             columns,
         };
         series.remove_files_from(series.steps.len())?;
+        series.write_series(&series.steps)?;
         Ok(series)
     }
 
@@ -173,15 +207,18 @@ impl SnapshotSeries {
                 std::fs::remove_file(&path).map_err(io)?;
             }
         }
-        let temporary = PathBuf::from(format!("{}.tmp", self.index.display()));
-        if temporary.exists() {
-            std::fs::remove_file(&temporary).map_err(io)?;
+        for file in [&self.index, &series_file(&self.index)] {
+            let temporary = PathBuf::from(format!("{}.tmp", file.display()));
+            if temporary.exists() {
+                std::fs::remove_file(&temporary).map_err(io)?;
+            }
         }
         Ok(())
     }
 
-    /// Appends `snapshot` as the next time step: its file, then the index that lists it.
-    /// The first snapshot sets the series' point arrays; a later one must have the same.
+    /// Appends `snapshot` as the next time step: its file, then the index that lists it,
+    /// then the file series. The first snapshot sets the series' point arrays; a later
+    /// one must have the same.
     pub fn append(&mut self, snapshot: &Snapshot) -> Result<(), SeriesError> {
         let columns: Vec<ColumnSpec> = snapshot
             .columns
@@ -219,13 +256,30 @@ impl SnapshotSeries {
         self.write_index(&steps, &columns)?;
         self.steps = steps;
         self.columns = Some(names);
-        Ok(())
+        self.write_series(&self.steps)
+    }
+
+    /// The file names of the first `count` snapshots, relative to the index's directory.
+    fn files(&self, count: usize) -> Vec<String> {
+        (0..count).map(|k| snapshot_name(&self.index, k)).collect()
+    }
+
+    /// Replaces the file series by one of `steps` (the first `steps.len()` snapshots).
+    fn write_series(&self, steps: &[Step]) -> Result<(), SeriesError> {
+        let path = series_file(&self.index);
+        let text = series_text(steps, &self.files(steps.len()));
+        write_atomically(&path, |temporary| {
+            std::fs::write(temporary, &text).map_err(|cause| SeriesError::Io {
+                path: path.clone(),
+                cause,
+            })?;
+            crate::fault::write_point("series written");
+            Ok(())
+        })
     }
 
     fn write_index(&self, steps: &[Step], columns: &[ColumnSpec]) -> Result<(), SeriesError> {
-        let files: Vec<String> = (0..steps.len())
-            .map(|k| snapshot_name(&self.index, k))
-            .collect();
+        let files = self.files(steps.len());
         write_atomically(&self.index, |temporary| {
             vtkhdf::write_index(
                 temporary,
@@ -279,6 +333,92 @@ mod tests {
             .unwrap()
             .read_raw()
             .unwrap()
+    }
+
+    /// The (file, time) entries of a ParaView file series.
+    fn read_series(path: &Path) -> Vec<(String, f64)> {
+        let text = std::fs::read_to_string(path).unwrap();
+        let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(json["file-series-version"], "1.0");
+        let files = json["files"].as_array().unwrap();
+        // The times read exactly (serde_json's parse of a float is not always), from
+        // the writer's one file a line.
+        let lines = text.lines().filter(|line| line.contains("\"time\":"));
+        let times = lines.map(|line| {
+            let (_, time) = line.split_once("\"time\":").unwrap();
+            time.trim_end_matches([',', '}']).parse::<f64>().unwrap()
+        });
+        let names = files
+            .iter()
+            .map(|f| f["name"].as_str().unwrap().to_string());
+        let entries: Vec<(String, f64)> = names.zip(times).collect();
+        assert_eq!(entries.len(), files.len());
+        entries
+    }
+
+    fn entries(times: &[f64]) -> Vec<(String, f64)> {
+        let name = |k| format!("particles/{k:06}.vtkhdf");
+        times
+            .iter()
+            .enumerate()
+            .map(|(k, t)| (name(k), *t))
+            .collect()
+    }
+
+    #[test]
+    fn the_file_series_lists_every_snapshot_file_with_its_exact_time() {
+        let dir = tempfile::tempdir().unwrap();
+        let index = dir.path().join("particles.vtkhdf");
+        let series_path = dir.path().join("particles.hdf.series");
+        assert_eq!(series_file(&index), series_path);
+        let mut series = SnapshotSeries::create(&index).unwrap();
+        assert_eq!(read_series(&series_path), []);
+        // Times that print long: the shortest text that reads back to the same f64.
+        let times = [0.0, 0.1 + 0.2, 1.0 / 3.0, 1e-300, 12.5];
+        for (k, time) in times.into_iter().enumerate() {
+            series.append(&snapshot(time, 2)).unwrap();
+            assert_eq!(read_series(&series_path), entries(&times[..=k]));
+        }
+        let text = std::fs::read_to_string(&series_path).unwrap();
+        assert!(text.contains("\"time\":0.30000000000000004}"), "{text}");
+        assert_eq!(text.lines().count(), 5 + times.len(), "{text}");
+        for (name, _) in read_series(&series_path) {
+            assert!(dir.path().join(name).is_file());
+        }
+        let left: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|name| name.ends_with(".tmp"))
+            .collect();
+        assert!(left.is_empty(), "{left:?}");
+    }
+
+    #[test]
+    fn reopening_rewrites_the_file_series_from_the_index() {
+        let dir = tempfile::tempdir().unwrap();
+        let index = dir.path().join("particles.vtkhdf");
+        let series_path = series_file(&index);
+        let mut series = SnapshotSeries::create(&index).unwrap();
+        series.append(&snapshot(0.0, 3)).unwrap();
+        series.append(&snapshot(0.5, 3)).unwrap();
+        // A kill after the index's rename, before the series' (it lags one snapshot),
+        // inside the series' next write, or a directory copied without it.
+        for damage in ["lagging", "torn", "missing"] {
+            match damage {
+                "lagging" => std::fs::write(&series_path, series_text(&[], &[])).unwrap(),
+                "torn" => {
+                    std::fs::write(dir.path().join("particles.hdf.series.tmp"), b"{").unwrap()
+                }
+                _ => std::fs::remove_file(&series_path).unwrap(),
+            }
+            let series = SnapshotSeries::open(&index).unwrap();
+            assert_eq!(series.snapshots(), 2);
+            assert_eq!(read_series(&series_path), entries(&[0.0, 0.5]), "{damage}");
+            assert!(!dir.path().join("particles.hdf.series.tmp").exists());
+        }
+        // A new series in the same place lists none.
+        SnapshotSeries::create(&index).unwrap();
+        assert_eq!(read_series(&series_path), []);
     }
 
     #[test]
