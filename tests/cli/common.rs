@@ -96,6 +96,46 @@ pub(crate) fn read_dataset<T: hdf5::H5Type>(dir: &Path, name: &str) -> Vec<T> {
         .unwrap()
 }
 
+/// The entries (file name, time) of a run's ParaView file series,
+/// `particles.hdf.series`.
+pub(crate) fn file_series(dir: &Path) -> Vec<(String, f64)> {
+    let text = std::fs::read_to_string(dir.join("particles.hdf.series")).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(json["file-series-version"], "1.0", "{text}");
+    let names = json["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|file| file["name"].as_str().unwrap().to_string());
+    names.zip(json_numbers(&text, "time")).collect()
+}
+
+/// The values of every `"key":` number in the JSON `text`, in order, read exactly
+/// (serde_json's own parse of a float may be one unit in the last place off).
+pub(crate) fn json_numbers(text: &str, key: &str) -> Vec<f64> {
+    let tag = format!("\"{key}\":");
+    text.split(&tag)
+        .skip(1)
+        .map(|rest| {
+            let rest = rest.trim_start();
+            let end = rest
+                .find(|c: char| !(c.is_ascii_digit() || "+-.eE".contains(c)))
+                .unwrap_or(rest.len());
+            rest[..end].parse().unwrap()
+        })
+        .collect()
+}
+
+/// The file series that lists the snapshots at `times`, each in its own file.
+pub(crate) fn series_of(times: &[f64]) -> Vec<(String, f64)> {
+    let name = |k| format!("particles/{k:06}.vtkhdf");
+    times
+        .iter()
+        .enumerate()
+        .map(|(k, t)| (name(k), *t))
+        .collect()
+}
+
 /// Last snapshot of a run: (ids, velocity rows, pressure), sorted by id.
 pub(crate) fn last_snapshot(dir: &Path) -> (Vec<i64>, Vec<[f64; 3]>, Vec<f64>) {
     let counts: Vec<i64> = read_dataset(dir, "NumberOfPoints");

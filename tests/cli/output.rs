@@ -1,4 +1,4 @@
-//! Output files: snapshot times.
+//! Output files: snapshot times, the file series ParaView opens.
 use crate::common::*;
 
 #[test]
@@ -85,4 +85,130 @@ fn the_vorticity_measured_at_an_interval_is_that_of_every_step() {
     let vorticity =
         |dir: &tempfile::TempDir| read_dataset::<f64>(dir.path(), "PointData/vorticity");
     assert_eq!(vorticity(&every), vorticity(&sparse));
+}
+
+/// `particles.hdf.series`, ParaView's file series of the snapshot files, lists every
+/// snapshot with its exact time (those of the index), after a run and after a resume
+/// that extends it, also when a kill had left it one snapshot behind the index.
+#[test]
+fn the_file_series_lists_every_snapshot_with_its_time_after_a_run_and_a_resume() {
+    let dir = tempfile::tempdir().unwrap();
+    assert_success(&small_dipole(2, dir.path(), &[]));
+    let times: Vec<f64> = read_dataset(dir.path(), "Steps/Values");
+    assert_eq!(times, [0.0, 0.4, 0.8]);
+    assert_eq!(file_series(dir.path()), series_of(&times));
+    // What a kill between the index's rename and the series' leaves (the series one
+    // snapshot behind), and one inside the series' next write.
+    let series = dir.path().join("particles.hdf.series");
+    let behind = serde_json::json!({
+        "file-series-version": "1.0",
+        "files": series_of(&times[..2])
+            .iter()
+            .map(|(name, time)| serde_json::json!({ "name": name, "time": time }))
+            .collect::<Vec<_>>(),
+    });
+    std::fs::write(&series, behind.to_string()).unwrap();
+    std::fs::write(dir.path().join("particles.hdf.series.tmp"), b"{\"file-").unwrap();
+    let resumed = ["--resume", "--set", "time.end=1.6"];
+    assert_success(&small_dipole(2, dir.path(), &resumed));
+    let times: Vec<f64> = read_dataset(dir.path(), "Steps/Values");
+    assert_eq!(times.len(), 5);
+    assert!((times[4] - 1.6).abs() < 1e-12, "{times:?}");
+    assert_eq!(file_series(dir.path()), series_of(&times));
+    for (name, _) in file_series(dir.path()) {
+        assert!(dir.path().join(&name).is_file(), "{name}");
+    }
+    assert!(!dir.path().join("particles.hdf.series.tmp").exists());
+}
+
+/// `program`'s path if it is on PATH.
+fn on_path(program: &str) -> Option<std::path::PathBuf> {
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .map(|dir| dir.join(program))
+        .find(|candidate| candidate.is_file())
+}
+
+/// What the test below runs in `pvpython`: opens the file series the way ParaView's
+/// File > Open does (the reader its extension selects) and prints, as JSON, the reader,
+/// the time steps, and the particle count, ids and velocities of the last step (each
+/// float as text).
+const PVPYTHON_SCRIPT: &str = r#"
+import json, sys
+from paraview.simple import OpenDataFile, GetParaViewVersion
+from paraview import servermanager
+from vtkmodules.numpy_interface import dataset_adapter as dsa
+reader = OpenDataFile(sys.argv[1])
+reader.UpdatePipelineInformation()
+times = reader.TimestepValues
+times = list(times) if hasattr(times, "__len__") else [times]
+reader.UpdatePipeline(times[-1])
+last = dsa.WrapDataObject(servermanager.Fetch(reader))
+print(json.dumps({
+    "paraview": str(GetParaViewVersion()),
+    "reader": reader.GetXMLName(),
+    # Each float as its shortest round-trip text, to be read back exactly.
+    "times": [repr(float(t)) for t in times],
+    "points": last.GetNumberOfPoints(),
+    "id": last.PointData["id"].tolist(),
+    "velocity": [repr(float(v)) for v in last.PointData["velocity"].ravel()],
+}))
+"#;
+
+/// ParaView (`pvpython`, when it is on PATH; Debian 12's is 5.11, whose VTKHDF reader
+/// knows no time steps and no `.vtkhdf` file name) opens `particles.hdf.series` as a time
+/// series: one step per snapshot at the snapshots' times, and at the last one that
+/// snapshot's particles, ids and velocities, exactly.
+#[test]
+fn paraview_opens_the_file_series_as_a_time_series() {
+    let Some(pvpython) = on_path("pvpython") else {
+        eprintln!(
+            "pvpython is not on PATH: ParaView's reading of particles.hdf.series NOT tested \
+             (scripts/setup installs it, Debian's python3-paraview)"
+        );
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    assert_success(&small_dipole(2, dir.path(), &[]));
+    let script = dir.path().join("open_series.py");
+    std::fs::write(&script, PVPYTHON_SCRIPT).unwrap();
+    let output = std::process::Command::new("timeout")
+        .arg("120")
+        .arg(&pvpython)
+        .arg(&script)
+        .arg(dir.path().join("particles.hdf.series"))
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr),
+    );
+    assert!(
+        output.status.success(),
+        "pvpython failed:\n{stdout}\n{stderr}"
+    );
+    let line = stdout.lines().last().unwrap_or_default();
+    let opened: serde_json::Value = serde_json::from_str(line)
+        .unwrap_or_else(|e| panic!("{e}: pvpython printed\n{stdout}\n{stderr}"));
+    eprintln!(
+        "ParaView {} opened particles.hdf.series with {}: times {}, {} points at the last",
+        opened["paraview"], opened["reader"], opened["times"], opened["points"]
+    );
+    let floats = |key: &str| -> Vec<f64> {
+        let texts = opened[key].as_array().unwrap().iter();
+        texts
+            .map(|v| v.as_str().unwrap().parse().unwrap())
+            .collect()
+    };
+    let times: Vec<f64> = read_dataset(dir.path(), "Steps/Values");
+    assert_eq!(floats("times"), times);
+    let (ids, velocity, _) = last_snapshot(dir.path());
+    assert_eq!(opened["points"], ids.len());
+    let seen_ids: Vec<i64> = serde_json::from_value(opened["id"].clone()).unwrap();
+    assert_eq!(seen_ids, ids);
+    let velocity: Vec<f64> = velocity.into_iter().flatten().collect();
+    assert!(
+        floats("velocity") == velocity,
+        "the last step is not the last snapshot"
+    );
 }
