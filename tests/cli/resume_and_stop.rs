@@ -52,6 +52,11 @@ fn a_blown_up_run_keeps_its_last_finite_snapshot_and_resumes_from_it() {
         vec![0.0],
         "particles.vtkhdf ends with the last finite state"
     );
+    assert_eq!(
+        file_series(dir.path()),
+        series_of(&steps),
+        "so does the file series"
+    );
     assert_eq!(summary(dir.path())["completed"], false);
     // Resumed from t = 0 with a stable Δt (limit h²/(8ν) ≈ 7e-5), the run goes on.
     let resumed = args(&[
@@ -63,6 +68,9 @@ fn a_blown_up_run_keeps_its_last_finite_snapshot_and_resumes_from_it() {
     ]);
     assert_success(&isph_args(2, &resumed));
     assert_eq!(summary(dir.path())["completed"], true);
+    let steps: Vec<f64> = read_dataset(dir.path(), "Steps/Values");
+    assert_eq!(steps.len(), 2);
+    assert_eq!(file_series(dir.path()), series_of(&steps));
     let energy = diagnostics(dir.path(), "kinetic_energy");
     assert_eq!(energy.len(), 21);
     assert!(
