@@ -6,7 +6,9 @@ reason if any cannot be read whole.
 For each directory: particles.vtkhdf opens with h5py, every dataset under /VTKHDF reads
 whole (the point arrays through their links to particles/), and NSteps matches the
 step arrays; pyvista's reader sees as many steps, and every step has the particle ids
-0..N-1 and finite positions and velocities.
+0..N-1 and finite positions and velocities. particles.hdf.series (ParaView's file series)
+lists the index's snapshot files with their times, all of them or all but the last (it is
+written after the index), each a file of one step at that time that pyvista opens.
 
 usage: check_snapshots.py RUN_DIR [RUN_DIR ...]
 """
@@ -16,6 +18,8 @@ from pathlib import Path
 import venv_python  # noqa: E402  (scripts/venv_python.py)
 
 venv_python.require("h5py", "numpy", "pyvista")
+import json
+
 import h5py
 import numpy as np
 import pyvista
@@ -59,6 +63,33 @@ def steps_with_pyvista(path):
     return steps
 
 
+def series_with_pyvista(index, steps):
+    """The entries of the file series beside `index`, checked against its `steps`."""
+    path = index.with_suffix(".hdf.series")
+    if not path.exists():
+        if steps > 0:
+            raise ValueError(f"{path.name} is missing")
+        return 0
+    with open(path) as f:
+        files = json.load(f)["files"]
+    with h5py.File(index, "r") as f:
+        times = f["VTKHDF/Steps/Values"][:steps]
+        counts = f["VTKHDF/NumberOfPoints"][:steps]
+    if len(files) not in (steps, steps - 1):
+        raise ValueError(f"{path.name} lists {len(files)} snapshots, the index {steps}")
+    for k, entry in enumerate(files):
+        if entry["name"] != f"particles/{k:06d}.vtkhdf" or entry["time"] != times[k]:
+            raise ValueError(f"{path.name}: entry {k} is {entry}, the index's t = {times[k]!r}")
+        file = path.parent / entry["name"]
+        with h5py.File(file, "r") as f:
+            own = list(f["VTKHDF/Steps/Values"][()])
+        if own != [times[k]]:
+            raise ValueError(f"{entry['name']}: times {own}, listed {times[k]!r}")
+        if pyvista.read(str(file)).n_points != counts[k]:
+            raise ValueError(f"{entry['name']}: not the index's {counts[k]} particles")
+    return len(files)
+
+
 def main():
     if len(sys.argv) < 2:
         sys.exit(__doc__)
@@ -67,6 +98,7 @@ def main():
         try:
             with_h5py = steps_with_h5py(path)
             with_pyvista = steps_with_pyvista(path) if with_h5py > 0 else 0
+            series_with_pyvista(path, with_h5py)
         except Exception as error:  # every failure is reported with its file
             sys.exit(f"{path}: {type(error).__name__}: {error}")
         if with_h5py != with_pyvista:

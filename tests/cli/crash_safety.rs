@@ -2,7 +2,8 @@
 //! (SIGKILL, by itself through the test hook `ISPH_TEST_FAULT`, see `src/fault.rs`)
 //! inside its output writes, at every point between their HDF5 calls, fsyncs and renames,
 //! and outside them, between steps; each time the files are opened with h5py and pyvista
-//! and the run is resumed to its end, which must equal the uninterrupted run's to the
+//! (the index, the file series and the snapshot files they list) and the run is resumed
+//! to its end, which must equal the uninterrupted run's to the
 //! bit (one rank).
 use crate::common::*;
 use std::path::{Path, PathBuf};
@@ -13,10 +14,11 @@ type Snapshot = (Vec<i64>, Vec<[f64; 3]>, Vec<f64>);
 /// The run: 32 steps (Δt = 0.5), a snapshot every second step (17 in all, t = 0, 1, ...).
 const OVERRIDES: [&str; 3] = ["domain.rings=12", "time.end=16", "output.interval=1"];
 
-/// The write points tried: 45 in a row, more than one snapshot's whole write (its file
-/// and then the index: 36 points with this case's 9 point arrays; the empty index at the
-/// start is 5), in the writes of the second and third snapshots.
-const WRITE_POINTS: std::ops::RangeInclusive<usize> = 60..=104;
+/// The write points tried: 45 in a row, more than one snapshot's whole write (its file,
+/// the index and the file series: 18, 18 and 3 points with this case's 9 point arrays;
+/// the empty index and series at the start are 12), in the writes of the second and
+/// third snapshots (points 52 to 90 and 91 to 129).
+const WRITE_POINTS: std::ops::RangeInclusive<usize> = 66..=110;
 
 /// The steps after which a kill outside the writes is tried.
 const STEPS: std::ops::RangeInclusive<usize> = 1..=30;
@@ -28,6 +30,9 @@ struct Killed {
     /// Snapshots of the run up to the last step it logged, and those the index lists.
     due: usize,
     listed: usize,
+    /// Those the file series lists: as many, or one fewer after a kill between the
+    /// index's rename and the series'.
+    in_series: usize,
 }
 
 fn run(dir: &Path, flags: &[&str], fault: Option<&str>) -> std::process::Output {
@@ -37,10 +42,12 @@ fn run(dir: &Path, flags: &[&str], fault: Option<&str>) -> std::process::Output 
     isph_with_env(1, &args, &env)
 }
 
-/// Copies what a reader opens (the index and the snapshot files) to `to`.
+/// Copies what a reader opens (the index, the file series and the snapshot files) to `to`.
 fn copy_snapshots(from: &Path, to: &Path) {
     std::fs::create_dir_all(to.join("particles")).unwrap();
-    std::fs::copy(from.join("particles.vtkhdf"), to.join("particles.vtkhdf")).unwrap();
+    for name in ["particles.vtkhdf", "particles.hdf.series"] {
+        std::fs::copy(from.join(name), to.join(name)).unwrap();
+    }
     for entry in std::fs::read_dir(from.join("particles")).unwrap() {
         let path = entry.unwrap().path();
         std::fs::copy(&path, to.join("particles").join(path.file_name().unwrap())).unwrap();
@@ -74,12 +81,15 @@ fn kill_and_resume(
     let due = times.iter().filter(|&&t| t <= logged).count();
     let listed: Vec<f64> = read_dataset(&dir, "Steps/Values");
     assert_eq!(listed, times[..listed.len()], "{fault}");
+    let in_series = file_series(&dir);
+    assert_eq!(in_series, series_of(&times[..in_series.len()]), "{fault}");
     let copy = work.join(format!("killed{trial}"));
     copy_snapshots(&dir, &copy);
     // Resumed to the end: the uninterrupted run's snapshots and end state, exactly.
     assert_success(&run(&dir, &["--resume"], None));
     let resumed_times: Vec<f64> = read_dataset(&dir, "Steps/Values");
     assert_eq!(resumed_times, times, "{fault}");
+    assert_eq!(file_series(&dir), series_of(times), "{fault}");
     assert!(
         last_snapshot(&dir) == *end,
         "{fault}: the end state differs"
@@ -90,6 +100,7 @@ fn kill_and_resume(
         after,
         due,
         listed: listed.len(),
+        in_series: in_series.len(),
     };
     (killed, copy)
 }
@@ -150,10 +161,19 @@ fn a_kill_anywhere_loses_at_most_the_snapshot_being_written() {
             k.due,
             k.listed
         );
+        assert!(
+            k.in_series + 1 >= k.listed && k.in_series <= k.listed,
+            "{}: {} snapshots in the index, {} in the file series",
+            k.fault,
+            k.listed,
+            k.in_series
+        );
     }
     for k in &outside {
         assert_eq!(k.listed, k.due, "{}", k.fault);
+        assert_eq!(k.in_series, k.listed, "{}", k.fault);
     }
+    let series_behind = inside.iter().filter(|k| k.in_series < k.listed).count();
     let in_progress_lost = inside.iter().filter(|k| k.listed < k.due).count();
     let mut places: Vec<&str> = inside.iter().filter_map(|k| k.after.as_deref()).collect();
     places.sort();
@@ -166,16 +186,19 @@ fn a_kill_anywhere_loses_at_most_the_snapshot_being_written() {
         "renamed",
         "index created",
         "index closed",
+        "series written",
     ] {
         assert!(places.contains(&place), "no kill after {place}: {places:?}");
     }
     eprintln!(
-        "kills inside writes: {} (at {} places: {}), the snapshot being written lost by {}; \
-         kills between steps: {}; earlier snapshots lost: 0; resumes finished: {}",
+        "kills inside writes: {} (at {} places: {}), the snapshot being written lost by {}, \
+         the file series one behind the index after {}; kills between steps: {}; earlier \
+         snapshots lost: 0; resumes finished: {}",
         inside.len(),
         places.len(),
         places.join(", "),
         in_progress_lost,
+        series_behind,
         outside.len(),
         killed.len()
     );
