@@ -272,7 +272,7 @@ impl SnapshotSeries {
                 path: path.clone(),
                 cause,
             })?;
-            crate::fault::write_point("series written");
+            crate::io::fault::write_point("series written");
             Ok(())
         })
     }

@@ -11,6 +11,7 @@ mod failures;
 mod far_field;
 mod fuzz;
 mod implicit_viscosity;
+mod options;
 mod output;
 mod physics;
 mod projection;
