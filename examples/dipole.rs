@@ -11,7 +11,8 @@ use mpi::traits::*;
 use std::path::Path;
 
 fn main() -> anyhow::Result<()> {
-    let universe = mpi::initialize().ok_or_else(|| anyhow::anyhow!("MPI could not be initialised"))?;
+    let universe =
+        mpi::initialize().ok_or_else(|| anyhow::anyhow!("MPI could not be initialised"))?;
     let world = universe.world();
     let output = std::env::args()
         .nth(1)

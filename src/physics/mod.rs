@@ -50,7 +50,7 @@ pub fn within(
     let name = key.rsplit('.').next().unwrap_or(key);
     Err(InvalidValue::new(
         key,
-        value,
+        short(value),
         format!(
             "allowed {} <= {name} <= {}: {meaning}",
             short(low),
@@ -59,9 +59,9 @@ pub fn within(
     ))
 }
 
-/// A bound as people write it: 0.5, 10, 1e-6, 1e9.
+/// A number as people write it: 0.5, 10, 1e-6, 1e9 (NaN and inf as Rust prints them).
 fn short(x: f64) -> String {
-    if x == 0.0 || (1e-3..1e4).contains(&x.abs()) {
+    if x == 0.0 || !x.is_finite() || (1e-3..1e4).contains(&x.abs()) {
         x.to_string()
     } else {
         format!("{x:e}")

@@ -305,7 +305,11 @@ mod tests {
             Case::from_toml(source, std::path::Path::new("case.toml"), &overrides).unwrap()
         };
         let started_with = toml::to_string(&load(&[])).unwrap();
-        let later = load(&["time.end=20", "isph.pressure_solver.pc=hypre", "output.interval=0.5"]);
+        let later = load(&[
+            "time.end=20",
+            "isph.pressure_solver.pc=hypre",
+            "output.interval=0.5",
+        ]);
         assert!(changed_keys(&started_with, &later).unwrap().is_empty());
         let changed = load(&["sph.viscosity=takeda", "domain.rings=100"]);
         assert_eq!(

@@ -267,7 +267,10 @@ pub fn route_unprefixed_solver_options(
     rank: usize,
 ) -> anyhow::Result<()> {
     let (prefix, solver) = match case.scheme {
-        SchemeKind::Isph => (crate::schemes::isph::PRESSURE_OPTIONS_PREFIX, "pressure solver"),
+        SchemeKind::Isph => (
+            crate::schemes::isph::PRESSURE_OPTIONS_PREFIX,
+            "pressure solver",
+        ),
         SchemeKind::Wcsph if case.wcsph.start == WcsphStart::Balanced && !resumed => (
             crate::schemes::wcsph::balanced_start::OPTIONS_PREFIX,
             "balanced start's solver",

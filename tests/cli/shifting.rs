@@ -22,7 +22,11 @@ fn shifting_keeps_the_re5000_dipole_from_gaining_speed() {
     // noise feeds the flow; with the Fickian shift it decays to t = 14, within the 1% that
     // the largest particle speed of a coarse lattice jitters by.
     let (unshifted, shifted) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let common = ["domain.rings=63", "isph.pressure_solver.pc=icc", "output.interval=7"];
+    let common = [
+        "domain.rings=63",
+        "isph.pressure_solver.pc=icc",
+        "output.interval=7",
+    ];
     run_case(
         2,
         "batchelor_dipole_nr126.toml",

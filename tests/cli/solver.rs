@@ -36,7 +36,10 @@ fn the_residual_norm_reaches_petsc_and_every_solve_reports_its_true_residual() {
     for (extra, norm) in [
         (&[][..], "preconditioned"),
         (
-            &["--set", "isph.pressure_solver.residual_norm=unpreconditioned"][..],
+            &[
+                "--set",
+                "isph.pressure_solver.residual_norm=unpreconditioned",
+            ][..],
             "unpreconditioned",
         ),
         (&["--", "-ksp_norm_type", "natural"][..], "natural"),
@@ -180,7 +183,11 @@ fn cg_with_restricted_additive_schwarz_warns_that_it_is_not_symmetric() {
 #[test]
 fn a_failed_pressure_solve_stops_with_a_message_after_writing_the_state() {
     let dir = tempfile::tempdir().unwrap();
-    let output = small_dipole(2, dir.path(), &["--set", "isph.pressure_solver.max_iterations=3"]);
+    let output = small_dipole(
+        2,
+        dir.path(),
+        &["--set", "isph.pressure_solver.max_iterations=3"],
+    );
     assert!(!output.status.success());
     let text = stderr(&output);
     let error = text
