@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Compares dipole runs with the converged free-space reference solution
-(data/reference/lamb_oseen_dipole_re100_x0_2.csv, a copy of ../shared/reference/; Re = 100,
+(data/reference/lamb_oseen_dipole_re100_x0_2.csv; Re = 100,
 x0 = 2): errors in vmax,
 the vorticity centroid (x_c, y_c) and circulation of the half plane x > 0, y_V, and the
 energy budget of the first steps, at the reference's times up to each run's end.
@@ -24,7 +24,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-# A copy of the project's reference solution (../shared/reference/) ships in data/, so that
+# The project's reference solution ships in data/reference/, so that
 # a clone alone runs every comparison; ISPH_REFERENCE names another file.
 REFERENCE = Path(os.environ.get("ISPH_REFERENCE",
                                 ROOT / "data/reference/lamb_oseen_dipole_re100_x0_2.csv"))

@@ -1,5 +1,6 @@
 //! Particle snapshots in VTK's HDF5 format (VTKHDF: an UnstructuredGrid of vertex cells
-//! with time steps, as `pyvista` and ParaView read it; layout: `shared/notes/vtkhdf.md`).
+//! with time steps, as `pyvista` and ParaView read it; the layout is VTK's "VTKHDF File Format"
+//! documentation's, version 2.2).
 //!
 //! Two kinds of file. A *snapshot file* holds one snapshot as a time series of one step,
 //! complete on its own. An *index* holds a run's time series: its per-step arrays (times,
