@@ -1,5 +1,6 @@
 //! MPI domain decomposition: Hilbert-curve partition of the cell grid, migration of
-//! particles between ranks as they move, and halo (ghost) exchange within the support.
+//! particles between ranks as they move, and the exchange that makes the halo
+//! ([`super::halo`]) of ghosts within the support.
 //!
 //! Every cell of the [`CellGrid`] (cells ≥ 3h) has a key: its index along a Hilbert
 //! curve, with the grid centred in the curve's square. Keys are grouped into at most 2¹⁶
@@ -7,9 +8,10 @@
 //! about the same number of particles ([`Decomposition::rebalance`]). A particle belongs to the owner of its cell; since the
 //! cells are at least one support wide, its neighbours are in the 3^D stencil of cells,
 //! and the owners of those cells are exactly the ranks that need it as a ghost.
+pub use super::halo::Halo;
 use crate::parallel::comm::exchange;
 use crate::physics::neighbors::CellGrid;
-use crate::physics::particles::{FieldValue, FieldVisitor, Particles};
+use crate::physics::particles::Particles;
 use mpi::collective::SystemOperation;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
@@ -143,13 +145,6 @@ pub struct Decomposition<const D: usize> {
     /// Rank r owns bins `bounds[r]..bounds[r + 1]`.
     bounds: Vec<u64>,
     rank: usize,
-}
-
-/// Which owned particles go to which rank as ghosts, and how many come back.
-#[derive(Debug, Clone, Default)]
-pub struct Halo {
-    send: Vec<Vec<u32>>,
-    receive_counts: Vec<usize>,
 }
 
 impl<const D: usize> Decomposition<D> {
@@ -326,91 +321,7 @@ impl<const D: usize> Decomposition<D> {
             .iter()
             .map(|w| w / particles.packed_len())
             .collect();
-        Halo {
-            send,
-            receive_counts,
-        }
-    }
-}
-
-impl Halo {
-    /// Number of ghosts this halo fills.
-    pub fn ghosts(&self) -> usize {
-        self.receive_counts.iter().sum()
-    }
-
-    /// Refreshes the ghost entries of a per-particle field from their owners
-    /// (collective): `field[..owned]` is sent, `field[owned..]` is overwritten.
-    pub fn update<const K: usize>(&self, comm: &SimpleCommunicator, field: &mut [[f64; K]]) {
-        let outgoing: Vec<Vec<f64>> = self
-            .send
-            .iter()
-            .map(|indices| indices.iter().flat_map(|&i| field[i as usize]).collect())
-            .collect();
-        let (incoming, _) = exchange(comm, &outgoing);
-        let owned = field.len() - self.ghosts();
-        for (slot, words) in field[owned..].iter_mut().zip(incoming.chunks_exact(K)) {
-            slot.copy_from_slice(words);
-        }
-    }
-
-    /// Refreshes the ghosts of every field the particles mark for it (collective).
-    pub fn refresh<const D: usize>(&self, comm: &SimpleCommunicator, particles: &mut Particles<D>) {
-        struct Refresh<'a> {
-            halo: &'a Halo,
-            comm: &'a SimpleCommunicator,
-        }
-        impl FieldVisitor for Refresh<'_> {
-            fn visit<T: FieldValue>(&mut self, field: &mut [T]) {
-                self.halo.update_field(self.comm, field);
-            }
-        }
-        particles.visit_refreshed_fields(&mut Refresh { halo: self, comm });
-    }
-
-    /// [`Halo::update`] for any particle field, through its packed form.
-    pub fn update_field<T: FieldValue>(&self, comm: &SimpleCommunicator, field: &mut [T]) {
-        let outgoing: Vec<Vec<f64>> = self
-            .send
-            .iter()
-            .map(|indices| {
-                let mut words = Vec::with_capacity(indices.len() * T::WORDS);
-                for &i in indices {
-                    field[i as usize].pack(&mut words);
-                }
-                words
-            })
-            .collect();
-        let (incoming, _) = exchange(comm, &outgoing);
-        let owned = field.len() - self.ghosts();
-        for (slot, words) in field[owned..]
-            .iter_mut()
-            .zip(incoming.chunks_exact(T::WORDS))
-        {
-            *slot = T::unpack(words);
-        }
-    }
-
-    /// [`Halo::update`] for a scalar field.
-    pub fn update_scalars(&self, comm: &SimpleCommunicator, field: &mut [f64]) {
-        let mut wrapped: Vec<[f64; 1]> = field.iter().map(|&v| [v]).collect();
-        self.update(comm, &mut wrapped);
-        for (value, [w]) in field.iter_mut().zip(wrapped) {
-            *value = w;
-        }
-    }
-
-    /// [`Halo::update`] for a vector field.
-    pub fn update_vectors<const D: usize>(
-        &self,
-        comm: &SimpleCommunicator,
-        field: &mut [SVector<f64, D>],
-    ) {
-        let mut wrapped: Vec<[f64; D]> = field.iter().map(|v| (*v).into()).collect();
-        self.update(comm, &mut wrapped);
-        for (value, w) in field.iter_mut().zip(wrapped) {
-            *value = SVector::<f64, D>::from(w);
-        }
+        Halo::new(send, receive_counts)
     }
 }
 

@@ -108,7 +108,7 @@ pub fn check(case: &Case, options: &RunOptions) -> anyhow::Result<String> {
 }
 
 fn run_in<const D: usize>(case: &Case, options: &RunOptions) -> anyhow::Result<RunSummary> {
-    let wall = Instant::now();
+    let started = Instant::now();
     let comm = options.comm;
     let (rank, ranks) = (comm.rank() as usize, comm.size() as usize);
     let threads = setup::threads_per_rank(case, comm);
@@ -193,7 +193,7 @@ fn run_in<const D: usize>(case: &Case, options: &RunOptions) -> anyhow::Result<R
         threads,
         resumed_from,
         petsc_version: petsc.version().unwrap_or_default(),
-        wall,
+        started,
     };
     let summary = summarize(
         case,
@@ -331,7 +331,7 @@ struct Ending<'a> {
     threads: usize,
     resumed_from: Option<ResumePoint>,
     petsc_version: String,
-    wall: Instant,
+    started: Instant,
 }
 
 /// `summary.json` of the run, however it ended.
@@ -346,7 +346,7 @@ fn summarize<const D: usize>(
 ) -> RunSummary {
     let resolved = ending.resolved;
     let resumed_from = ending.resumed_from;
-    let wall_seconds = ending.wall.elapsed().as_secs_f64();
+    let wall_seconds = ending.started.elapsed().as_secs_f64();
     let steps_here = totals
         .steps
         .saturating_sub(resumed_from.map_or(0, |p| p.step));
