@@ -1,7 +1,12 @@
-//! Output: VTKHDF particle snapshots, the per-step diagnostics CSV and summary.json.
+//! Output: the VTKHDF particle snapshots and their crash-safe series ([`vtkhdf`],
+//! [`series`]), the per-step diagnostics CSV, the files of a run's directory
+//! ([`OutputFiles`]), and faults on request for the tests of what a failure does
+//! ([`fault`]).
 //!
 //! Snapshots are gathered to rank 0 (MPI_Gatherv) and written there with serial HDF5;
 //! this keeps the files identical whatever the number of ranks (particles sorted by id).
+//!
+//! Imports [`crate::physics`] and [`crate::parallel`].
 pub mod fault;
 mod output;
 pub mod series;

@@ -1,4 +1,5 @@
-//! A thin, safe binding to the parts of PETSc the pressure solve uses.
+//! A thin, safe binding to the parts of PETSc the linear solves use. Imports nothing else
+//! of the crate; every `unsafe` block of the crate is here.
 //!
 //! `build.rs` runs bindgen on `petscksp.h` (found by `pkg-config PETSc`); the raw
 //! declarations live in [`ffi`]. Everything else here wraps them in RAII types whose

@@ -353,11 +353,10 @@ pub fn shepard_average<const D: usize>(
     kernel: &Kernel<D>,
     field: &[f64],
 ) -> Vec<f64> {
-    // For the Gaussian, W = -h² G / 2: the lists' G gives W without an exponential.
-    let value_per_factor = -0.5 * kernel.h() * kernel.h();
     let own_weight = kernel.value(0.0);
     let sums = sum_over_pairs(particles, neighbors, SVector::<f64, 2>::zeros(), |pair| {
-        let weight = volume(particles, pair.b) * pair.gradient_factor * value_per_factor;
+        let value = kernel.value_of_pair(pair.r_ab.norm_squared(), pair.gradient_factor);
+        let weight = volume(particles, pair.b) * value;
         SVector::<f64, 2>::new(weight * field[pair.b], weight)
     });
     sums.iter()
@@ -378,11 +377,10 @@ pub fn concentration<const D: usize>(
     neighbors: &NeighborList,
     kernel: &Kernel<D>,
 ) -> Vec<f64> {
-    // For the Gaussian, W = -h² G / 2 (as in shepard_average).
-    let value_per_factor = -0.5 * kernel.h() * kernel.h();
     let own_weight = kernel.value(0.0);
     let sums = sum_over_pairs(particles, neighbors, 0.0, |pair| {
-        volume(particles, pair.b) * pair.gradient_factor * value_per_factor
+        volume(particles, pair.b)
+            * kernel.value_of_pair(pair.r_ab.norm_squared(), pair.gradient_factor)
     });
     sums.iter()
         .enumerate()

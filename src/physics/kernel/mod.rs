@@ -86,6 +86,18 @@ impl<const D: usize> Kernel<D> {
         }
     }
 
+    /// W of a pair from what the neighbour lists hold of it, its squared distance `r2`
+    /// and its G (for the Gaussian W = -h² G/2, without an exponential).
+    #[inline(always)]
+    pub fn value_of_pair(&self, r2: f64, gradient_factor: f64) -> f64 {
+        match self.kind {
+            KernelKind::Gaussian => {
+                let _ = r2;
+                -0.5 * self.h * self.h * gradient_factor
+            }
+        }
+    }
+
     /// G(r) = (1/r) dW/dr, so that ∇ₐWₐᵦ = G(rₐᵦ) rₐᵦ.
     pub fn gradient_factor(&self, r: f64) -> f64 {
         match self.kind {
