@@ -98,15 +98,25 @@ fn flow_columns(text: &str) -> (Vec<String>, Vec<Vec<String>>) {
     (keep.iter().map(|&k| header[k].to_string()).collect(), rows)
 }
 
+/// The solves' final residuals: the last digits of a converged solve, so round-off
+/// itself. A change of the order of a sum (a kernel value computed as V·(cG) for (V·G)·c)
+/// moves those at 1e-14 by a few per cent, and leaves the fields to 1e-15.
+const RESIDUALS: &[&str] = &["ksp_residual", "true_residual"];
+
 /// Equal to round-off: the same text, or numbers within 1e-10 of each other relative to
-/// the larger (NaN equal to NaN).
-fn same(recorded: &str, now: &str) -> bool {
+/// the larger (NaN equal to NaN); a residual within 10%.
+fn same(column: &str, recorded: &str, now: &str) -> bool {
     if recorded == now {
         return true;
     }
+    let tolerance = if RESIDUALS.contains(&column) {
+        0.1
+    } else {
+        1e-10
+    };
     match (recorded.parse::<f64>(), now.parse::<f64>()) {
         (Ok(a), Ok(b)) => {
-            (a.is_nan() && b.is_nan()) || (a - b).abs() <= 1e-10 * a.abs().max(b.abs()) + 1e-300
+            (a.is_nan() && b.is_nan()) || (a - b).abs() <= tolerance * a.abs().max(b.abs()) + 1e-300
         }
         _ => false,
     }
@@ -142,7 +152,7 @@ fn the_short_runs_of_every_code_path_give_the_recorded_diagnostics() {
         }
         for (line, (row, row_now)) in rows.iter().zip(&rows_now).enumerate() {
             for (column, (a, b)) in header.iter().zip(row.iter().zip(row_now)) {
-                if !same(a, b) {
+                if !same(column, a, b) {
                     failures.push(format!(
                         "{name} line {}: {column} {b}, recorded {a}",
                         line + 2
