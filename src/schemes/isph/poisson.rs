@@ -87,26 +87,44 @@ pub enum RowEntries {
     UpperAndCoupling,
 }
 
+/// The matrix the preconditioner is built from when it is not A itself: which pairs and
+/// which pin it has.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PreconditioningRows {
+    /// Keep only the pairs with |G(rₐᵦ)| > g (see [`preconditioner_cutoff`]); None keeps
+    /// every pair of A.
+    pub cutoff: Option<f64>,
+    /// The particle whose row and column are eliminated here, as `pinned` does in A. It
+    /// must be A's pinned particle when A has one; with an unpinned (singular) A it makes
+    /// this matrix definite while A keeps its null space.
+    pub pinned: Option<u64>,
+}
+
 /// Assembles [`PoissonRows`] for the owned particles. With `pinned = Some(id)` the row
 /// and column of that particle are eliminated symmetrically (as MatZeroRowsColumns with
 /// p = 0 would): its row keeps only its diagonal, other rows drop its column. `entries`
 /// says which entries are stored; the diagonal always sums the whole row.
 ///
-/// With `preconditioner_cutoff = Some(g)` it also returns, from the same pass, the rows
-/// of the same Laplacian over the nearer pairs only, those with |G(rₐᵦ)| > g (see
-/// [`preconditioner_cutoff`]): symmetric with zero row sums too, so the dropped
-/// couplings are in effect lumped into the diagonal and the constant stays in its null
-/// space. Those are whole rows: a cutoff needs `entries = RowEntries::All`.
+/// With `preconditioning = Some(..)` it also returns, from the same pass, the rows of the
+/// same Laplacian over the pairs it keeps, with its pin: over the nearer pairs only,
+/// those with |G(rₐᵦ)| > g, the rows are symmetric with zero row sums too, so the dropped
+/// couplings are in effect lumped into the diagonal and the constant stays in their null
+/// space until a pin removes it. The diagonal sums the kept pairs whether pinned or not.
+/// Those are whole rows: they need `entries = RowEntries::All`.
 pub fn assemble_poisson_rows<const D: usize>(
     particles: &Particles<D>,
     neighbors: &NeighborList,
     pinned: Option<u64>,
-    preconditioner_cutoff: Option<f64>,
+    preconditioning: Option<PreconditioningRows>,
     entries: RowEntries,
 ) -> (PoissonRows, Option<PoissonRows>) {
     assert!(
-        preconditioner_cutoff.is_none() || entries == RowEntries::All,
-        "the near-pair rows are taken from whole rows"
+        preconditioning.is_none() || entries == RowEntries::All,
+        "the preconditioning rows are taken from whole rows"
+    );
+    assert!(
+        pinned.is_none() || preconditioning.is_none_or(|p| p.pinned == pinned),
+        "a pin in A is a pin in the preconditioning matrix"
     );
     let owned = particles.owned();
     let pairs = neighbors.interacting_pairs();
@@ -117,9 +135,12 @@ pub fn assemble_poisson_rows<const D: usize>(
     };
     let mut rows = PoissonRows::with_capacity(owned, stored_pairs + owned);
     // At c = 2 about half the pairs are near ones.
-    let mut near_rows =
-        preconditioner_cutoff.map(|_| PoissonRows::with_capacity(owned, pairs / 2 + owned));
-    let cutoff = preconditioner_cutoff.unwrap_or(0.0);
+    let mut near_rows = preconditioning.map(|p| {
+        let kept = if p.cutoff.is_some() { pairs / 2 } else { pairs };
+        PoissonRows::with_capacity(owned, kept + owned)
+    });
+    let cutoff = preconditioning.and_then(|p| p.cutoff);
+    let preconditioning_pin = preconditioning.and_then(|p| p.pinned);
     let mut scratch = SortScratch::default();
     // Which of the open row's entries (in pushed order, diagonal first) are near pairs.
     let mut near_entries: Vec<bool> = Vec::new();
@@ -132,20 +153,24 @@ pub fn assemble_poisson_rows<const D: usize>(
         near_entries.clear();
         near_entries.push(true);
         let is_pinned_row = pinned == Some(particles.id[a]);
+        let is_preconditioning_pinned_row = preconditioning_pin == Some(particles.id[a]);
         let (mut diagonal, mut near_diagonal) = (0.0, 0.0);
         let (others, factors) = neighbors.of(a);
         for (&b, &gradient_factor) in others.iter().zip(factors) {
             let b = b as usize;
             let weight =
                 operators::laplacian_weight_of_volumes(volumes[a], volumes[b], gradient_factor);
-            let near = gradient_factor.abs() > cutoff;
+            let within = cutoff.is_none_or(|cutoff| gradient_factor.abs() > cutoff);
             diagonal -= weight;
-            if near {
+            if within {
                 near_diagonal -= weight;
             }
             if is_pinned_row || pinned == Some(particles.id[b]) {
                 continue;
             }
+            let near = within
+                && !is_preconditioning_pinned_row
+                && preconditioning_pin != Some(particles.id[b]);
             rows.nonzeros += 1;
             let stored = entries == RowEntries::All || b >= owned || row[b] > row[a];
             if !stored {
@@ -442,8 +467,17 @@ mod tests {
             Some(kernel.gradient_factor_from_squared(4.0 * h * h).abs())
         );
         let (full, _) = assemble_poisson_rows(&particles, &neighbors, None, None, RowEntries::All);
-        let (rows, near) =
-            assemble_poisson_rows(&particles, &neighbors, None, cutoff, RowEntries::All);
+        let near_pairs = PreconditioningRows {
+            cutoff,
+            pinned: None,
+        };
+        let (rows, near) = assemble_poisson_rows(
+            &particles,
+            &neighbors,
+            None,
+            Some(near_pairs),
+            RowEntries::All,
+        );
         // A itself is unchanged, to the bit.
         assert_eq!((&rows.columns, &rows.values), (&full.columns, &full.values));
         let near = near.expect("asked for");
@@ -473,16 +507,57 @@ mod tests {
             "{kept} of {off_diagonal}"
         );
         // The pin eliminates the centre's row and column from both.
+        let near_pinned = PreconditioningRows {
+            cutoff,
+            pinned: Some(PINNED_PARTICLE),
+        };
         let (_, pinned) = assemble_poisson_rows(
             &particles,
             &neighbors,
             Some(PINNED_PARTICLE),
-            cutoff,
+            Some(near_pinned),
             RowEntries::All,
         );
         let pinned = pinned.expect("asked for");
         assert_eq!(pinned.offsets[1] - pinned.offsets[0], 1);
         assert_eq!(pinned.values[0], diagonal(&near, 0));
         assert!(!pinned.columns[pinned.offsets[1]..].contains(&0));
+    }
+
+    #[test]
+    fn a_pin_in_the_preconditioning_rows_alone_leaves_a_singular() {
+        let (particles, neighbors, support) = lattice(20, 1.33);
+        let kernel = Kernel::<2>::new(KernelKind::Gaussian, support / 3.0);
+        let (free, _) = assemble_poisson_rows(&particles, &neighbors, None, None, RowEntries::All);
+        for cutoff in [None, preconditioner_cutoff(&kernel, 2.0)] {
+            let pinned_here = PreconditioningRows {
+                cutoff,
+                pinned: Some(PINNED_PARTICLE),
+            };
+            let (rows, preconditioning) = assemble_poisson_rows(
+                &particles,
+                &neighbors,
+                None,
+                Some(pinned_here),
+                RowEntries::All,
+            );
+            // A keeps its zero row sums, to the bit; the other matrix is the one a pinned
+            // A would be built with, to the bit.
+            assert_eq!((&rows.columns, &rows.values), (&free.columns, &free.values));
+            assert_symmetric_laplacian(&rows);
+            let (pinned_a, pinned_preconditioning) = assemble_poisson_rows(
+                &particles,
+                &neighbors,
+                Some(PINNED_PARTICLE),
+                cutoff.map(|_| pinned_here),
+                RowEntries::All,
+            );
+            let expected = pinned_preconditioning.unwrap_or(pinned_a);
+            let preconditioning = preconditioning.expect("asked for");
+            assert_eq!(preconditioning.offsets, expected.offsets, "{cutoff:?}");
+            assert_eq!(preconditioning.columns, expected.columns, "{cutoff:?}");
+            assert_eq!(preconditioning.values, expected.values, "{cutoff:?}");
+            assert_eq!(preconditioning.nonzeros, expected.columns.len());
+        }
     }
 }

@@ -6,7 +6,8 @@ use super::config::{
     InitialGuess, Operator, Preconditioner, PressureReference, PressureSolverConfig, ResidualNorm,
 };
 use super::poisson::{
-    assemble_poisson_rows, value_at_pinned_particle, RowEntries, PINNED_PARTICLE,
+    assemble_poisson_rows, value_at_pinned_particle, PreconditioningRows, RowEntries,
+    PINNED_PARTICLE,
 };
 use crate::parallel::comm;
 use crate::petsc::{
@@ -51,6 +52,9 @@ pub struct PressureSolver<'a> {
     reuse_steps: usize,
     /// Build the preconditioner from the near pairs only ([`preconditioner_cutoff`]).
     preconditioner_cutoff: Option<f64>,
+    /// With the null space, build the preconditioner from the pinned matrix, which is
+    /// definite, while CG multiplies by the singular A ([`pins_the_preconditioner`]).
+    pinned_preconditioner: bool,
     /// The share of A's nonzeros that matrix keeps has been logged.
     sparsity_logged: bool,
     /// The preconditioner in `ksp`, once one has been built.
@@ -88,8 +92,8 @@ pub fn petsc_preconditioner(
         // BoomerAMG as a symmetric V-cycle for CG: one forward Gauss-Seidel sweep down
         // and one backward sweep up (half the smoothing of symmetric sweeps on both legs,
         // which dominate on the ~47-entry rows of eq. (9)); the coarsest level smoothed,
-        // since Gaussian elimination breaks down on the singular coarse matrix of
-        // `pressure_reference = "nullspace"`; PMIS coarsening with extended+i
+        // since Gaussian elimination breaks down on a singular coarse matrix (BoomerAMG
+        // built from the singular A); PMIS coarsening with extended+i
         // interpolation. docs/solvers.md gives the measurements and what else was tried.
         Preconditioner::Hypre => (
             "hypre",
@@ -108,6 +112,23 @@ pub fn petsc_preconditioner(
             ],
         ),
     }
+}
+
+/// Whether PC type `pc_type`, with `pressure_reference = "nullspace"`, is built from the
+/// pinned matrix instead of the singular A that CG multiplies by: the multigrid ones.
+///
+/// Built from the singular A, their cycles are singular on the coarse levels too (GAMG
+/// factors its coarsest matrix by LU, shifting the zero pivot; BoomerAMG smooths it), and
+/// in floating point they are not positive definite on what CG hands them: near 1e-12
+/// of ‖b‖ the preconditioned residual stops falling while the true one still does, and
+/// CG stops with DIVERGED_INDEFINITE_PC (docs/solvers.md). The pinned matrix is definite
+/// and differs from A in one row and column, so its preconditioner serves A on the
+/// constant-free subspace, where KSP keeps CG: it projects the constant out of each
+/// preconditioned residual, by the null space attached to the operator alone. None,
+/// Jacobi and ICC keep the singular A: Jacobi's diagonal is the same, ICC from the
+/// pinned matrix took the same iterations, and their runs stay as they were.
+fn pins_the_preconditioner(pc_type: &str) -> bool {
+    matches!(pc_type, "gamg" | "hypre")
 }
 
 /// Sets a throwaway solver with `params` (and the PETSc options) up on a small SPD
@@ -225,14 +246,13 @@ impl<'a> PressureSolver<'a> {
                 log::warn!("{warning}");
             }
         }
-        if pc_type == "hypre"
-            && solver.pressure_reference == PressureReference::Nullspace
-            && comm.rank() == 0
-        {
-            log::warn!(
-                "BoomerAMG with solver.pressure_reference = \"nullspace\": CG has stopped \
-                 with DIVERGED_INDEFINITE_PC on this singular matrix within the first steps \
-                 (docs/solvers.md); \"pin_center\" is the reference that works with hypre"
+        let pinned_preconditioner = solver.pressure_reference == PressureReference::Nullspace
+            && pins_the_preconditioner(&pc_type);
+        if pinned_preconditioner && comm.rank() == 0 {
+            log::info!(
+                "-pc_type {pc_type} with solver.pressure_reference = \"nullspace\": the \
+                 preconditioner is built from the pinned matrix, CG iterates on the singular \
+                 one with the constant projected out"
             );
         }
         Ok(PressureSolver {
@@ -244,6 +264,7 @@ impl<'a> PressureSolver<'a> {
             operator: solver.operator,
             reuse_steps: solver.reuse_preconditioner_steps,
             preconditioner_cutoff,
+            pinned_preconditioner,
             sparsity_logged: false,
             built: None,
             untested_logged: false,
@@ -286,11 +307,14 @@ impl<'a> PressureSolver<'a> {
             .is_some_and(|built| built.generation == generation && built.served < self.reuse_steps);
         let started = Instant::now();
         let pinned = (self.reference == PressureReference::PinCenter).then_some(PINNED_PARTICLE);
-        let cutoff = if reuse {
-            None
-        } else {
-            self.preconditioner_cutoff
-        };
+        // A matrix of its own to build the preconditioner from: the near pairs, or the
+        // pinned A beside a singular one.
+        let preconditioning = (!reuse
+            && (self.preconditioner_cutoff.is_some() || self.pinned_preconditioner))
+            .then(|| PreconditioningRows {
+                cutoff: self.preconditioner_cutoff,
+                pinned: pinned.or(self.pinned_preconditioner.then_some(PINNED_PARTICLE)),
+            });
         // A reused preconditioner needs no matrix, so a symmetric operator is all that is
         // built, and it reads only the upper triangle and the coupling.
         let entries = if reuse && self.operator == Operator::Symmetric {
@@ -298,7 +322,8 @@ impl<'a> PressureSolver<'a> {
         } else {
             RowEntries::All
         };
-        let (poisson, near) = assemble_poisson_rows(particles, neighbors, pinned, cutoff, entries);
+        let (poisson, near) =
+            assemble_poisson_rows(particles, neighbors, pinned, preconditioning, entries);
         let nonzeros = comm::sum(comm, poisson.nonzeros as f64) as usize;
         // Rows are numbered rank after rank (`Decomposition::assign_rows`), as PETSc lays
         // them out.
@@ -310,15 +335,16 @@ impl<'a> PressureSolver<'a> {
             &poisson.values,
         )?;
         // The preconditioner is built from an AIJ matrix: A itself, or its near-pair part
-        // (`solver.preconditioner_support`). CG multiplies by A: stored once as the
-        // symmetric shell (`solver.operator = "symmetric"`), or as AIJ.
+        // (`solver.preconditioner_support`), either pinned beside a singular A for the
+        // multigrid PCs. CG multiplies by A: stored once as the symmetric shell
+        // (`solver.operator = "symmetric"`), or as AIJ.
         let mut new_preconditioning = if reuse {
             None
         } else {
             let preconditioner_nonzeros = near.as_ref().map_or(nonzeros, |near| {
                 comm::sum(comm, near.nonzeros as f64) as usize
             });
-            if near.is_some() && !self.sparsity_logged && comm.rank() == 0 {
+            if self.preconditioner_cutoff.is_some() && !self.sparsity_logged && comm.rank() == 0 {
                 log::info!(
                     "preconditioner built from the pairs closer than solver.preconditioner_support: \
                      {preconditioner_nonzeros} of A's {nonzeros} nonzeros ({:.0}%)",
@@ -359,8 +385,12 @@ impl<'a> PressureSolver<'a> {
                 }
             }
             PressureReference::Nullspace => {
+                // KSP takes the null space from the operator alone; a pinned
+                // preconditioning matrix has none.
                 if let Some((matrix, _)) = &mut new_preconditioning {
-                    matrix.set_constant_null_space(raw)?;
+                    if !self.pinned_preconditioner {
+                        matrix.set_constant_null_space(raw)?;
+                    }
                 }
                 match &mut operator {
                     Some(OwnedOperator::Symmetric(shell)) => shell.set_constant_null_space(raw)?,
