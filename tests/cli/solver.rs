@@ -1,7 +1,9 @@
 //! The pressure solve: PETSc options, residual norms, preconditioners and their
-//! warnings and refusals, failed or untested solves, preconditioner reuse, the null
-//! space, the symmetric operator and the near-pair preconditioner.
+//! warnings and refusals, failed or untested solves, every preconditioner with either
+//! pressure reference, preconditioner reuse, the null space, the symmetric operator and
+//! the near-pair preconditioner.
 use crate::common::*;
+use std::path::Path;
 
 #[test]
 fn petsc_options_from_the_command_line_and_environment_win() {
@@ -250,27 +252,101 @@ fn a_solve_that_tests_no_tolerance_warns_and_a_non_finite_one_stops() {
     assert_eq!(summary(dir.path())["completed"], false);
 }
 
-#[test]
-fn boomeramg_with_the_null_space_is_warned_about() {
-    let dir = tempfile::tempdir().unwrap();
-    let output = small_dipole(
-        1,
-        dir.path(),
-        &[
-            "--set",
-            "isph.pressure_solver.pc=hypre",
-            "--set",
-            "isph.pressure_solver.pressure_reference=nullspace",
-            "--set",
-            "time.max_steps=1",
-        ],
-    );
-    // Whether this first step converges or not, the user was told beforehand.
-    let text = stderr(&output);
+/// The pressure solve's converged reason of each step after the first row (step 0, which
+/// has none), from diagnostics.csv.
+fn solve_reasons(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("diagnostics.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let index = header.iter().position(|h| *h == "ksp_reason").unwrap();
+    lines
+        .skip(1)
+        .map(|line| line.split(',').nth(index).unwrap().to_string())
+        .collect()
+}
+
+/// Asserts that the run in `dir` took `steps` steps, each solve converged to its rtol.
+fn assert_every_solve_converged(dir: &Path, steps: u64, what: &str) {
+    let summary = summary(dir);
+    assert_eq!(summary["completed"], true, "{what}");
+    assert_eq!(summary["steps"].as_u64(), Some(steps), "{what}");
+    let reasons = solve_reasons(dir);
+    assert_eq!(reasons.len() as u64, steps, "{what}");
     assert!(
-        text.contains("BoomerAMG with isph.pressure_solver.pressure_reference = \"nullspace\""),
-        "{text}"
+        reasons.iter().all(|r| r == "CONVERGED_RTOL"),
+        "{what}: {reasons:?}"
     );
+}
+
+#[test]
+fn every_preconditioner_solves_with_either_pressure_reference_on_one_and_two_ranks() {
+    // Every choice of isph.pressure_solver.pc with both references, 3 steps of the small
+    // dipole. The null space fixes p up to a constant, shifted to p = 0 at the centre
+    // particle, so its field is the pinned one to the solver's tolerance.
+    const STEPS: u64 = 3;
+    for ranks in [1, 2] {
+        for pc in ["none", "jacobi", "icc", "gamg", "hypre"] {
+            let runs = ["pin_center", "nullspace"].map(|reference| {
+                let what = format!("{pc}, {reference}, {ranks} ranks");
+                let dir = tempfile::tempdir().unwrap();
+                let output = small_dipole(
+                    ranks,
+                    dir.path(),
+                    &[
+                        "--set",
+                        &format!("isph.pressure_solver.pc={pc}"),
+                        "--set",
+                        &format!("isph.pressure_solver.pressure_reference={reference}"),
+                        "--set",
+                        &format!("time.max_steps={STEPS}"),
+                    ],
+                );
+                assert!(output.status.success(), "{what}:\n{}", stderr(&output));
+                assert_every_solve_converged(dir.path(), STEPS, &what);
+                dir
+            });
+            let (_, _, pinned) = last_snapshot(runs[0].path());
+            let (_, _, free) = last_snapshot(runs[1].path());
+            assert_eq!((pinned[0], free[0]), (0.0, 0.0), "{pc}, {ranks} ranks");
+            // Measured: up to 3e-15 in velocity and 3e-13 in pressure (plain CG).
+            let (dv, dp) = relative_differences(runs[0].path(), runs[1].path());
+            assert!(
+                dv < 1e-12 && dp < 1e-11,
+                "{pc}, {ranks} ranks: velocity differs by {dv:e}, pressure by {dp:e} (relative)"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_multigrid_preconditioners_with_the_null_space_are_built_from_the_pinned_matrix() {
+    // The nr = 186 case's solver (null space, warm start) at nr = 64 with the
+    // preconditioner built from all of A, on one rank. Built from the singular A, GAMG
+    // stopped at step 2 and BoomerAMG at step 7 here, with DIVERGED_INDEFINITE_PC.
+    const STEPS: u64 = 8;
+    for pc in ["gamg", "hypre"] {
+        let dir = tempfile::tempdir().unwrap();
+        let pc_choice = format!("isph.pressure_solver.pc={pc}");
+        let args = case_args(
+            "lamb_oseen_dipole_nr186.toml",
+            dir.path(),
+            &[],
+            &[
+                "domain.rings=64",
+                "isph.pressure_solver.preconditioner_support=3",
+                &pc_choice,
+                &format!("time.max_steps={STEPS}"),
+            ],
+        );
+        let output = isph_args(1, &args);
+        assert!(output.status.success(), "{pc}:\n{}", stderr(&output));
+        assert!(
+            stderr(&output).contains("the preconditioner is built from the pinned matrix"),
+            "{pc}: {}",
+            stderr(&output)
+        );
+        assert_every_solve_converged(dir.path(), STEPS, pc);
+    }
 }
 
 #[test]
