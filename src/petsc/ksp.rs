@@ -78,6 +78,9 @@ pub enum KrylovOperator<'a> {
 /// A KSP with its PC, configured once and reused for every step's matrix.
 pub struct Ksp<'a> {
     raw: ffi::KSP,
+    /// The PC configured from the options, when the KSP's own is the shell of
+    /// [`Ksp::project_constant_before_preconditioner`] (which owns it).
+    projected: Option<ffi::PC>,
     alive: PhantomData<super::Comm<'a>>,
 }
 
@@ -141,6 +144,7 @@ impl<'a> Ksp<'a> {
         check("KSPCreate", unsafe { ffi::KSPCreate(comm.raw(), &mut raw) })?;
         let ksp = Ksp {
             raw,
+            projected: None,
             alive: PhantomData,
         };
         let ksp_type = c_string(&params.ksp_type)?;
@@ -190,6 +194,35 @@ impl<'a> Ksp<'a> {
             check("KSPSetFromOptions", ffi::KSPSetFromOptions(ksp.raw))?;
         }
         Ok(ksp)
+    }
+
+    /// Hands the preconditioner configured so far only residuals with the constant
+    /// removed (r - mean(r)), by a shell PC around it ([`super::projected_pc`]); for a
+    /// singular operator with the constant null space attached, so that CG's
+    /// preconditioner is P B P. Call it before the first [`Ksp::set_operators`]. The
+    /// preconditioner keeps its type and options, and [`Ksp::pc_type`] and
+    /// [`Ksp::preconditioner_description`] name it.
+    pub fn project_constant_before_preconditioner(&mut self) -> Result<()> {
+        if self.projected.is_none() {
+            // SAFETY: `self.raw` is valid, configured in `Ksp::new`, and without operators
+            // (this borrow is exclusive and set_operators is documented to come after).
+            self.projected = Some(unsafe { super::projected_pc::project_before(self.raw)? });
+        }
+        Ok(())
+    }
+
+    /// The PC configured from the options (inside the projecting shell, if any).
+    ///
+    /// # Safety
+    /// The returned PC is owned by this KSP and valid while it lives.
+    unsafe fn configured_pc(&self) -> Result<ffi::PC> {
+        if let Some(pc) = self.projected {
+            return Ok(pc);
+        }
+        let mut pc: ffi::PC = std::ptr::null_mut();
+        // SAFETY: the KSP is valid; KSPGetPC lends its PC.
+        check("KSPGetPC", unsafe { ffi::KSPGetPC(self.raw, &mut pc) })?;
+        Ok(pc)
     }
 
     /// Uses `matrix` as operator and preconditioning matrix for the next solves. A KSP
@@ -335,12 +368,8 @@ impl<'a> Ksp<'a> {
 
     /// The PC type, e.g. "icc", "bjacobi" or "hypre" (set from the options already).
     pub fn pc_type(&self) -> Result<String> {
-        let mut pc: ffi::PC = std::ptr::null_mut();
         // SAFETY: the PC is owned by this valid KSP; it is only read.
-        unsafe {
-            check("KSPGetPC", ffi::KSPGetPC(self.raw, &mut pc))?;
-            pc_type_name(pc)
-        }
+        unsafe { pc_type_name(self.configured_pc()?) }
     }
 
     /// The preconditioner actually in use after set-up, e.g. "icc" or "bjacobi+icc".
@@ -348,8 +377,7 @@ impl<'a> Ksp<'a> {
         // SAFETY: the PC and, for block Jacobi, the sub-KSPs are owned by this KSP;
         // type names are static strings owned by PETSc.
         unsafe {
-            let mut pc: ffi::PC = std::ptr::null_mut();
-            check("KSPGetPC", ffi::KSPGetPC(self.raw, &mut pc))?;
+            let pc = self.configured_pc()?;
             let name = pc_type_name(pc)?;
             if name == "bjacobi" || name == "asm" {
                 let mut count: Index = 0;
@@ -392,8 +420,7 @@ impl<'a> Ksp<'a> {
             if self.pc_type()? != "asm" {
                 return Ok(None);
             }
-            let mut pc: ffi::PC = std::ptr::null_mut();
-            check("KSPGetPC", ffi::KSPGetPC(self.raw, &mut pc))?;
+            let pc = self.configured_pc()?;
             let mut asm_type: ffi::PCASMType = ffi::PCASMType_PC_ASM_BASIC;
             check("PCASMGetType", ffi::PCASMGetType(pc, &mut asm_type))?;
             Ok((asm_type != ffi::PCASMType_PC_ASM_BASIC).then(|| {

@@ -521,8 +521,60 @@ mod tests {
         for (i, value) in shell_solution.iter().enumerate() {
             assert!((value - (i + 1) as f64).abs() < 1e-9, "x[{i}] = {value}");
         }
+        // A singular system: the same rows with zero sums (tridiag(-1, 2, -1) with the
+        // corner entries 1), the constant null space attached to it alone, and the
+        // preconditioner built from it pinned at row 0 (a definite matrix) and handed
+        // constant-free residuals. b = (1, 0, ..., 0, -1) sums to zero; x up to a
+        // constant is (n-1, n-2, ..., 0), x[i] - x[i+1] = 1.
+        let mut singular_values = values.clone();
+        let last = singular_values.len() - 1;
+        singular_values[0] = 1.0;
+        singular_values[last] = 1.0;
+        let mut singular = Matrix::from_rows(
+            comm,
+            Rows::new(comm, n, &offsets, &columns, &singular_values).unwrap(),
+        )
+        .unwrap();
+        singular.set_constant_null_space(comm).unwrap();
+        let (mut pinned_offsets, mut pinned_columns, mut pinned_values) = (vec![0], vec![], vec![]);
+        for row in 0..n {
+            for k in offsets[row]..offsets[row + 1] {
+                let column = columns[k] as usize;
+                if column == row || (row != 0 && column != 0) {
+                    pinned_columns.push(columns[k]);
+                    pinned_values.push(singular_values[k]);
+                }
+            }
+            pinned_offsets.push(pinned_columns.len());
+        }
+        let pinned = Matrix::from_rows(
+            comm,
+            Rows::new(comm, n, &pinned_offsets, &pinned_columns, &pinned_values).unwrap(),
+        )
+        .unwrap();
+        let mut projected_ksp = Ksp::new(comm, &params).unwrap();
+        projected_ksp
+            .project_constant_before_preconditioner()
+            .unwrap();
+        projected_ksp
+            .set_operators(KrylovOperator::Assembled(&singular), &pinned)
+            .unwrap();
+        drop((singular, pinned));
+        projected_ksp.set_up().unwrap();
+        assert_eq!(projected_ksp.pc_type().unwrap(), "icc");
+        assert_eq!(projected_ksp.preconditioner_description().unwrap(), "icc");
+        let mut rhs = vec![0.0; n];
+        (rhs[0], rhs[n - 1]) = (1.0, -1.0);
+        b.set_local(&rhs).unwrap();
+        let mut z = Vector::new(comm, n, n).unwrap();
+        let info = projected_ksp.solve(&b, &mut z).unwrap();
+        assert!(info.true_residual <= 1e-12, "{info:?}");
+        let free_solution = z.to_local_vec().unwrap();
+        for pair in free_solution.windows(2) {
+            assert!((pair[0] - pair[1] - 1.0).abs() < 1e-9, "{free_solution:?}");
+        }
         // PETSc objects go before PetscFinalize.
-        drop((ksp, shell_ksp, b, x, y));
+        drop((ksp, shell_ksp, projected_ksp, b, x, y, z));
         drop(petsc);
     }
 }

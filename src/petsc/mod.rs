@@ -27,6 +27,7 @@ pub mod ffi {
 mod error;
 mod ksp;
 mod mat;
+mod projected_pc;
 mod symmetric;
 mod upper_triangle;
 mod vec;

@@ -53,7 +53,8 @@ pub struct PressureSolver<'a> {
     /// Build the preconditioner from the near pairs only ([`preconditioner_cutoff`]).
     preconditioner_cutoff: Option<f64>,
     /// With the null space, build the preconditioner from the pinned matrix, which is
-    /// definite, while CG multiplies by the singular A ([`pins_the_preconditioner`]).
+    /// definite, and hand it residuals without their mean, while CG multiplies by the
+    /// singular A ([`pins_the_preconditioner`]).
     pinned_preconditioner: bool,
     /// The share of A's nonzeros that matrix keeps has been logged.
     sparsity_logged: bool,
@@ -115,18 +116,20 @@ pub fn petsc_preconditioner(
 }
 
 /// Whether PC type `pc_type`, with `pressure_reference = "nullspace"`, is built from the
-/// pinned matrix instead of the singular A that CG multiplies by: the multigrid ones.
+/// pinned matrix and handed residuals without their mean, while CG multiplies by the
+/// singular A: the multigrid ones.
 ///
 /// Built from the singular A, their cycles are singular on the coarse levels too (GAMG
-/// factors its coarsest matrix by LU, shifting the zero pivot; BoomerAMG smooths it), and
-/// in floating point they are not positive definite on what CG hands them: near 1e-12
-/// of ‖b‖ the preconditioned residual stops falling while the true one still does, and
-/// CG stops with DIVERGED_INDEFINITE_PC (docs/solvers.md). The pinned matrix is definite
-/// and differs from A in one row and column, so its preconditioner serves A on the
-/// constant-free subspace, where KSP keeps CG: it projects the constant out of each
-/// preconditioned residual, by the null space attached to the operator alone. None,
-/// Jacobi and ICC keep the singular A: Jacobi's diagonal is the same, ICC from the
-/// pinned matrix took the same iterations, and their runs stay as they were.
+/// factors its coarsest matrix by LU, shifting the zero pivot; BoomerAMG smooths it): near
+/// 1e-12 of ‖b‖ the preconditioned residual stops falling while the true one still does,
+/// and CG stops with DIVERGED_INDEFINITE_PC (docs/solvers.md). What they amplify is the
+/// constant that rounding leaves in CG's residual, which KSP projects out of B r only
+/// after B. The pinned matrix is definite and differs from A in one row and column, so
+/// its preconditioner serves A on the constant-free vectors; removing the mean before B
+/// as well ([`Ksp::project_constant_before_preconditioner`]) makes CG's preconditioner
+/// P B P, positive definite there. None, Jacobi and ICC keep the singular A: Jacobi's
+/// diagonal is the same, ICC from the pinned matrix took the same iterations, and their
+/// runs stay as they were.
 fn pins_the_preconditioner(pc_type: &str) -> bool {
     matches!(pc_type, "gamg" | "hypre")
 }
@@ -250,9 +253,9 @@ impl<'a> PressureSolver<'a> {
             && pins_the_preconditioner(&pc_type);
         if pinned_preconditioner && comm.rank() == 0 {
             log::info!(
-                "-pc_type {pc_type} with solver.pressure_reference = \"nullspace\": the \
-                 preconditioner is built from the pinned matrix, CG iterates on the singular \
-                 one with the constant projected out"
+                "-{prefix}pc_type {pc_type} with pressure_reference = \"nullspace\": the \
+                 preconditioner is built from the pinned matrix and handed residuals without \
+                 their mean; CG iterates on the singular one"
             );
         }
         Ok(PressureSolver {
@@ -414,6 +417,9 @@ impl<'a> PressureSolver<'a> {
             self.ksp = None;
             self.built = None;
             let ksp = self.ksp.insert(Ksp::new(raw, &self.params)?);
+            if self.pinned_preconditioner {
+                ksp.project_constant_before_preconditioner()?;
+            }
             ksp.set_reuse_preconditioner(self.reuse_steps > 1)?;
             set_operators(ksp, operator.as_ref(), &matrix)?;
             ksp.set_up()?;
