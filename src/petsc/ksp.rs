@@ -407,8 +407,9 @@ impl<'a> Ksp<'a> {
     /// Why the preconditioner breaks the symmetry CG relies on, if it does: PETSc's
     /// default restricted additive Schwarz (`-pc_type asm`, `-pc_asm_type restrict`) is
     /// not a symmetric operator, so CG loses its convergence theory and may take more
-    /// iterations than no preconditioner at all. Checked for `cg` only.
-    pub fn symmetry_warning(&self) -> Result<Option<String>> {
+    /// iterations than no preconditioner at all. Checked for `cg` only; the options are
+    /// named under the solver's `prefix`.
+    pub fn symmetry_warning(&self, prefix: &str) -> Result<Option<String>> {
         // SAFETY: the KSP is valid; the PC is owned by it; type names are static strings
         // owned by PETSc; PCASMGetType writes one value and is only called on an ASM PC.
         unsafe {
@@ -424,10 +425,11 @@ impl<'a> Ksp<'a> {
             let mut asm_type: ffi::PCASMType = ffi::PCASMType_PC_ASM_BASIC;
             check("PCASMGetType", ffi::PCASMGetType(pc, &mut asm_type))?;
             Ok((asm_type != ffi::PCASMType_PC_ASM_BASIC).then(|| {
-                "CG with a non-symmetric preconditioner: PETSc's default \
-                 -pc_asm_type restrict is not symmetric, so CG may need more iterations \
-                 than with no preconditioner; add -pc_asm_type basic"
-                    .to_string()
+                format!(
+                    "CG with a non-symmetric preconditioner: PETSc's default \
+                     -{prefix}pc_asm_type restrict is not symmetric, so CG may need more \
+                     iterations than with no preconditioner; add -{prefix}pc_asm_type basic"
+                )
             }))
         }
     }

@@ -127,7 +127,7 @@ fn the_viscous_solver_reads_its_own_prefixed_options() {
     );
     // The pressure's options do not reach the viscous solver: the pressure solve alone
     // is loosened, and the run finishes with the viscous solves at their tolerance.
-    let (dir, output) = implicit_dipole(&["-ksp_rtol", "1e-6"]);
+    let (dir, output) = implicit_dipole(&["-pressure_ksp_rtol", "1e-6"]);
     assert_success(&output);
     assert!(
         summary(dir.path())["viscous_max_true_residual"]

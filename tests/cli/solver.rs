@@ -11,7 +11,7 @@ fn petsc_options_from_the_command_line_and_environment_win() {
     assert_success(&small_dipole(
         1,
         dir.path(),
-        &["--set", "time.end=0.2", "--", "-pc_type", "jacobi"],
+        &["--set", "time.end=0.2", "--", "-pressure_pc_type", "jacobi"],
     ));
     assert_eq!(summary(dir.path())["preconditioner"], "jacobi");
     let env_dir = tempfile::tempdir().unwrap();
@@ -27,7 +27,11 @@ fn petsc_options_from_the_command_line_and_environment_win() {
         args.push(extra.into());
     }
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    let output = isph_with_env(1, &args, &[("PETSC_OPTIONS", "-pc_type none -ksp_monitor")]);
+    let output = isph_with_env(
+        1,
+        &args,
+        &[("PETSC_OPTIONS", "-pressure_pc_type none -ksp_monitor")],
+    );
     assert_success(&output);
     assert_eq!(summary(env_dir.path())["preconditioner"], "none");
     assert!(String::from_utf8_lossy(&output.stdout).contains("KSP Residual norm"));
@@ -44,7 +48,7 @@ fn the_residual_norm_reaches_petsc_and_every_solve_reports_its_true_residual() {
             ][..],
             "unpreconditioned",
         ),
-        (&["--", "-ksp_norm_type", "natural"][..], "natural"),
+        (&["--", "-pressure_ksp_norm_type", "natural"][..], "natural"),
     ] {
         let dir = tempfile::tempdir().unwrap();
         assert_success(&small_dipole(2, dir.path(), extra));
@@ -90,33 +94,41 @@ fn a_petsc_option_nothing_reads_is_named_in_a_warning() {
     let warnings = never_used(
         "lamb_oseen_dipole.toml",
         &[
-            "-pc_typ",
+            "-pressure_pc_typ",
             "jacobi",
-            "-ksp_monitor",
-            "-pc_type",
+            "-pressure_ksp_monitor",
+            "-pressure_pc_type",
             "hypre",
             "-options_left",
             "no",
         ],
     );
     assert_eq!(warnings.len(), 1, "{warnings:?}");
-    assert!(warnings[0].contains("-pc_typ jacobi"), "{warnings:?}");
+    assert!(
+        warnings[0].contains("-pressure_pc_typ jacobi"),
+        "{warnings:?}"
+    );
     // WCSPH has no pressure solve, so no KSP option is read.
-    let warnings = never_used("lamb_oseen_dipole_wcsph.toml", &["-ksp_monitor"]);
-    assert_eq!(warnings.len(), 1, "{warnings:?}");
-    assert!(warnings[0].contains("-ksp_monitor"), "{warnings:?}");
+    for option in ["-pressure_ksp_monitor", "-ksp_monitor"] {
+        let warnings = never_used("lamb_oseen_dipole_wcsph.toml", &[option]);
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(
+            warnings[0].contains(&format!("{option} was never used")),
+            "{warnings:?}"
+        );
+    }
 }
 
 #[test]
 fn petsc_icc_on_several_ranks_is_a_one_line_error_before_the_first_step() {
     let dir = tempfile::tempdir().unwrap();
-    let output = small_dipole(2, dir.path(), &["--", "-pc_type", "icc"]);
+    let output = small_dipole(2, dir.path(), &["--", "-pressure_pc_type", "icc"]);
     assert!(!output.status.success());
     let text = stderr(&output);
     let errors: Vec<&str> = text.lines().filter(|l| l.starts_with("error:")).collect();
     assert_eq!(errors.len(), 1, "{text}");
     assert!(
-        errors[0].contains("-pc_type icc has no parallel implementation"),
+        errors[0].contains("-pressure_pc_type icc has no parallel implementation"),
         "{text}"
     );
     assert!(!text.contains("step 1"), "{text}");
@@ -128,9 +140,9 @@ fn petsc_icc_on_several_ranks_is_a_one_line_error_before_the_first_step() {
         dir.path(),
         &[
             "--",
-            "-pc_type",
+            "-pressure_pc_type",
             "icc",
-            "-pc_factor_mat_solver_type",
+            "-pressure_pc_factor_mat_solver_type",
             "petsc",
         ],
     );
@@ -148,13 +160,19 @@ fn petsc_icc_on_several_ranks_is_a_one_line_error_before_the_first_step() {
     assert_success(&small_dipole(
         1,
         dir.path(),
-        &["--set", "time.max_steps=1", "--", "-pc_type", "icc"],
+        &[
+            "--set",
+            "time.max_steps=1",
+            "--",
+            "-pressure_pc_type",
+            "icc",
+        ],
     ));
 }
 
 #[test]
 fn cg_with_restricted_additive_schwarz_warns_that_it_is_not_symmetric() {
-    let warning = "-pc_asm_type basic";
+    let warning = "-pressure_pc_asm_type basic";
     for (asm_type, warns) in [("restrict", true), ("basic", false)] {
         let dir = tempfile::tempdir().unwrap();
         let output = small_dipole(
@@ -164,11 +182,11 @@ fn cg_with_restricted_additive_schwarz_warns_that_it_is_not_symmetric() {
                 "--set",
                 "time.max_steps=1",
                 "--",
-                "-pc_type",
+                "-pressure_pc_type",
                 "asm",
-                "-pc_asm_type",
+                "-pressure_pc_asm_type",
                 asm_type,
-                "-sub_pc_type",
+                "-pressure_sub_pc_type",
                 "icc",
             ],
         );
@@ -214,7 +232,13 @@ fn a_solve_that_tests_no_tolerance_warns_and_a_non_finite_one_stops() {
     let output = small_dipole(
         1,
         dir.path(),
-        &["--", "-ksp_type", "preonly", "-pc_type", "cholesky"],
+        &[
+            "--",
+            "-pressure_ksp_type",
+            "preonly",
+            "-pressure_pc_type",
+            "cholesky",
+        ],
     );
     assert_success(&output);
     assert!(
@@ -235,13 +259,13 @@ fn a_solve_that_tests_no_tolerance_warns_and_a_non_finite_one_stops() {
         dir.path(),
         &[
             "--",
-            "-ksp_type",
+            "-pressure_ksp_type",
             "richardson",
-            "-ksp_richardson_scale",
+            "-pressure_ksp_richardson_scale",
             "1e300",
-            "-ksp_norm_type",
+            "-pressure_ksp_norm_type",
             "none",
-            "-ksp_max_it",
+            "-pressure_ksp_max_it",
             "3",
         ],
     );

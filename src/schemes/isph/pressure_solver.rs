@@ -244,7 +244,7 @@ impl<'a> PressureSolver<'a> {
                 "pc = \"icc\" on {ranks} ranks: block Jacobi with ICC(0) on each rank's block"
             );
         }
-        if let Some(warning) = ksp.symmetry_warning()? {
+        if let Some(warning) = ksp.symmetry_warning(prefix)? {
             if comm.rank() == 0 {
                 log::warn!("{warning}");
             }
@@ -283,9 +283,9 @@ impl<'a> PressureSolver<'a> {
     }
 
     /// Solves A p = rhs for the owned particles (collective), from `guess` with
-    /// `solver.initial_guess = "previous"` (else from 0). `generation` identifies the
-    /// particle-to-row numbering (see [`StepView::generation`]): the preconditioner of an
-    /// earlier step is reused only within the same numbering.
+    /// `initial_guess = "previous"` (else from 0). `generation` identifies the
+    /// particle-to-row numbering (see [`crate::schemes::StepView::generation`]): the
+    /// preconditioner of an earlier step is reused only within the same numbering.
     pub fn solve<const D: usize>(
         &mut self,
         comm: &SimpleCommunicator,
@@ -309,6 +309,61 @@ impl<'a> PressureSolver<'a> {
             .as_ref()
             .is_some_and(|built| built.generation == generation && built.served < self.reuse_steps);
         let started = Instant::now();
+        let assembled = self.assemble(comm, particles, neighbors, reuse, global)?;
+        let rhs = self.consistent_rhs(comm, particles, rhs, global);
+        let mut b = Vector::new(raw, owned, global)?;
+        b.set_local(&rhs)?;
+        let mut x = Vector::new(raw, owned, global)?;
+        if self.initial_guess == InitialGuess::Previous {
+            x.set_local(guess)?;
+        }
+        let assembly_seconds = started.elapsed().as_secs_f64();
+        let started = Instant::now();
+        let nonzeros = assembled.nonzeros;
+        let built_now = assembled.preconditioning.is_some();
+        let ksp = self.prepare_ksp(assembled, generation)?;
+        let setup_seconds = if built_now {
+            started.elapsed().as_secs_f64()
+        } else {
+            0.0
+        };
+        let started = Instant::now();
+        let info = ksp.solve(&b, &mut x)?;
+        let solve_seconds = started.elapsed().as_secs_f64();
+        self.warn_untested(comm, &info);
+        let mut pressure = x.to_local_vec()?;
+        if self.reference == PressureReference::Nullspace {
+            // The singular system fixes p only up to a constant; choose the paper's,
+            // p = 0 at the initial centre particle. Since A p = b is consistent, this is
+            // the solution of the pinned system (to the solver's tolerance).
+            let reference = value_at_pinned_particle(comm, particles, &pressure);
+            pressure.iter_mut().for_each(|p| *p -= reference);
+        }
+        Ok(PressureSolution {
+            pressure,
+            info,
+            assembly_seconds,
+            setup_seconds,
+            solve_seconds,
+            nonzeros,
+            preconditioner_nonzeros: self.built.as_ref().map_or(0, |built| built.nonzeros),
+            preconditioner_built: !reuse,
+        })
+    }
+
+    /// The step's matrices: CG's operator A (with the constant null space for that
+    /// reference) and, unless the preconditioner is reused, the AIJ matrix to build it
+    /// from: A itself, or its near-pair part (`preconditioner_support`), either pinned
+    /// beside a singular A for the multigrid PCs.
+    fn assemble<const D: usize>(
+        &mut self,
+        comm: &SimpleCommunicator,
+        particles: &Particles<D>,
+        neighbors: &NeighborList,
+        reuse: bool,
+        global: usize,
+    ) -> petsc::Result<Assembled<'a>> {
+        let raw = self.comm;
         let pinned = (self.reference == PressureReference::PinCenter).then_some(PINNED_PARTICLE);
         // A matrix of its own to build the preconditioner from: the near pairs, or the
         // pinned A beside a singular one.
@@ -337,24 +392,13 @@ impl<'a> PressureSolver<'a> {
             &poisson.columns,
             &poisson.values,
         )?;
-        // The preconditioner is built from an AIJ matrix: A itself, or its near-pair part
-        // (`solver.preconditioner_support`), either pinned beside a singular A for the
-        // multigrid PCs. CG multiplies by A: stored once as the symmetric shell
-        // (`solver.operator = "symmetric"`), or as AIJ.
-        let mut new_preconditioning = if reuse {
+        let mut preconditioning = if reuse {
             None
         } else {
             let preconditioner_nonzeros = near.as_ref().map_or(nonzeros, |near| {
                 comm::sum(comm, near.nonzeros as f64) as usize
             });
-            if self.preconditioner_cutoff.is_some() && !self.sparsity_logged && comm.rank() == 0 {
-                log::info!(
-                    "preconditioner built from the pairs closer than solver.preconditioner_support: \
-                     {preconditioner_nonzeros} of A's {nonzeros} nonzeros ({:.0}%)",
-                    100.0 * preconditioner_nonzeros as f64 / nonzeros as f64
-                );
-            }
-            self.sparsity_logged = true;
+            self.log_sparsity(comm, preconditioner_nonzeros, nonzeros);
             let matrix = match &near {
                 Some(near) => Matrix::from_rows(
                     raw,
@@ -365,7 +409,7 @@ impl<'a> PressureSolver<'a> {
             Some((matrix, preconditioner_nonzeros))
         };
         // A is the preconditioning matrix itself only when it was just built from A as AIJ.
-        let a_is_preconditioning = new_preconditioning.is_some() && near.is_none();
+        let a_is_preconditioning = preconditioning.is_some() && near.is_none();
         let mut operator = match self.operator {
             Operator::Symmetric => Some(OwnedOperator::Symmetric(SymmetricOperator::from_rows(
                 raw, rows,
@@ -373,50 +417,80 @@ impl<'a> PressureSolver<'a> {
             Operator::Aij if a_is_preconditioning => None,
             Operator::Aij => Some(OwnedOperator::Assembled(Matrix::from_rows(raw, rows)?)),
         };
-        // A has the constant null space (zero row sums), so A p = b is solvable only for
-        // Σ b = 0. The SPH divergence does not sum to zero exactly; remove its mean so the
-        // mismatch is spread evenly instead of landing on the pinned particle's equation
-        // (which would otherwise absorb it all and drive a local instability there).
+        if self.reference == PressureReference::Nullspace {
+            // KSP takes the null space from the operator alone; a pinned preconditioning
+            // matrix has none.
+            if let Some((matrix, _)) = &mut preconditioning {
+                if !self.pinned_preconditioner {
+                    matrix.set_constant_null_space(raw)?;
+                }
+            }
+            match &mut operator {
+                Some(OwnedOperator::Symmetric(shell)) => shell.set_constant_null_space(raw)?,
+                Some(OwnedOperator::Assembled(matrix)) => matrix.set_constant_null_space(raw)?,
+                None => {}
+            }
+        }
+        Ok(Assembled {
+            operator,
+            preconditioning,
+            nonzeros,
+        })
+    }
+
+    /// Once: how much of A the preconditioner's matrix keeps.
+    fn log_sparsity(&mut self, comm: &SimpleCommunicator, kept: usize, nonzeros: usize) {
+        if self.preconditioner_cutoff.is_some() && !self.sparsity_logged && comm.rank() == 0 {
+            log::info!(
+                "preconditioner built from the pairs closer than preconditioner_support: \
+                 {kept} of A's {nonzeros} nonzeros ({:.0}%)",
+                100.0 * kept as f64 / nonzeros as f64
+            );
+        }
+        self.sparsity_logged = true;
+    }
+
+    /// A has the constant null space (zero row sums), so A p = b is solvable only for
+    /// Σ b = 0. The SPH divergence does not sum to zero exactly; its mean is removed so
+    /// the mismatch is spread evenly instead of landing on the pinned particle's equation
+    /// (which would otherwise absorb it all and drive a local instability there), whose
+    /// right-hand side is then 0.
+    fn consistent_rhs<const D: usize>(
+        &self,
+        comm: &SimpleCommunicator,
+        particles: &Particles<D>,
+        rhs: &[f64],
+        global: usize,
+    ) -> Vec<f64> {
         let mean = comm::sum(comm, rhs.iter().sum()) / global as f64;
         let mut rhs: Vec<f64> = rhs.iter().map(|b| b - mean).collect();
-        match self.reference {
-            PressureReference::PinCenter => {
-                for (b, id) in rhs.iter_mut().zip(&particles.id) {
-                    if *id == PINNED_PARTICLE {
-                        *b = 0.0;
-                    }
-                }
-            }
-            PressureReference::Nullspace => {
-                // KSP takes the null space from the operator alone; a pinned
-                // preconditioning matrix has none.
-                if let Some((matrix, _)) = &mut new_preconditioning {
-                    if !self.pinned_preconditioner {
-                        matrix.set_constant_null_space(raw)?;
-                    }
-                }
-                match &mut operator {
-                    Some(OwnedOperator::Symmetric(shell)) => shell.set_constant_null_space(raw)?,
-                    Some(OwnedOperator::Assembled(matrix)) => {
-                        matrix.set_constant_null_space(raw)?
-                    }
-                    None => {}
+        if self.reference == PressureReference::PinCenter {
+            for (b, id) in rhs.iter_mut().zip(&particles.id) {
+                if *id == PINNED_PARTICLE {
+                    *b = 0.0;
                 }
             }
         }
-        let mut b = Vector::new(raw, owned, global)?;
-        b.set_local(&rhs)?;
-        let mut x = Vector::new(raw, owned, global)?;
-        if self.initial_guess == InitialGuess::Previous {
-            x.set_local(guess)?;
-        }
-        let assembly_seconds = started.elapsed().as_secs_f64();
-        let started = Instant::now();
-        let mut setup_seconds = 0.0;
-        if let Some((matrix, nonzeros)) = new_preconditioning {
+        rhs
+    }
+
+    /// The KSP for this solve: a new one with a new preconditioner set up from the
+    /// step's matrix, or the last one with its preconditioner and this step's operator.
+    fn prepare_ksp(
+        &mut self,
+        assembled: Assembled<'a>,
+        generation: usize,
+    ) -> petsc::Result<&mut Ksp<'a>> {
+        let Assembled {
+            operator,
+            preconditioning,
+            ..
+        } = assembled;
+        let reused = preconditioning.is_none();
+        if let Some((matrix, nonzeros)) = preconditioning {
             self.ksp = None;
             self.built = None;
-            let ksp = self.ksp.insert(Ksp::new(raw, &self.params)?);
+            let ksp = self.ksp.insert(Ksp::new(self.comm, &self.params)?);
             if self.pinned_preconditioner {
                 ksp.project_constant_before_preconditioner()?;
             }
@@ -429,51 +503,43 @@ impl<'a> PressureSolver<'a> {
                 generation,
                 served: 0,
             });
-            setup_seconds = started.elapsed().as_secs_f64();
         }
         let (Some(ksp), Some(built)) = (self.ksp.as_mut(), self.built.as_mut()) else {
             unreachable!("a preconditioner is built above unless one is reused");
         };
-        if reuse {
+        if reused {
             set_operators(ksp, operator.as_ref(), &built.matrix)?;
         }
         built.served += 1;
-        let preconditioner_nonzeros = built.nonzeros;
-        let started = Instant::now();
-        let info = ksp.solve(&b, &mut x)?;
-        let solve_seconds = started.elapsed().as_secs_f64();
+        // The KSP holds references of its own to the operator (and a shell's context
+        // lives as long as they do), so ours may go.
+        Ok(ksp)
+    }
+
+    /// Once: a solve that stopped at its iteration count without testing a tolerance.
+    fn warn_untested(&mut self, comm: &SimpleCommunicator, info: &SolveInfo) {
         if info.tested_no_tolerance() && !self.untested_logged {
             self.untested_logged = true;
             if comm.rank() == 0 {
                 log::warn!(
                     "the pressure solve stopped after {} iterations without testing a \
-                     tolerance (CONVERGED_ITS, as with -ksp_norm_type none or -ksp_type \
-                     preonly): its true residual is {:.2e}; diagnostics.csv has every \
-                     step's in true_residual",
+                     tolerance (CONVERGED_ITS, as with -pressure_ksp_norm_type none or \
+                     -pressure_ksp_type preonly): its true residual is {:.2e}; \
+                     diagnostics.csv has every step's in true_residual",
                     info.iterations,
                     info.true_residual
                 );
             }
         }
-        let mut pressure = x.to_local_vec()?;
-        if self.reference == PressureReference::Nullspace {
-            // The singular system fixes p only up to a constant; choose the paper's,
-            // p = 0 at the initial centre particle. Since A p = b is consistent, this is
-            // the solution of the pinned system (to the solver's tolerance).
-            let reference = value_at_pinned_particle(comm, particles, &pressure);
-            pressure.iter_mut().for_each(|p| *p -= reference);
-        }
-        Ok(PressureSolution {
-            pressure,
-            info,
-            assembly_seconds,
-            setup_seconds,
-            solve_seconds,
-            nonzeros,
-            preconditioner_nonzeros,
-            preconditioner_built: !reuse,
-        })
     }
+}
+
+/// A step's matrices ([`PressureSolver::assemble`]).
+struct Assembled<'a> {
+    operator: Option<OwnedOperator<'a>>,
+    preconditioning: Option<(Matrix<'a>, usize)>,
+    /// A's nonzeros over all ranks.
+    nonzeros: usize,
 }
 
 /// CG's operator when it is not the preconditioning matrix itself.
