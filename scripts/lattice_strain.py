@@ -31,7 +31,7 @@ NU, Q = math.pi / 100, 0.5
 
 
 def ring_lattice(rings, radius=20.0):
-    """The lattice of src/lattice.rs: a particle at the centre, ring k at k Δp with
+    """The lattice of src/physics/lattice.rs: a particle at the centre, ring k at k Δp with
     round(2 pi k) equally spaced particles."""
     spacing = radius / rings
     points = [np.zeros((1, 2))]
@@ -42,7 +42,7 @@ def ring_lattice(rings, radius=20.0):
 
 
 def pair_terms(model, r_ab, v_ab, h, volume):
-    """Σ_b of one particle's viscous pair terms (ρ = 1, m = V), the forms of src/viscosity.rs."""
+    """Σ_b of one particle's viscous pair terms (ρ = 1, m = V), the forms of src/physics/viscosity.rs."""
     r2 = (r_ab ** 2).sum(1)
     g = -2 / (math.pi * h ** 4) * np.exp(-r2 / h ** 2)  # W'/r of the 2D Gaussian
     if model == "morris":  # eq. (11): 2 ν V G v_ab
