@@ -97,10 +97,10 @@ pub struct DiagnosticsRow {
     /// every step), and 2ν × the mean of the two enstrophies; NaN between measurements.
     pub dissipation: f64,
     pub viscous_dissipation: f64,
-    /// What the step's viscous and pressure stages removed (ISPH; NaN for WCSPH):
-    /// [`crate::schemes::StageDissipation`].
+    /// What the step's viscous and pressure terms removed (per unit time; NaN on the
+    /// initial line): [`crate::schemes::StageDissipation`].
     pub viscous_stage_dissipation: f64,
-    pub projection_dissipation: f64,
+    pub pressure_stage_dissipation: f64,
     /// Largest |w| of the axial velocity, and the axial flux Σ mᵢwᵢ/ρ₀ (∫ w dA).
     pub max_axial_velocity: f64,
     pub axial_flux: f64,
@@ -126,7 +126,7 @@ pub struct DiagnosticsCsv {
 }
 
 impl DiagnosticsCsv {
-    pub const HEADER: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,x_c,y_c,circulation,enstrophy,dissipation,viscous_dissipation,viscous_stage_dissipation,projection_dissipation,max_axial_velocity,axial_flux,max_shift,ksp_iterations,ksp_residual,true_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit,elapsed_seconds";
+    pub const HEADER: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,x_c,y_c,circulation,enstrophy,dissipation,viscous_dissipation,viscous_stage_dissipation,pressure_stage_dissipation,max_axial_velocity,axial_flux,max_shift,ksp_iterations,ksp_residual,true_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit,elapsed_seconds";
     /// The layout before `true_residual` (2026-12-15), for the tests: a run written in an
     /// older layout is resumed with "nan" in the columns it lacks for its earlier steps.
     #[cfg(test)]
@@ -218,7 +218,7 @@ impl DiagnosticsCsv {
             row.dissipation,
             row.viscous_dissipation,
             row.viscous_stage_dissipation,
-            row.projection_dissipation,
+            row.pressure_stage_dissipation,
             row.max_axial_velocity,
             row.axial_flux,
             row.max_shift,

@@ -205,6 +205,51 @@ impl EnergyWatch {
     }
 }
 
+/// The scheme's own loss of kinetic energy (what it removed beyond viscosity's 2ν∫Z dt)
+/// above which a run warns, as a multiple of the viscous loss: beyond it the scheme, not
+/// the physics, decides how the flow decays.
+pub const OWN_DISSIPATION_FACTOR: f64 = 1.0;
+
+/// Below this share of E(0), the scheme's own loss is not warned about whatever its
+/// ratio to the viscous loss (early in a run both are small and their ratio noisy).
+pub const OWN_DISSIPATION_FLOOR: f64 = 0.01;
+
+/// The kinetic energy a run lost from t = 0 to `time`, and how: the viscous share
+/// 2ν∫Z dt (trapezoidal over the vorticity measurements) and the rest, the scheme's own
+/// dissipation (with WCSPH also the energy held in compression at `time`). Shares of
+/// E(0).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct EnergyBudget {
+    pub time: f64,
+    /// 1 − E(t)/E(0).
+    pub lost: f64,
+    /// 2ν∫Z dt / E(0).
+    pub viscous: f64,
+    /// `lost − viscous`.
+    pub scheme: f64,
+}
+
+impl EnergyBudget {
+    /// The budget at `time` of a run that started with `initial` and holds `energy`,
+    /// viscosity having taken `viscous_loss`.
+    pub fn new(time: f64, initial: f64, energy: f64, viscous_loss: f64) -> Self {
+        let lost = 1.0 - energy / initial;
+        let viscous = viscous_loss / initial;
+        EnergyBudget {
+            time,
+            lost,
+            viscous,
+            scheme: lost - viscous,
+        }
+    }
+
+    /// Whether the scheme's own loss exceeds [`OWN_DISSIPATION_FACTOR`] times the
+    /// viscous one (and [`OWN_DISSIPATION_FLOOR`]).
+    pub fn scheme_dominates(&self) -> bool {
+        self.scheme > OWN_DISSIPATION_FLOOR && self.scheme > OWN_DISSIPATION_FACTOR * self.viscous
+    }
+}
+
 /// The first owned particle (by id) in a state no flow reaches, and why: a non-finite
 /// value in any field, a non-positive density or volume, or a fluid particle that left
 /// the `lattice`'s domain (for the ring lattice: beyond its outermost ring, outside the
@@ -380,5 +425,18 @@ mod tests {
         assert!(blow_up(&flow(1.0, f64::NAN), 2.1).is_some());
         // Fluid at rest: only the finiteness test.
         assert_eq!(blow_up(&flow(1e-14, 1e-28), 0.0), None);
+    }
+
+    #[test]
+    fn the_budget_splits_the_loss_into_viscous_and_own_shares() {
+        // E(0) = 2, E = 1.8: 10% lost; viscosity took 0.05 = 2.5%, the scheme 7.5%.
+        let budget = EnergyBudget::new(14.0, 2.0, 1.8, 0.05);
+        assert!((budget.lost - 0.1).abs() < 1e-15);
+        assert!((budget.viscous - 0.025).abs() < 1e-15);
+        assert!((budget.scheme - 0.075).abs() < 1e-15);
+        assert!(budget.scheme_dominates());
+        // The scheme's loss below the viscous one, and one above it but below the floor.
+        assert!(!EnergyBudget::new(14.0, 2.0, 1.8, 0.12).scheme_dominates());
+        assert!(!EnergyBudget::new(1.0, 2.0, 1.99, 0.001).scheme_dominates());
     }
 }

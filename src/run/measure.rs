@@ -43,18 +43,32 @@ pub struct VorticityClock {
     span: f64,
     last_energy: f64,
     last_enstrophy: f64,
+    /// 2ν∫Z dt from t = 0 to the last measurement.
+    viscous_loss: f64,
 }
 
 impl VorticityClock {
-    /// The last measurement at `since` (of `energy` and `enstrophy`), the clock at `now`.
-    pub fn new(interval: f64, (since, now): (f64, f64), energy: f64, enstrophy: f64) -> Self {
+    /// The last measurement at `since` (of `energy` and `enstrophy`, viscosity having
+    /// taken `viscous_loss` by then), the clock at `now`.
+    pub fn new(
+        interval: f64,
+        (since, now): (f64, f64),
+        (energy, enstrophy): (f64, f64),
+        viscous_loss: f64,
+    ) -> Self {
         Self {
             interval,
             last_time: since,
             span: now - since,
             last_energy: energy,
             last_enstrophy: enstrophy,
+            viscous_loss,
         }
+    }
+
+    /// 2ν∫Z dt from t = 0 to the last measurement.
+    pub fn viscous_loss(&self) -> f64 {
+        self.viscous_loss
     }
 
     /// Whether a measurement falls due at `time`, a step of `dt` after the last one.
@@ -72,7 +86,13 @@ impl VorticityClock {
             dissipation: (self.last_energy - energy) / self.span,
             viscous_dissipation: nu * (self.last_enstrophy + enstrophy),
         };
-        *self = Self::new(self.interval, (time, time), energy, enstrophy);
+        let viscous_loss = self.viscous_loss + budget.viscous_dissipation * self.span;
+        *self = Self::new(
+            self.interval,
+            (time, time),
+            (energy, enstrophy),
+            viscous_loss,
+        );
         budget
     }
 }
@@ -119,9 +139,9 @@ pub fn row(
         viscous_stage_dissipation: report
             .stage_dissipation
             .map_or(f64::NAN, |stages| stages.viscous),
-        projection_dissipation: report
+        pressure_stage_dissipation: report
             .stage_dissipation
-            .map_or(f64::NAN, |stages| stages.projection),
+            .map_or(f64::NAN, |stages| stages.pressure),
         max_axial_velocity: flow.max_axial_velocity,
         axial_flux: flow.axial_momentum / rest_density,
         max_shift: report.max_shift,

@@ -370,6 +370,8 @@ fn summarize<const D: usize>(
         scheme_summary: scheme.summary(),
         neighbor_list_builds: totals.list_builds,
         energy_gain: totals.energy_gain,
+        energy_budget: totals.energy_budget,
+        own_dissipation: totals.own_dissipation,
         petsc_version: ending.petsc_version.clone(),
         h: resolved.h,
         spacing: resolved.spacing,

@@ -34,6 +34,9 @@ pub struct ResumePoint {
     /// measured (`output.vorticity_interval`), where the next budget starts (None if
     /// `diagnostics.csv` lacks the columns).
     pub last_vorticity_measurement: Option<(f64, f64, f64)>,
+    /// 2ν∫Z dt up to that measurement, from the `viscous_dissipation` of the lines that
+    /// close a budget interval (0 if `diagnostics.csv` lacks the columns).
+    pub viscous_loss: f64,
     /// Wall seconds of the run up to `step`, over all its earlier parts.
     pub elapsed_seconds: f64,
 }
@@ -222,6 +225,12 @@ fn resume_point(csv: &str, time: f64) -> Option<ResumePoint> {
             (!measured.2.is_nan()).then_some(measured)
         })
     });
+    let viscous_loss = viscous_loss(
+        &rows[..=index],
+        at,
+        column("viscous_dissipation"),
+        enstrophy,
+    );
     Some(ResumePoint {
         time,
         step: row.get(step)?.parse().ok()?,
@@ -230,8 +239,32 @@ fn resume_point(csv: &str, time: f64) -> Option<ResumePoint> {
         initial_kinetic_energy,
         lowest_kinetic_energy,
         last_vorticity_measurement,
+        viscous_loss,
         elapsed_seconds: elapsed.and_then(|k| number(row, k)).unwrap_or(0.0),
     })
+}
+
+/// 2ν∫Z dt over `rows`: each line with a measured enstrophy after the first closes an
+/// interval back to the one before, over which its `viscous_dissipation` is the mean.
+fn viscous_loss(
+    rows: &[Vec<&str>],
+    time: usize,
+    viscous: Option<usize>,
+    enstrophy: Option<usize>,
+) -> f64 {
+    let (Some(viscous), Some(enstrophy)) = (viscous, enstrophy) else {
+        return 0.0;
+    };
+    let number = |row: &Vec<&str>, k: usize| row.get(k).and_then(|v| v.parse::<f64>().ok());
+    let measured: Vec<(f64, f64)> = rows
+        .iter()
+        .filter(|row| number(row, enstrophy).is_some_and(|z| !z.is_nan()))
+        .filter_map(|row| Some((number(row, time)?, number(row, viscous)?)))
+        .collect();
+    measured
+        .windows(2)
+        .map(|pair| pair[1].1 * (pair[1].0 - pair[0].0))
+        .sum()
 }
 
 /// Appends to `particles` those of the snapshot's that start on `rank`.
@@ -295,6 +328,25 @@ mod tests {
         assert_eq!(point.last_vorticity_measurement, Some((3.3e-2, 2.45, 1.4)));
         assert_eq!(resume_point(csv, 0.0).expect("start").step, 0);
         assert!(resume_point(csv, 0.2).is_none());
+        assert_eq!(point.viscous_loss, 0.0);
+    }
+
+    #[test]
+    fn the_viscous_loss_sums_the_measured_intervals_up_to_the_resume_point() {
+        // Measured at t = 0, 0.1 and 0.3 (not at 0.2), resumed at 0.3; the line at 0.4
+        // is after the snapshot. 2ν<Z> = 1 over [0, 0.1], 0.5 over [0.1, 0.3]: 0.2.
+        let csv = "step,time,dt,vmax,enstrophy,viscous_dissipation\n\
+                   0,0,0,1,3,0.3\n\
+                   1,0.1,0.1,1,2,1\n\
+                   2,0.2,0.1,1,NaN,NaN\n\
+                   3,0.3,0.1,1,1,0.5\n\
+                   4,0.4,0.1,1,1,7\n";
+        let point = resume_point(csv, 0.3).expect("found");
+        assert!(
+            (point.viscous_loss - 0.2).abs() < 1e-15,
+            "{}",
+            point.viscous_loss
+        );
     }
 
     #[test]

@@ -82,6 +82,13 @@ pub struct Summary {
     /// The first output interval over which the kinetic energy rose by more than
     /// [`crate::run::diagnostics::ENERGY_GAIN_TOLERANCE`] (null if none did).
     pub energy_gain: Option<crate::run::diagnostics::EnergyGain>,
+    /// The kinetic energy lost by the end, viscosity's share and the scheme's own
+    /// ([`crate::run::diagnostics::EnergyBudget`]).
+    pub energy_budget: Option<crate::run::diagnostics::EnergyBudget>,
+    /// The first snapshot's budget at which the scheme's own loss exceeded
+    /// [`crate::run::diagnostics::OWN_DISSIPATION_FACTOR`] times the viscous one (null
+    /// if it never did).
+    pub own_dissipation: Option<crate::run::diagnostics::EnergyBudget>,
     pub petsc_version: String,
     pub h: f64,
     pub spacing: f64,

@@ -6,7 +6,10 @@
 //! stop ([`TimeLoop::stop`]). A scheme is its [`Scheme::advance`]; a boundary its
 //! [`Boundary::before_step`] and [`Boundary::after_step`]: the loop names neither.
 use super::clock::Clock;
-use super::diagnostics::{blow_up, flow_diagnostics, impossible_particle, EnergyGain, EnergyWatch};
+use super::diagnostics::{
+    blow_up, flow_diagnostics, impossible_particle, EnergyBudget, EnergyGain, EnergyWatch,
+    OWN_DISSIPATION_FACTOR,
+};
 use super::measure::{measure_vorticity, row, Budget, Measures, VorticityClock};
 use super::progress::Progress;
 use super::resume::ResumePoint;
@@ -39,6 +42,11 @@ pub struct RunTotals {
     /// The first output time at which the kinetic energy stood above its lowest earlier
     /// value by more than [`crate::run::diagnostics::ENERGY_GAIN_TOLERANCE`].
     pub energy_gain: Option<EnergyGain>,
+    /// The energy budget at the last vorticity measurement (the end, for a finished run).
+    pub energy_budget: Option<EnergyBudget>,
+    /// The first budget, at a snapshot, in which the scheme's own loss dominated
+    /// ([`EnergyBudget::scheme_dominates`]).
+    pub own_dissipation: Option<EnergyBudget>,
 }
 
 /// How a run that did not fail ended.
@@ -222,8 +230,8 @@ impl<'s, 'a, 'p, const D: usize> TimeLoop<'s, 'a, 'p, D> {
             vorticity_clock: VorticityClock::new(
                 settings.vorticity_interval,
                 (since, now),
-                energy,
-                enstrophy,
+                (energy, enstrophy),
+                resumed.map_or(0.0, |r| r.viscous_loss),
             ),
             initial_energy: resumed.map_or(flow.kinetic_energy, |r| r.initial_kinetic_energy),
             measures,
@@ -403,6 +411,12 @@ impl<'s, 'a, 'p, const D: usize> TimeLoop<'s, 'a, 'p, D> {
                 vorticity.enstrophy,
                 self.settings.limits.nu,
             );
+            self.parts.totals.energy_budget = Some(EnergyBudget::new(
+                self.clock.time,
+                self.initial_energy,
+                flow.kinetic_energy,
+                self.vorticity_clock.viscous_loss(),
+            ));
             (vorticity, budget)
         });
         self.parts.totals.seconds.vorticity += started.elapsed().as_secs_f64();
@@ -468,6 +482,7 @@ impl<'s, 'a, 'p, const D: usize> TimeLoop<'s, 'a, 'p, D> {
                 .output
                 .snapshot(comm, self.parts.particles, self.clock.time)?;
             self.watch_energy();
+            self.watch_budget();
         }
         let totals = &mut *self.parts.totals;
         totals.seconds.output += started.elapsed().as_secs_f64();
@@ -506,6 +521,28 @@ impl<'s, 'a, 'p, const D: usize> TimeLoop<'s, 'a, 'p, D> {
             );
         }
         totals.energy_gain.get_or_insert(gain);
+    }
+
+    /// At a snapshot: the first budget in which the scheme's own loss dominates the
+    /// viscous one is warned about once and kept for the summary.
+    fn watch_budget(&mut self) {
+        let totals = &mut *self.parts.totals;
+        let Some(budget) = totals.energy_budget.filter(EnergyBudget::scheme_dominates) else {
+            return;
+        };
+        if totals.own_dissipation.is_none() && self.settings.comm.rank() == 0 {
+            log::warn!(
+                "by t = {} the scheme itself has removed {:.2}% of the initial kinetic \
+                 energy, more than {OWN_DISSIPATION_FACTOR} times the {:.2}% viscosity \
+                 took (2ν∫Z dt): the numerical dissipation, not the viscosity, sets the \
+                 decay (summary.json own_dissipation; the stage columns of \
+                 diagnostics.csv say which term)",
+                budget.time,
+                100.0 * budget.scheme,
+                100.0 * budget.viscous
+            );
+        }
+        totals.own_dissipation.get_or_insert(budget);
     }
 
     /// Stop: the state of this step is written (if the step's snapshot did not), to

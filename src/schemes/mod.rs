@@ -84,21 +84,28 @@ pub struct StepReport {
     /// Largest particle shift of the step over all ranks, in units of h (0 without
     /// `sph.shifting`).
     pub max_shift: f64,
-    /// Where the step's kinetic energy went, stage by stage (ISPH; None for WCSPH, whose
-    /// step has no separate stages).
+    /// Where the step's kinetic energy went, term by term.
     pub stage_dissipation: Option<StageDissipation>,
 }
 
-/// The kinetic energy each stage of a projection step removes, per unit time, summed
-/// over all ranks' fluid particles: (E before − E after)/Δt of the stage. With the loss
-/// of the particle shift (the rest), they add up to the step's measured dissipation.
+/// The kinetic energy each stage of a step removes, per unit time, summed over all
+/// ranks' fluid particles. With the loss of the particle shift (the rest), they add up to
+/// the step's measured dissipation.
+///
+/// ISPH: (E before − E after)/Δt of each stage of the projection step. WCSPH, whose step
+/// has no separate stages: the viscous term's power −Σ m v·Π at the step's start, and the
+/// rest of the step's loss (E before − E after)/Δt as the pressure term's.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StageDissipation {
-    /// The viscous stage: vⁿ → v* (without the incremental projection's −Δt∇pⁿ/ρ).
+    /// The viscous term. ISPH: vⁿ → v* (without the incremental projection's −Δt∇pⁿ/ρ);
+    /// WCSPH: −Σ m v·Π.
     pub viscous: f64,
-    /// The pressure stages: v* → vⁿ⁺¹. An exact projection of a v* that is
-    /// divergence-free already removes nothing; of one that is not, ½ Σ m |Δt∇p/ρ|²/Δt.
-    pub projection: f64,
+    /// The pressure term. ISPH: v* → vⁿ⁺¹, where an exact projection of a v* that is
+    /// divergence-free already removes nothing, of one that is not ½ Σ m |Δt∇p/ρ|²/Δt;
+    /// WCSPH: the step's loss less the viscous term's, the work of −∇p/ρ (and of the
+    /// artificial stress) with the leapfrog's own, which also holds the reversible
+    /// exchange with the fluid's compression.
+    pub pressure: f64,
 }
 
 /// One SPH formulation.

@@ -150,9 +150,77 @@ fn wcsph_dipole_agrees_on_one_two_three_ranks_and_only_dissipates() {
     );
     assert!(*energy.last().unwrap() < energy[0]);
     assert_eq!(summary(dirs[1].path())["scheme"], "wcsph");
-    // WCSPH has no separate stages to report.
-    let stages = diagnostics(dirs[1].path(), "projection_dissipation");
-    assert!(stages.iter().all(|d| d.is_nan()), "{stages:?}");
+    // Every step reports its terms' powers.
+    let stages = diagnostics(dirs[1].path(), "pressure_stage_dissipation");
+    assert!(stages[1..].iter().all(|d| d.is_finite()), "{stages:?}");
+}
+
+/// The losses of WCSPH's viscous and pressure terms add up to the step's measured loss
+/// (the pressure term's is the rest of the loss the scheme counts, against the one the
+/// measure stage counts), the viscous term takes what 2ν·enstrophy says viscosity does
+/// (to the discretisation's error), and the run's energy budget is the one the
+/// diagnostics give.
+#[test]
+fn wcsph_step_loss_splits_into_its_viscous_and_pressure_terms() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let case = case("lamb_oseen_dipole_wcsph.toml");
+    assert_success(&isph(
+        2,
+        &[
+            case.to_str().unwrap(),
+            "-o",
+            out,
+            "--set",
+            "domain.rings=32",
+            "--set",
+            "time.end=0.5",
+            "--set",
+            "output.interval=0.25",
+            "--set",
+            "output.vorticity_interval=0",
+        ],
+    ));
+    let column = |name| diagnostics(dir.path(), name);
+    let (total, viscous, pressure) = (
+        column("dissipation"),
+        column("viscous_stage_dissipation"),
+        column("pressure_stage_dissipation"),
+    );
+    assert!(total.len() > 20);
+    for k in 1..total.len() {
+        // The columns are written to 7 digits.
+        let parts = viscous[k] + pressure[k];
+        assert!(
+            (total[k] - parts).abs() <= 2e-6 * total[k].abs(),
+            "step {k}: dissipation {} against terms {} + {}",
+            total[k],
+            viscous[k],
+            pressure[k]
+        );
+        // −Σ m v·Π against 2νZ = ν∫|ω|² with the SPH vorticity: measured 1.258-1.269 at
+        // nr = 32, 1.065-1.072 at nr = 63 (the excess falls as Δp²); bound 1.30.
+        let ratio = viscous[k] / column("viscous_dissipation")[k];
+        assert!(
+            (1.0..1.30).contains(&ratio),
+            "step {k}: the viscous term removes {ratio} times 2ν·enstrophy"
+        );
+    }
+    // The budget of summary.json from the diagnostics: E(0) − E(t), and 2ν∫Z dt as the
+    // sum of the steps' 2ν<Z> Δt (written to 7 digits).
+    let (energy, dt, viscous_rate) = (
+        column("kinetic_energy"),
+        column("dt"),
+        column("viscous_dissipation"),
+    );
+    let viscous_loss: f64 = (1..dt.len()).map(|k| viscous_rate[k] * dt[k]).sum();
+    let budget = &summary(dir.path())["energy_budget"];
+    let share = |key: &str| budget[key].as_f64().unwrap();
+    assert!((share("lost") - (1.0 - energy.last().unwrap() / energy[0])).abs() < 1e-6);
+    assert!((share("viscous") - viscous_loss / energy[0]).abs() < 1e-6);
+    assert!((share("scheme") - (share("lost") - share("viscous"))).abs() < 1e-12);
+    // At Re = 100 viscosity takes most of the loss: no warning.
+    assert!(summary(dir.path())["own_dissipation"].is_null());
 }
 
 /// The stages' losses of an ISPH step add up to the measured loss of the step (no
@@ -165,7 +233,7 @@ fn isph_step_loss_splits_into_its_viscous_and_pressure_stages() {
     let (total, viscous, projection) = (
         column("dissipation"),
         column("viscous_stage_dissipation"),
-        column("projection_dissipation"),
+        column("pressure_stage_dissipation"),
     );
     assert!(total[0].is_nan() && projection[0].is_nan());
     assert!(total.len() > 3);

@@ -14,7 +14,7 @@ fn energy_lost(dir: &Path) -> f64 {
 /// The energy the pressure stages removed over the run.
 fn projection_loss(dir: &Path) -> f64 {
     let (stage, dt) = (
-        diagnostics(dir, "projection_dissipation"),
+        diagnostics(dir, "pressure_stage_dissipation"),
         diagnostics(dir, "dt"),
     );
     stage.iter().zip(&dt).skip(1).map(|(d, dt)| d * dt).sum()
@@ -82,6 +82,12 @@ fn the_corrected_projection_and_the_density_source_dissipate_less_at_re5000() {
         lost[0]
     );
     assert!(projection[1] < 0.8 * projection[0]);
+    // The plain run's own loss is several times the viscous one: the run says so.
+    let warned = &summary(plain.path())["own_dissipation"];
+    assert!(
+        warned["scheme"].as_f64().unwrap() > warned["viscous"].as_f64().unwrap(),
+        "{warned}"
+    );
     assert_unforced(corrected.path(), 0.01);
     // The divergence-free projection lets the particles drift apart in the swirling
     // cores (their concentration falls), carrying axial velocity and vorticity out; the

@@ -10,7 +10,8 @@
 //! change of structure changed no number, not that the numbers are right (the accuracy
 //! tests do that against exact and reference solutions). A change that is meant to move
 //! the numbers records them again, with `ISPH_RECORD_GOLDEN=1 cargo test --release
-//! unchanged`, and says why in its commit.
+//! unchanged` (or `ISPH_RECORD_GOLDEN=wcsph_paper,wcsph_options` for those runs only),
+//! and says why in its commit.
 use crate::common::*;
 use std::path::{Path, PathBuf};
 
@@ -124,7 +125,13 @@ fn same(column: &str, recorded: &str, now: &str) -> bool {
 
 #[test]
 fn the_short_runs_of_every_code_path_give_the_recorded_diagnostics() {
-    let record = std::env::var_os("ISPH_RECORD_GOLDEN").is_some();
+    // "1" records every run, a comma-separated list of names those runs.
+    let record = std::env::var("ISPH_RECORD_GOLDEN").ok();
+    let recording = |name: &str| {
+        record
+            .as_deref()
+            .is_some_and(|names| names == "1" || names.split(',').any(|n| n == name))
+    };
     let mut failures = Vec::new();
     for (name, case_file, overrides) in RUNS {
         let dir = tempfile::tempdir().unwrap();
@@ -132,7 +139,7 @@ fn the_short_runs_of_every_code_path_give_the_recorded_diagnostics() {
         all.extend_from_slice(overrides);
         run_case(2, case_file, dir.path(), &all);
         let text = std::fs::read_to_string(dir.path().join("diagnostics.csv")).unwrap();
-        if record {
+        if recording(name) {
             std::fs::create_dir_all(golden(name).parent().unwrap()).unwrap();
             std::fs::write(golden(name), &text).unwrap();
             continue;

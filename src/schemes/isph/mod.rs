@@ -608,7 +608,7 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             max_shift,
             stage_dissipation: Some(StageDissipation {
                 viscous: (start - viscous) / dt,
-                projection: (viscous - projected) / dt,
+                pressure: (viscous - projected) / dt,
             }),
         })
     }

@@ -40,7 +40,7 @@ use crate::physics::particles::{Particles, SchemeField};
 use crate::physics::shifting::ParticleShifting;
 use crate::physics::viscosity::{self, ViscosityModel, ViscosityParams};
 use crate::schemes::wcsph::balanced_start::{BalanceReport, BalancedStart};
-use crate::schemes::{Scheme, SchemePhysics, StepReport, StepView};
+use crate::schemes::{Scheme, SchemePhysics, StageDissipation, StepReport, StepView};
 use config::{WcsphConfig, WcsphStart};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
@@ -82,6 +82,8 @@ struct Rates<const D: usize> {
     density_rate: f64,
     /// dw/dt of the axial velocity (0 without axial flow).
     axial: f64,
+    /// vₐ·Πₐ, the viscous term's power per unit mass, for the energy budget.
+    viscous_power: f64,
 }
 
 impl<const D: usize> std::ops::AddAssign for Rates<D> {
@@ -89,6 +91,7 @@ impl<const D: usize> std::ops::AddAssign for Rates<D> {
         self.acceleration += other.acceleration;
         self.density_rate += other.density_rate;
         self.axial += other.axial;
+        self.viscous_power += other.viscous_power;
     }
 }
 
@@ -118,10 +121,12 @@ impl<const D: usize> PairTerms<D> {
         let stress = self
             .artificial_stress
             .map_or(SVector::zeros(), |stress| stress.term(particles, pair));
+        let viscous = self.viscosity.pair_term(particles, pair, params);
         Rates {
             acceleration: self.pressure_gradient.acceleration_term(particles, pair)
                 + stress
-                + self.viscosity.pair_term(particles, pair, params),
+                + viscous,
+            viscous_power: particles.velocity[pair.a].dot(&viscous),
             density_rate: operators::continuity_term(particles, pair)
                 + operators::density_diffusion_term(particles, pair, self.density_diffusion),
             axial: if axial {
@@ -243,6 +248,7 @@ impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
             acceleration: SVector::zeros(),
             density_rate: 0.0,
             axial: 0.0,
+            viscous_power: 0.0,
         };
         let axial = particles.field_id(AXIAL_RATE.name);
         let (terms, with_axial) = (&self.terms, axial.is_some());
@@ -260,6 +266,8 @@ impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
             .field_id(DENSITY_RATE.name)
             .expect("WCSPH declares its density rate");
         let mut max_acceleration = 0.0f64;
+        // Σ m vⁿ·Πⁿ and the step's change of ½ Σ m |v|², for the energy budget.
+        let (mut viscous_power, mut energy_change) = (0.0, 0.0);
         for (a, rate) in rates.iter().enumerate() {
             let half_density =
                 particles.density[a] - 0.5 * previous * particles.field(density_rate)[a];
@@ -280,10 +288,19 @@ impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
                 particles.velocity[a] - particles.acceleration[a] * (0.5 * previous);
             let velocity = half_velocity + rate.acceleration * kick;
             particles.position[a] += velocity * dt;
+            let (mass, old) = (particles.mass[a], particles.velocity[a]);
             particles.velocity[a] = velocity + rate.acceleration * (0.5 * dt);
             particles.acceleration[a] = rate.acceleration;
+            viscous_power += mass * rate.viscous_power;
+            energy_change +=
+                0.5 * mass * (particles.velocity[a].norm_squared() - old.norm_squared());
             max_acceleration = max_acceleration.max(rate.acceleration.norm());
         }
+        let [viscous_power, energy_change] = comm::sums(comm, [viscous_power, energy_change]);
+        let stage_dissipation = StageDissipation {
+            viscous: -viscous_power,
+            pressure: viscous_power - energy_change / dt,
+        };
         // 6. Particle shifting.
         // Collective only with shifting (the same on every rank: it is the case's).
         let max_shift = shift.map_or(0.0, |shift| comm::max(comm, shift.apply(particles)));
@@ -291,6 +308,7 @@ impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
         Ok(StepReport {
             max_acceleration: comm::max(comm, max_acceleration),
             max_shift,
+            stage_dissipation: Some(stage_dissipation),
             ..StepReport::default()
         })
     }
