@@ -129,6 +129,7 @@ fn run_in<const D: usize>(case: &Case, options: &RunOptions) -> anyhow::Result<R
     let initial_vmax = setup::initial_vmax(comm, case, &particles, resumed_from);
     let sound_speed = setup::sound_speed(case, initial_vmax)?;
     let limits = setup::stability_limits(case, &resolved, sound_speed, initial_vmax, rank);
+    setup::warn_cautions(case, rank);
 
     let mut petsc_args = vec!["isph".to_string()];
     petsc_args.extend(options.petsc_options.iter().cloned());
@@ -254,6 +255,7 @@ fn check_in<const D: usize>(case: &Case, options: &RunOptions) -> anyhow::Result
     let initial_vmax = setup::initial_vmax(comm, case, &particles, None);
     let sound_speed = setup::sound_speed(case, initial_vmax)?;
     let limits = setup::stability_limits(case, &resolved, sound_speed, initial_vmax, rank);
+    setup::warn_cautions(case, rank);
     let (dt, limit) = limits.dt(initial_vmax, 0.0);
     let steps = (case.time.end / dt).ceil() as usize;
     let mut text = String::new();
@@ -372,6 +374,7 @@ fn summarize<const D: usize>(
         energy_gain: totals.energy_gain,
         energy_budget: totals.energy_budget,
         own_dissipation: totals.own_dissipation,
+        viscous_gain_time: totals.viscous_gain_time,
         petsc_version: ending.petsc_version.clone(),
         h: resolved.h,
         spacing: resolved.spacing,

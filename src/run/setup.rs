@@ -17,7 +17,7 @@ use crate::physics::viscosity::ViscosityParams;
 use crate::schemes::isph::Isph;
 use crate::schemes::stability::StabilityLimits;
 use crate::schemes::wcsph::balanced_start::BalancedStart;
-use crate::schemes::wcsph::config::WcsphStart;
+use crate::schemes::wcsph::config::{WcsphConfig, WcsphStart};
 use crate::schemes::wcsph::Wcsph;
 use crate::schemes::{Scheme, SchemeKind, SchemePhysics};
 use anyhow::Context as _;
@@ -224,6 +224,17 @@ pub fn scheme_physics<const D: usize>(
         spacing: resolved.spacing,
         rest_density: case.flow.density,
         cfl: case.time.cfl,
+    }
+}
+
+/// The warnings of a scheme about a configuration it runs (rank 0 logs them).
+pub fn warn_cautions(case: &Case, rank: usize) {
+    let caution = match case.scheme {
+        SchemeKind::Isph => None,
+        SchemeKind::Wcsph => WcsphConfig::caution(case.sph.viscosity, case.sph.shifting),
+    };
+    if let Some(caution) = caution.filter(|_| rank == 0) {
+        log::warn!("{caution}");
     }
 }
 

@@ -89,6 +89,9 @@ pub struct Summary {
     /// [`crate::run::diagnostics::OWN_DISSIPATION_FACTOR`] times the viscous one (null
     /// if it never did).
     pub own_dissipation: Option<crate::run::diagnostics::EnergyBudget>,
+    /// The first time at which a step's viscous term added kinetic energy (null if none
+    /// did): the discrete viscous operator had stopped being dissipative.
+    pub viscous_gain_time: Option<f64>,
     pub petsc_version: String,
     pub h: f64,
     pub spacing: f64,

@@ -47,6 +47,8 @@ pub struct RunTotals {
     /// The first budget, at a snapshot, in which the scheme's own loss dominated
     /// ([`EnergyBudget::scheme_dominates`]).
     pub own_dissipation: Option<EnergyBudget>,
+    /// The first time at which a step's viscous term added kinetic energy.
+    pub viscous_gain_time: Option<f64>,
 }
 
 /// How a run that did not fail ended.
@@ -477,6 +479,7 @@ impl<'s, 'a, 'p, const D: usize> TimeLoop<'s, 'a, 'p, D> {
             &stepped.limit,
         );
         self.parts.output.diagnostics(comm, &line)?;
+        self.watch_viscous_term(&stepped.report);
         if snapshot_due {
             self.parts
                 .output
@@ -521,6 +524,29 @@ impl<'s, 'a, 'p, const D: usize> TimeLoop<'s, 'a, 'p, D> {
             );
         }
         totals.energy_gain.get_or_insert(gain);
+    }
+
+    /// The first step whose viscous term added kinetic energy is warned about once and
+    /// kept for the summary: a dissipative operator never does, whatever the velocities,
+    /// so the discrete term has lost that property on this particle set.
+    fn watch_viscous_term(&mut self, report: &StepReport) {
+        let gained = report
+            .stage_dissipation
+            .is_some_and(|stages| stages.viscous < 0.0);
+        let totals = &mut *self.parts.totals;
+        if !gained || totals.viscous_gain_time.is_some() {
+            return;
+        }
+        totals.viscous_gain_time = Some(self.clock.time);
+        if self.settings.comm.rank() == 0 {
+            log::warn!(
+                "at t = {} the viscous term added kinetic energy: its discrete operator is \
+                 no longer dissipative on these particles, and particle-scale noise grows \
+                 under it (scripts/viscous_spectrum.py measures how fast; summary.json \
+                 viscous_gain_time)",
+                self.clock.time
+            );
+        }
     }
 
     /// At a snapshot: the first budget in which the scheme's own loss dominates the

@@ -194,3 +194,27 @@ fn the_balanced_start_has_a_solver_of_its_own() {
     );
     assert!(summary(dir.path())["balanced_start"]["ksp_iterations"][0].as_u64() > Some(1));
 }
+
+/// WCSPH with Takeda's viscous term and no shifting runs (it is the paper's Fig. 3) but
+/// says why it goes unstable, and what keeps it stable.
+#[test]
+fn wcsph_takeda_without_shifting_is_warned_about() {
+    let case = case("lamb_oseen_dipole_wcsph.toml");
+    let case = case.to_str().unwrap();
+    let warned = isph(1, &[case, "--check", "--set", "sph.viscosity=takeda"]);
+    assert_success(&warned);
+    let stderr = String::from_utf8_lossy(&warned.stderr);
+    assert!(
+        stderr.contains("sph.viscosity = \"takeda\" in WCSPH without sph.shifting")
+            && stderr.contains("sph.shifting = \"fickian\" keeps it stable"),
+        "{stderr}"
+    );
+    for quiet in [
+        ["sph.viscosity=takeda", "sph.shifting=fickian"],
+        ["sph.viscosity=morris", "sph.shifting=none"],
+    ] {
+        let output = isph(1, &[case, "--check", "--set", quiet[0], "--set", quiet[1]]);
+        assert_success(&output);
+        assert!(!String::from_utf8_lossy(&output.stderr).contains("takeda"));
+    }
+}

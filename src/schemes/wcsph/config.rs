@@ -6,6 +6,8 @@
 //! balanced start.
 use crate::boundary::Boundary;
 use crate::physics::operators::PressureGradientForm;
+use crate::physics::shifting::ShiftingKind;
+use crate::physics::viscosity::ViscosityModel;
 use crate::physics::{within, InvalidValue};
 use crate::schemes::isph::config::{
     IsphConfig, PressureSolverConfig, Projection, ProjectionGradient, ViscousStep,
@@ -144,6 +146,24 @@ impl WcsphConfig {
             ));
         }
         Ok(())
+    }
+
+    /// What WCSPH runs but warns about: Takeda's viscous term (eq. 13) on particles that
+    /// nothing keeps in order. Its pair weight −ν Vᵦ (∇²W + G/3) is positive for pairs
+    /// closer than about 1.08h (the nearest neighbours at h/dx = 1.33): only the sum
+    /// over the farther ones makes it dissipative, and on a disordered set it is not.
+    /// WCSPH's particles disorder in the vortex cores, and from there the term feeds
+    /// particle-scale noise (`scripts/viscous_spectrum.py` measures its growth rate on a
+    /// snapshot; bench/2026-12-25-takeda-wcsph.md); ISPH's projection holds them closer
+    /// to their lattice.
+    pub fn caution(viscosity: ViscosityModel, shifting: ShiftingKind) -> Option<String> {
+        (viscosity == ViscosityModel::Takeda && shifting == ShiftingKind::None).then(|| {
+            "sph.viscosity = \"takeda\" in WCSPH without sph.shifting: Takeda's term \
+             anti-diffuses the nearest pairs and stops being dissipative once the particles \
+             disorder, so particle-scale noise grows in the cores (at nr = 126 the dipole's \
+             vmax is 142% off by t = 14); sph.shifting = \"fickian\" keeps it stable (4.6%)"
+                .to_string()
+        })
     }
 
     /// The numerical sound speed: `wcsph.sound_speed`, or 10 × the initial maximum
