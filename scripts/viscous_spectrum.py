@@ -21,10 +21,12 @@ from below, so λ > 0 here proves λ > 0 for the run). Gaussian kernel, support 
 
 usage: viscous_spectrum.py RUN_DIR [--time T ...] [--centre X Y] [--radius 6]
                            [--models takeda,morris,monaghan_cleary] [--iterations 120]
+                           [--csv OUT.csv]
 Prints a Markdown table: t, model, particles, λ (1/time), λ·(14 − t), and the most
 negative eigenvalue for scale. h and ν are read from the run's summary.json.
 """
 import argparse
+import csv
 import json
 import math
 from pathlib import Path
@@ -138,11 +140,13 @@ def main():
     parser.add_argument("--models", default="takeda,morris,monaghan_cleary")
     parser.add_argument("--iterations", type=int, default=120)
     parser.add_argument("--end", type=float, default=14.0, help="the run's end time, for λ·(end − t)")
+    parser.add_argument("--csv", help="also write the rows (run,time,model,particles,lambda_max,lambda_min)")
     args = parser.parse_args()
     if not (args.radius > 0 and args.iterations > 1):
         parser.error("--radius must be positive and --iterations above 1")
     summary = json.loads((Path(args.run_dir) / "summary.json").read_text())
     h, nu = summary["h"], summary["nu"]
+    rows_out = []
     print("| t | model | particles | λ max (1/time) | λ max · (end − t) | λ min (1/time) |")
     print("|---|---|---|---|---|---|")
     for mesh, at in snapshot.snapshots(args.run_dir, args.time or None):
@@ -166,6 +170,12 @@ def main():
             rows, cols, values = operator(points, mass, density, inside, pairs, h, nu, model)
             top, bottom = extreme_eigenvalues(rows, cols, values, mass2, args.iterations)
             print(f"| {at:g} | {model} | {chosen.sum()} | {top:.4g} | {top * (args.end - at):.3g} | {bottom:.4g} |")
+            rows_out.append([Path(args.run_dir).name, f"{at:g}", model, int(chosen.sum()), f"{top:.5g}", f"{bottom:.5g}"])
+    if args.csv:
+        with open(args.csv, "w", newline="") as out:
+            writer = csv.writer(out)
+            writer.writerow(["run", "time", "model", "particles", "lambda_max", "lambda_min"])
+            writer.writerows(rows_out)
 
 
 if __name__ == "__main__":

@@ -184,6 +184,27 @@ fn the_dipole_at_nr63_keeps_its_errors_against_the_reference() {
     ]);
 }
 
+/// **Guards the recommended WCSPH dipole**: README's row
+/// `cases/lamb_oseen_dipole_wcsph_recommended.toml` (nr = 126, Morris: 1.78%) and
+/// docs/validation.md's "WCSPH's recommended configuration" (the paper's WCSPH at the same
+/// size 4.66%), with that case at nr = 63 to t = 14, about 1450 steps and 55 s.
+/// Measured: largest vmax error −2.557% (t = 9.5), y_c(14) − ref +0.0732, x_c(14) − ref
+/// +0.0481 (the paper's WCSPH at nr = 63: 7.97%). Bounds: 5% above each.
+#[test]
+fn the_recommended_wcsph_dipole_at_nr63_keeps_its_errors_against_the_reference() {
+    let dir = run(
+        "lamb_oseen_dipole_wcsph_recommended.toml",
+        &["domain.rings=63", "output.interval=14"],
+    );
+    let errors = dipole_errors(dir.path());
+    eprintln!("largest vmax error at t = {:.1}", errors.largest_at);
+    assert_within(&[
+        ("largest vmax error", errors.largest_vmax, 0.0268),
+        ("y_c(14) - ref", errors.y_c, 0.0769),
+        ("x_c(14) - ref", errors.x_c, 0.0505),
+    ]);
+}
+
 /// **Guards the far-field wall**: README's row `cases/lamb_oseen_dipole_far_field.toml`
 /// (nr = 126: 0.36%, −0.014, +0.063) and docs/validation.md's "The far-field wall" (no
 /// image flow: vmax at t = 1 −0.08% off the reference against the resting wall's
