@@ -21,9 +21,60 @@ pub struct Pair<const D: usize> {
 }
 
 impl<const D: usize> Pair<D> {
+    /// The same pair seen from b.
+    #[inline(always)]
+    pub fn reversed(&self) -> Self {
+        Pair {
+            a: self.b,
+            b: self.a,
+            r_ab: -self.r_ab,
+            gradient_factor: self.gradient_factor,
+        }
+    }
+
     /// ∇ₐWₐᵦ.
     pub fn kernel_gradient(&self) -> SVector<f64, D> {
         self.r_ab * self.gradient_factor
+    }
+}
+
+/// What the pair terms of a pass over each pair once read of one particle, gathered once
+/// per pass into one record: a neighbour's fields come from one place instead of one
+/// array each, and the divisions the terms need (1/ρ, V = m/ρ, p/ρ²) are made once per
+/// particle instead of once per side of each of its pairs.
+#[derive(Debug, Clone, Copy)]
+pub struct PairParticle<const D: usize> {
+    pub velocity: SVector<f64, D>,
+    pub mass: f64,
+    pub density: f64,
+    /// 1/ρ.
+    pub inverse_density: f64,
+    /// V = m/ρ, as [`volume`].
+    pub volume: f64,
+    /// p/ρ², as the symmetric pressure term has it.
+    pub pressure_over_density2: f64,
+    /// w (Batchelor flows; 0 without axial flow).
+    pub axial_velocity: f64,
+}
+
+impl<const D: usize> PairParticle<D> {
+    /// The records of every particle, owned and ghosts.
+    pub fn gather(particles: &Particles<D>) -> Vec<Self> {
+        (0..particles.len())
+            .into_par_iter()
+            .map(|a| {
+                let (mass, density) = (particles.mass[a], particles.density[a]);
+                PairParticle {
+                    velocity: particles.velocity[a],
+                    mass,
+                    density,
+                    inverse_density: 1.0 / density,
+                    volume: volume(particles, a),
+                    pressure_over_density2: particles.pressure[a] / (density * density),
+                    axial_velocity: particles.axial_velocity[a],
+                }
+            })
+            .collect()
     }
 }
 
@@ -65,14 +116,8 @@ where
 }
 
 /// The same sums as [`sum_over_pairs`] (to round-off) from a list holding each pair once
-/// ([`PairSet::Once`]): for each listed pair a–b, G(rₐᵦ) is computed from the current
-/// positions (pairs in the skin, beyond 3h, are skipped) and the pair is evaluated from
-/// both sides, term(a, b) added to a and term(b, a) to b when b is owned (a ghost's sums
-/// belong to its own rank, which lists the pair too). One kernel evaluation and one
-/// neighbour look-up per pair, where stored lists cost two of each plus a refresh pass.
-///
-/// The rows are split into one block per rayon thread; each block sums into its own
-/// array (pairs reach back to earlier rows), and the arrays are added in block order.
+/// ([`PairSet::Once`]): each listed pair is evaluated from both sides, term(a, b) added to
+/// a and term(b, a) to b ([`sum_over_pair_sides`]).
 pub fn sum_over_pairs_once<const D: usize, T, F>(
     particles: &Particles<D>,
     neighbors: &NeighborList,
@@ -84,10 +129,42 @@ where
     T: Copy + Send + Sync + std::ops::AddAssign,
     F: Fn(&Pair<D>) -> T + Sync,
 {
+    sum_over_pair_sides(
+        &particles.position,
+        neighbors,
+        kernel,
+        zero,
+        #[inline(always)]
+        |pair| (term(pair), term(&pair.reversed())),
+    )
+}
+
+/// Σ over the pairs of a list holding each pair once ([`PairSet::Once`]) of a term that
+/// gives both sides of a pair at once, `sides(pair) = (term(a, b), term(b, a))`: the first
+/// is added to a, the second to b when b is owned (a ghost's sums belong to its own rank,
+/// which lists the pair too). G(rₐᵦ) is computed from `positions` (pairs in the skin,
+/// beyond the support, are skipped): one kernel evaluation and one neighbour look-up per
+/// pair, where stored lists cost two of each plus a refresh pass; and a term whose two
+/// sides share their factors (most are ± a weight of the other particle times one
+/// symmetric factor) computes those once.
+///
+/// The rows are split into one block per rayon thread; each block sums into its own
+/// array (pairs reach back to earlier rows), and the arrays are added in block order.
+pub fn sum_over_pair_sides<const D: usize, T, F>(
+    positions: &[SVector<f64, D>],
+    neighbors: &NeighborList,
+    kernel: &Kernel<D>,
+    zero: T,
+    sides: F,
+) -> Vec<T>
+where
+    T: Copy + Send + Sync + std::ops::AddAssign,
+    F: Fn(&Pair<D>) -> (T, T) + Sync,
+{
     assert_eq!(
         neighbors.pair_set(),
         PairSet::Once,
-        "sum_over_pairs_once needs each pair once"
+        "sum_over_pair_sides needs each pair once"
     );
     let rows = neighbors.rows();
     let block = rows.div_ceil(rayon::current_num_threads()).max(1);
@@ -95,26 +172,23 @@ where
         let mut sums = vec![zero; rows];
         for a in first..(first + block).min(rows) {
             let mut sum_a = zero;
+            let x_a = positions[a];
             for &b in neighbors.neighbors_of(a) {
                 let b = b as usize;
-                let r_ab = particles.position[a] - particles.position[b];
+                let r_ab = x_a - positions[b];
                 let gradient_factor = kernel.gradient_factor_from_squared(r_ab.norm_squared());
                 if gradient_factor == 0.0 {
                     continue; // in the skin, beyond the support
                 }
-                sum_a += term(&Pair {
+                let (to_a, to_b) = sides(&Pair {
                     a,
                     b,
                     r_ab,
                     gradient_factor,
                 });
+                sum_a += to_a;
                 if b < rows {
-                    sums[b] += term(&Pair {
-                        a: b,
-                        b: a,
-                        r_ab: -r_ab,
-                        gradient_factor,
-                    });
+                    sums[b] += to_b;
                 }
             }
             sums[a] += sum_a;
@@ -309,6 +383,18 @@ pub fn continuity_term<const D: usize>(particles: &Particles<D>, pair: &Pair<D>)
         * (particles.velocity[pair.a] - particles.velocity[pair.b]).dot(&pair.kernel_gradient())
 }
 
+/// Both sides of a pair's [`continuity_term`], a's and b's, from the gathered particles:
+/// vᵦₐ·∇ᵦWᵦₐ = vₐᵦ·∇ₐWₐᵦ, so one dot product serves both.
+#[inline(always)] // called once per pair in the pair loops
+pub fn continuity_sides<const D: usize>(
+    gathered: &[PairParticle<D>],
+    pair: &Pair<D>,
+) -> (f64, f64) {
+    let (a, b) = (&gathered[pair.a], &gathered[pair.b]);
+    let flux = (a.velocity - b.velocity).dot(&pair.kernel_gradient());
+    (b.mass * flux, a.mass * flux)
+}
+
 /// One pair's term of the δ-SPH density diffusion added to the continuity equation
 /// (Molteni and Colagrossi 2009, Comput. Phys. Commun. 180, 861):
 /// Dₐ = δ h c₀ Σᵦ Vᵦ 2(ρₐ - ρᵦ) rₐᵦ·∇ₐWₐᵦ / |rₐᵦ|², a Laplacian of the density
@@ -324,6 +410,25 @@ pub fn density_diffusion_term<const D: usize>(
 ) -> f64 {
     let (density_a, density_b) = (particles.density[pair.a], particles.density[pair.b]);
     coefficient * volume(particles, pair.b) * 2.0 * (density_a - density_b) * pair.gradient_factor
+}
+
+/// Both sides of a pair's [`density_diffusion_term`], a's and b's, from the gathered
+/// particles (none for a zero coefficient).
+#[inline(always)] // called once per pair in the pair loops
+pub fn density_diffusion_sides<const D: usize>(
+    gathered: &[PairParticle<D>],
+    pair: &Pair<D>,
+    coefficient: f64,
+) -> (f64, f64) {
+    if coefficient == 0.0 {
+        return (0.0, 0.0);
+    }
+    let (a, b) = (&gathered[pair.a], &gathered[pair.b]);
+    let g = pair.gradient_factor;
+    (
+        coefficient * b.volume * 2.0 * (a.density - b.density) * g,
+        coefficient * a.volume * 2.0 * (b.density - a.density) * g,
+    )
 }
 
 /// Pressure gradient in difference form, ∇pₐ = Σᵦ Vᵦ (pᵦ - pₐ) ∇ₐWₐᵦ.
@@ -416,6 +521,37 @@ impl PressureGradientForm {
         particles: &Particles<D>,
         pair: &Pair<D>,
     ) -> SVector<f64, D> {
+        pair.kernel_gradient() * -self.coefficient(particles, pair)
+    }
+
+    /// Both sides of a pair's [`PressureGradientForm::acceleration_term`], a's and b's
+    /// (∇ᵦWᵦₐ = -∇ₐWₐᵦ); the symmetric form's from the gathered p/ρ², its sum
+    /// pₐ/ρₐ² + pᵦ/ρᵦ² made once for both.
+    #[inline(always)] // called once per pair in the pair loops
+    pub fn acceleration_sides<const D: usize>(
+        self,
+        particles: &Particles<D>,
+        gathered: &[PairParticle<D>],
+        pair: &Pair<D>,
+    ) -> (SVector<f64, D>, SVector<f64, D>) {
+        let (coefficient_a, coefficient_b) = match self {
+            PressureGradientForm::Symmetric => {
+                let (a, b) = (&gathered[pair.a], &gathered[pair.b]);
+                let sum = a.pressure_over_density2 + b.pressure_over_density2;
+                (b.mass * sum, a.mass * sum)
+            }
+            _ => (
+                self.coefficient(particles, pair),
+                self.coefficient(particles, &pair.reversed()),
+            ),
+        };
+        let gradient = pair.kernel_gradient();
+        (gradient * -coefficient_a, gradient * coefficient_b)
+    }
+
+    /// The coefficient c of a pair's term -c ∇ₐWₐᵦ.
+    #[inline(always)]
+    fn coefficient<const D: usize>(self, particles: &Particles<D>, pair: &Pair<D>) -> f64 {
         let (p, rho) = (&particles.pressure, &particles.density);
         let (a, b) = (pair.a, pair.b);
         let difference = match self {
@@ -423,12 +559,11 @@ impl PressureGradientForm {
             PressureGradientForm::TensileControl => p[a] < 0.0,
             PressureGradientForm::Difference => true,
         };
-        let coefficient = if difference {
+        if difference {
             particles.mass[b] * (p[b] - p[a]) / (rho[a] * rho[b])
         } else {
             particles.mass[b] * (p[a] / (rho[a] * rho[a]) + p[b] / (rho[b] * rho[b]))
-        };
-        pair.kernel_gradient() * -coefficient
+        }
     }
 }
 
@@ -564,11 +699,42 @@ mod tests {
             };
             let expected = sum_over_pairs(&particles, &both, SVector::zeros(), term);
             let got = sum_over_pairs_once(&particles, &once, &kernel, SVector::zeros(), term);
+            // The same terms by their two sides at once, from the gathered particles, with
+            // the density diffusion in the second component.
+            let gathered = PairParticle::gather(&particles);
+            let sides = sum_over_pair_sides(
+                &particles.position,
+                &once,
+                &kernel,
+                SVector::zeros(),
+                |pair| {
+                    let (pressure_a, pressure_b) =
+                        form.acceleration_sides(&particles, &gathered, pair);
+                    let (continuity_a, continuity_b) = continuity_sides(&gathered, pair);
+                    let (diffusion_a, diffusion_b) = density_diffusion_sides(&gathered, pair, 0.3);
+                    (
+                        pressure_a + SVector::<f64, 2>::new(continuity_a, diffusion_a),
+                        pressure_b + SVector::<f64, 2>::new(continuity_b, diffusion_b),
+                    )
+                },
+            );
+            let expected_sides = sum_over_pairs(&particles, &both, SVector::zeros(), |pair| {
+                form.acceleration_term(&particles, pair)
+                    + SVector::<f64, 2>::new(
+                        continuity_term(&particles, pair),
+                        density_diffusion_term(&particles, pair, 0.3),
+                    )
+            });
             let scale = expected.iter().map(|v| v.norm()).fold(0.0, f64::max);
             for (a, (e, g)) in expected.iter().zip(&got).enumerate() {
                 assert!(
                     (e - g).norm() < 1e-12 * scale,
                     "{form:?}, particle {a}: {e} vs {g}"
+                );
+                let (e, g) = (expected_sides[a], sides[a]);
+                assert!(
+                    (e - g).norm() < 1e-12 * scale,
+                    "{form:?}, particle {a}, both sides: {e} vs {g}"
                 );
             }
         }

@@ -7,7 +7,7 @@
 //! lattice); a coincident pair (rₐᵦ = 0) contributes nothing.
 use crate::physics::kernel::Kernel;
 use crate::physics::neighbors::NeighborList;
-use crate::physics::operators::{sum_over_pairs, Pair};
+use crate::physics::operators::{sum_over_pairs, Pair, PairParticle};
 use crate::physics::particles::Particles;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
@@ -31,6 +31,10 @@ pub struct ViscosityParams<const D: usize> {
     /// Kinematic viscosity ν.
     pub nu: f64,
 }
+
+/// 1/3, for the Takeda term's thirds (a product, where a quotient would cost a division
+/// per pair).
+const THIRD: f64 = 1.0 / 3.0;
 
 /// 1/r², or 0 for a coincident pair.
 fn inverse_square(r2: f64) -> f64 {
@@ -223,6 +227,111 @@ impl ViscosityModel {
             .apply(&pair.r_ab, &v_ab)
     }
 
+    /// The weight wᵦ of the coupling Cₐᵦ = wᵦ Kₐᵦ ([`ViscosityModel::symmetric_coupling`])
+    /// for particle b's mass and volume Vᵦ = mᵦ/ρᵦ: mᵦ for Morris, Vᵦ for the others.
+    #[inline(always)]
+    pub fn weight(self, mass: f64, volume: f64) -> f64 {
+        match self {
+            ViscosityModel::Morris => mass,
+            ViscosityModel::MonaghanCleary | ViscosityModel::Takeda => volume,
+        }
+    }
+
+    /// Every model's coupling is Cₐᵦ = wᵦ Kₐᵦ, the other particle's weight wᵦ
+    /// ([`ViscosityModel::weight`]) times a factor Kₐᵦ = Kᵦₐ the same from both ends of
+    /// the pair (it holds rₐᵦ only as rₐᵦ rₐᵦᵀ and |rₐᵦ|), so that a pass over each pair
+    /// once computes it once for both particles. This is K, equal to
+    /// [`ViscosityModel::pair_coupling`]/wᵦ to round-off (`inverse_densities` = (1/ρₐ, 1/ρᵦ)):
+    ///
+    /// - Monaghan-Cleary-Gingold, eq. (10): radial 2(d+2) ν G/r²;
+    /// - Morris, eq. (11): isotropic ν (ρₐ + ρᵦ)/(ρₐρᵦ) G = ν (1/ρₐ + 1/ρᵦ) G;
+    /// - Takeda, eq. (13): isotropic -ν (r G' + d G + G/3), radial -ν G'/(3r), both from
+    ///   G'/r and r² ([`Kernel::gradient_factor_derivative_over_r`], no square root).
+    #[inline(always)] // called once per pair in the pair loops
+    pub fn symmetric_coupling<const D: usize>(
+        self,
+        pair: &Pair<D>,
+        (inverse_a, inverse_b): (f64, f64),
+        params: &ViscosityParams<D>,
+    ) -> PairCoupling {
+        let (g, r2, nu) = (pair.gradient_factor, pair.r_ab.norm_squared(), params.nu);
+        let (isotropic, radial) = match self {
+            ViscosityModel::MonaghanCleary => {
+                (0.0, 2.0 * (D as f64 + 2.0) * nu * g * inverse_square(r2))
+            }
+            ViscosityModel::Morris => (nu * (inverse_a + inverse_b) * g, 0.0),
+            ViscosityModel::Takeda if r2 == 0.0 => (0.0, 0.0),
+            ViscosityModel::Takeda => {
+                let dg_over_r = params.kernel.gradient_factor_derivative_over_r(g);
+                (
+                    -nu * (r2 * dg_over_r + D as f64 * g + g * THIRD),
+                    -nu * dg_over_r * THIRD,
+                )
+            }
+        };
+        PairCoupling { isotropic, radial }
+    }
+
+    /// The factor kₐᵦ = kᵦₐ of the axial coefficient cₐᵦ = wᵦ kₐᵦ ([`axial_coupling`], the
+    /// same to round-off): Morris ν (1/ρₐ + 1/ρᵦ) G, Monaghan-Cleary-Gingold 2ν G, Takeda
+    /// -ν (r G' + d G).
+    #[inline(always)] // called once per pair in the pair loops
+    pub fn symmetric_axial_coupling<const D: usize>(
+        self,
+        pair: &Pair<D>,
+        (inverse_a, inverse_b): (f64, f64),
+        params: &ViscosityParams<D>,
+    ) -> f64 {
+        let (g, r2, nu) = (pair.gradient_factor, pair.r_ab.norm_squared(), params.nu);
+        match self {
+            ViscosityModel::Morris => nu * (inverse_a + inverse_b) * g,
+            ViscosityModel::MonaghanCleary => 2.0 * nu * g,
+            ViscosityModel::Takeda if r2 == 0.0 => 0.0,
+            ViscosityModel::Takeda => {
+                let dg_over_r = params.kernel.gradient_factor_derivative_over_r(g);
+                -nu * (r2 * dg_over_r + D as f64 * g)
+            }
+        }
+    }
+
+    /// Both sides of a pair's [`ViscosityModel::pair_term`], a's and b's, from the
+    /// gathered particles: Kₐᵦvₐᵦ made once, times wᵦ for a and times -wₐ for b
+    /// (vᵦₐ = -vₐᵦ).
+    #[inline(always)] // called once per pair in the pair loops
+    pub fn pair_term_sides<const D: usize>(
+        self,
+        gathered: &[PairParticle<D>],
+        pair: &Pair<D>,
+        params: &ViscosityParams<D>,
+    ) -> (SVector<f64, D>, SVector<f64, D>) {
+        let (a, b) = (&gathered[pair.a], &gathered[pair.b]);
+        let k = self.symmetric_coupling(pair, (a.inverse_density, b.inverse_density), params);
+        let term = k.apply(&pair.r_ab, &(a.velocity - b.velocity));
+        (
+            term * self.weight(b.mass, b.volume),
+            term * -self.weight(a.mass, a.volume),
+        )
+    }
+
+    /// Both sides of a pair's [`axial_pair_term`], a's and b's, from the gathered
+    /// particles, as [`ViscosityModel::pair_term_sides`].
+    #[inline(always)] // called once per pair in the pair loops
+    pub fn axial_term_sides<const D: usize>(
+        self,
+        gathered: &[PairParticle<D>],
+        pair: &Pair<D>,
+        params: &ViscosityParams<D>,
+    ) -> (f64, f64) {
+        let (a, b) = (&gathered[pair.a], &gathered[pair.b]);
+        let densities = (a.inverse_density, b.inverse_density);
+        let term = self.symmetric_axial_coupling(pair, densities, params)
+            * (a.axial_velocity - b.axial_velocity);
+        (
+            term * self.weight(b.mass, b.volume),
+            term * -self.weight(a.mass, a.volume),
+        )
+    }
+
     /// Whether the model's coupling mixes the velocity components (a radial part), so
     /// that an implicit viscous step is one block system rather than one system per
     /// component.
@@ -273,6 +382,60 @@ mod tests {
     use super::*;
     use crate::physics::neighbors::CellGrid;
     use crate::physics::particles::Particle;
+
+    /// Every model's two sides from its symmetric factor are its one-sided terms seen from
+    /// a and from b, to round-off, on scattered particles of unequal masses and densities
+    /// (coincident pairs included).
+    #[test]
+    fn both_sides_of_a_pair_are_its_one_sided_terms() {
+        let particles = Particles::from_particles((0..400).map(|i| {
+            let t = i as f64;
+            Particle {
+                position: SVector::<f64, 2>::new((t * 0.7548776662).fract(), (t * 0.56984).fract()),
+                velocity: SVector::<f64, 2>::new((t * 0.31).sin(), (t * 0.17).cos()),
+                density: 1.0 + 0.1 * (t * 0.13).sin(),
+                mass: 1.0 + 0.5 * (t * 0.29).cos(),
+                axial_velocity: (t * 0.23).sin(),
+                ..Particle::at_rest(i, SVector::zeros(), 1.0, 1.0)
+            }
+        }));
+        let kernel = Kernel::<2>::new(crate::physics::kernel::KernelKind::Gaussian, 0.05);
+        let gathered = PairParticle::gather(&particles);
+        let close = |x: f64, y: f64| (x - y).abs() <= 1e-13 * x.abs().max(y.abs());
+        for model in [
+            ViscosityModel::MonaghanCleary,
+            ViscosityModel::Morris,
+            ViscosityModel::Takeda,
+        ] {
+            let params = ViscosityParams { kernel, nu: 0.03 };
+            for (a, b) in (0..40).flat_map(|a| (a..400).map(move |b| (a, b))) {
+                let r_ab = particles.position[a] - particles.position[b];
+                let gradient_factor = kernel.gradient_factor_from_squared(r_ab.norm_squared());
+                let pair = Pair {
+                    a,
+                    b,
+                    r_ab,
+                    gradient_factor,
+                };
+                let (to_a, to_b) = model.pair_term_sides(&gathered, &pair, &params);
+                let (from_a, from_b) = (
+                    model.pair_term(&particles, &pair, &params),
+                    model.pair_term(&particles, &pair.reversed(), &params),
+                );
+                for axis in 0..2 {
+                    assert!(close(to_a[axis], from_a[axis]), "{model:?} {a} {b}");
+                    assert!(close(to_b[axis], from_b[axis]), "{model:?} {a} {b}");
+                }
+                let (axial_a, axial_b) = model.axial_term_sides(&gathered, &pair, &params);
+                assert!(close(
+                    axial_a,
+                    axial_pair_term(model, &particles, &pair, &params)
+                ));
+                let reversed = axial_pair_term(model, &particles, &pair.reversed(), &params);
+                assert!(close(axial_b, reversed), "{model:?} {a} {b}");
+            }
+        }
+    }
 
     /// Square lattice with a smooth velocity field; returns the particles, list, kernel.
     fn square(

@@ -135,6 +135,16 @@ impl<const D: usize> Kernel<D> {
         }
     }
 
+    /// (1/r) dG/dr from an already known G(r), for terms that need r dG/dr = r² (1/r) dG/dr
+    /// or (1/r) dG/dr itself (for the Gaussian without an exponential or a square root).
+    #[inline(always)]
+    pub fn gradient_factor_derivative_over_r(&self, gradient_factor: f64) -> f64 {
+        match self.kind {
+            // dG/dr = -2 r G/h².
+            KernelKind::Gaussian => -2.0 * self.inverse_h2 * gradient_factor,
+        }
+    }
+
     /// ∇ₐW(rₐ - rᵦ) for the separation `r_ab = rₐ - rᵦ`.
     pub fn gradient(&self, r_ab: &SVector<f64, D>) -> SVector<f64, D> {
         r_ab * self.gradient_factor(r_ab.norm())
@@ -231,6 +241,8 @@ mod tests {
         assert!((fd - kernel.gradient_factor_derivative(r)).abs() < 1e-6);
         let from_g = kernel.gradient_factor_derivative_from(r, kernel.gradient_factor(r));
         assert!((from_g - kernel.gradient_factor_derivative(r)).abs() < 1e-12);
+        let over_r = r * kernel.gradient_factor_derivative_over_r(kernel.gradient_factor(r));
+        assert!((over_r - kernel.gradient_factor_derivative(r)).abs() < 1e-12);
         assert_eq!(kernel.value(1.5), 0.0);
     }
 }

@@ -34,11 +34,11 @@ use crate::parallel::comm;
 use crate::physics::equation_of_state::TaitEquationOfState;
 use crate::physics::neighbors::PairSet;
 use crate::physics::operators::{
-    self, sum_over_pairs_once, ArtificialStress, Pair, PressureGradientForm,
+    self, sum_over_pair_sides, ArtificialStress, Pair, PairParticle, PressureGradientForm,
 };
 use crate::physics::particles::{Particles, SchemeField};
 use crate::physics::shifting::ParticleShifting;
-use crate::physics::viscosity::{self, ViscosityModel, ViscosityParams};
+use crate::physics::viscosity::{ViscosityModel, ViscosityParams};
 use crate::schemes::wcsph::balanced_start::{BalanceReport, BalancedStart};
 use crate::schemes::{Scheme, SchemePhysics, StepReport, StepView};
 use config::{WcsphConfig, WcsphStart};
@@ -109,27 +109,49 @@ pub struct PairTerms<const D: usize> {
 }
 
 impl<const D: usize> PairTerms<D> {
-    /// The pair's contribution to particle a's rates (`axial`: with ν∇²w).
-    // Always inlined: the pair loop calls it twice per pair, and LLVM's size limit
-    // would otherwise leave it (and the terms inside it) as calls.
+    /// The pair's contributions to a's and to b's rates (`axial`: with ν∇²w), each term's
+    /// two sides from the factors they share, read from the `gathered` particles.
+    // Always inlined: the pair loop's one call per pair, and LLVM's size limit would
+    // otherwise leave it (and the terms inside it) as calls.
     #[inline(always)]
-    fn rates(&self, particles: &Particles<D>, pair: &Pair<D>, axial: bool) -> Rates<D> {
+    fn rate_sides(
+        &self,
+        particles: &Particles<D>,
+        gathered: &[PairParticle<D>],
+        pair: &Pair<D>,
+        axial: bool,
+    ) -> (Rates<D>, Rates<D>) {
         let params = &self.params;
-        let stress = self
-            .artificial_stress
-            .map_or(SVector::zeros(), |stress| stress.term(particles, pair));
-        Rates {
-            acceleration: self.pressure_gradient.acceleration_term(particles, pair)
-                + stress
-                + self.viscosity.pair_term(particles, pair, params),
-            density_rate: operators::continuity_term(particles, pair)
-                + operators::density_diffusion_term(particles, pair, self.density_diffusion),
-            axial: if axial {
-                viscosity::axial_pair_term(self.viscosity, particles, pair, params)
-            } else {
-                0.0
-            },
+        let (pressure_a, pressure_b) = self
+            .pressure_gradient
+            .acceleration_sides(particles, gathered, pair);
+        let (viscous_a, viscous_b) = self.viscosity.pair_term_sides(gathered, pair, params);
+        let (mut acceleration_a, mut acceleration_b) =
+            (pressure_a + viscous_a, pressure_b + viscous_b);
+        if let Some(stress) = self.artificial_stress {
+            acceleration_a += stress.term(particles, pair);
+            acceleration_b += stress.term(particles, &pair.reversed());
         }
+        let (continuity_a, continuity_b) = operators::continuity_sides(gathered, pair);
+        let (diffusion_a, diffusion_b) =
+            operators::density_diffusion_sides(gathered, pair, self.density_diffusion);
+        let (axial_a, axial_b) = if axial {
+            self.viscosity.axial_term_sides(gathered, pair, params)
+        } else {
+            (0.0, 0.0)
+        };
+        (
+            Rates {
+                acceleration: acceleration_a,
+                density_rate: continuity_a + diffusion_a,
+                axial: axial_a,
+            },
+            Rates {
+                acceleration: acceleration_b,
+                density_rate: continuity_b + diffusion_b,
+                axial: axial_b,
+            },
+        )
     }
 }
 
@@ -246,13 +268,14 @@ impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
         };
         let axial = particles.field_id(AXIAL_RATE.name);
         let (terms, with_axial) = (&self.terms, axial.is_some());
-        let rates = sum_over_pairs_once(
-            particles,
+        let gathered = PairParticle::gather(particles);
+        let rates = sum_over_pair_sides(
+            &particles.position,
             view.neighbors,
             &terms.params.kernel,
             zero,
             #[inline(always)]
-            |pair| terms.rates(particles, pair, with_axial),
+            |pair| terms.rate_sides(particles, &gathered, pair, with_axial),
         );
         // 3.-5. Kick, drift, synchronised prediction.
         let (previous, kick) = (self.previous_dt, 0.5 * (self.previous_dt + dt));
