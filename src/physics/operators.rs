@@ -351,10 +351,32 @@ pub fn velocity_gradient<const D: usize>(
         velocity: SMatrix::zeros(),
         position: SMatrix::zeros(),
     };
-    let sums = sum_over_neighbors(particles, neighbors, kernel, zero, |pair| GradientSums {
-        velocity: gradient_term(particles, pair, &particles.velocity),
-        position: correction_term(particles, pair),
-    });
+    let sums = match neighbors.pair_set() {
+        PairSet::Both => sum_over_pairs(particles, neighbors, zero, |pair| GradientSums {
+            velocity: gradient_term(particles, pair, &particles.velocity),
+            position: correction_term(particles, pair),
+        }),
+        PairSet::Once => {
+            // Both sides share the products (fᵦ - fₐ) ⊗ ∇ₐWₐᵦ (b's is (fₐ - fᵦ) ⊗ ∇ᵦWᵦₐ,
+            // the same), each side weighting them by the other particle's volume.
+            let volumes: Vec<f64> = (0..particles.len())
+                .into_par_iter()
+                .map(|a| volume(particles, a))
+                .collect();
+            let v = &particles.velocity;
+            let sides = |pair: &Pair<D>| {
+                let gradient = pair.kernel_gradient().transpose();
+                let velocity = (v[pair.b] - v[pair.a]) * gradient;
+                let position = -pair.r_ab * gradient;
+                let side = |volume: f64| GradientSums {
+                    velocity: velocity * volume,
+                    position: position * volume,
+                };
+                (side(volumes[pair.b]), side(volumes[pair.a]))
+            };
+            sum_over_pair_sides(&particles.position, neighbors, kernel, zero, sides)
+        }
+    };
     sums.into_iter()
         .map(|sum| sum.velocity * correction_inverse(&sum.position))
         .collect()
