@@ -32,7 +32,7 @@ pub mod config;
 
 use crate::parallel::comm;
 use crate::physics::equation_of_state::TaitEquationOfState;
-use crate::physics::neighbors::PairSet;
+use crate::physics::neighbors::{NeighborList, PairSet};
 use crate::physics::operators::{
     self, sum_over_pair_sides, ArtificialStress, Pair, PairParticle, PressureGradientForm,
 };
@@ -77,11 +77,11 @@ impl WcsphConfig {
 
 /// Time derivatives of one particle.
 #[derive(Debug, Clone, Copy)]
-struct Rates<const D: usize> {
-    acceleration: SVector<f64, D>,
-    density_rate: f64,
+pub struct Rates<const D: usize> {
+    pub acceleration: SVector<f64, D>,
+    pub density_rate: f64,
     /// dw/dt of the axial velocity (0 without axial flow).
-    axial: f64,
+    pub axial: f64,
 }
 
 impl<const D: usize> std::ops::AddAssign for Rates<D> {
@@ -109,6 +109,30 @@ pub struct PairTerms<const D: usize> {
 }
 
 impl<const D: usize> PairTerms<D> {
+    /// Every owned particle's rates at the particles' current state, every pairwise term in
+    /// one pass over the pairs of `neighbors` (each once; `axial`: with ν∇²w).
+    pub fn rates(
+        &self,
+        particles: &Particles<D>,
+        neighbors: &NeighborList,
+        axial: bool,
+    ) -> Vec<Rates<D>> {
+        let zero = Rates {
+            acceleration: SVector::zeros(),
+            density_rate: 0.0,
+            axial: 0.0,
+        };
+        let gathered = PairParticle::gather(particles);
+        sum_over_pair_sides(
+            &particles.position,
+            neighbors,
+            &self.params.kernel,
+            zero,
+            #[inline(always)]
+            |pair| self.rate_sides(particles, &gathered, pair, axial),
+        )
+    }
+
     /// The pair's contributions to a's and to b's rates (`axial`: with ν∇²w), each term's
     /// two sides from the factors they share, read from the `gathered` particles.
     // Always inlined: the pair loop's one call per pair, and LLVM's size limit would
@@ -261,22 +285,8 @@ impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
             *pressure = self.eos.pressure(density);
         }
         // 2. Rates at tⁿ, every pairwise term in one pass over the pairs (each once).
-        let zero = Rates {
-            acceleration: SVector::zeros(),
-            density_rate: 0.0,
-            axial: 0.0,
-        };
         let axial = particles.field_id(AXIAL_RATE.name);
-        let (terms, with_axial) = (&self.terms, axial.is_some());
-        let gathered = PairParticle::gather(particles);
-        let rates = sum_over_pair_sides(
-            &particles.position,
-            view.neighbors,
-            &terms.params.kernel,
-            zero,
-            #[inline(always)]
-            |pair| terms.rate_sides(particles, &gathered, pair, with_axial),
-        );
+        let rates = self.terms.rates(particles, view.neighbors, axial.is_some());
         // 3.-5. Kick, drift, synchronised prediction.
         let (previous, kick) = (self.previous_dt, 0.5 * (self.previous_dt + dt));
         let density_rate = particles
