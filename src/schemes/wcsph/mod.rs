@@ -32,13 +32,13 @@ pub mod config;
 
 use crate::parallel::comm;
 use crate::physics::equation_of_state::TaitEquationOfState;
-use crate::physics::neighbors::PairSet;
+use crate::physics::neighbors::{NeighborList, PairSet};
 use crate::physics::operators::{
-    self, sum_over_pairs_once, ArtificialStress, Pair, PressureGradientForm,
+    self, sum_over_pair_sides, ArtificialStress, Pair, PairParticle, PressureGradientForm,
 };
 use crate::physics::particles::{Particles, SchemeField};
 use crate::physics::shifting::ParticleShifting;
-use crate::physics::viscosity::{self, ViscosityModel, ViscosityParams};
+use crate::physics::viscosity::{ViscosityModel, ViscosityParams};
 use crate::schemes::wcsph::balanced_start::{BalanceReport, BalancedStart};
 use crate::schemes::{Scheme, SchemePhysics, StageDissipation, StepReport, StepView};
 use config::{WcsphConfig, WcsphStart};
@@ -77,13 +77,13 @@ impl WcsphConfig {
 
 /// Time derivatives of one particle.
 #[derive(Debug, Clone, Copy)]
-struct Rates<const D: usize> {
-    acceleration: SVector<f64, D>,
-    density_rate: f64,
+pub struct Rates<const D: usize> {
+    pub acceleration: SVector<f64, D>,
+    pub density_rate: f64,
     /// dw/dt of the axial velocity (0 without axial flow).
-    axial: f64,
+    pub axial: f64,
     /// vₐ·Πₐ, the viscous term's power per unit mass, for the energy budget.
-    viscous_power: f64,
+    pub viscous_power: f64,
 }
 
 impl<const D: usize> std::ops::AddAssign for Rates<D> {
@@ -112,29 +112,76 @@ pub struct PairTerms<const D: usize> {
 }
 
 impl<const D: usize> PairTerms<D> {
-    /// The pair's contribution to particle a's rates (`axial`: with ν∇²w).
-    // Always inlined: the pair loop calls it twice per pair, and LLVM's size limit
-    // would otherwise leave it (and the terms inside it) as calls.
+    /// Every owned particle's rates at the particles' current state, every pairwise term in
+    /// one pass over the pairs of `neighbors` (each once; `axial`: with ν∇²w).
+    pub fn rates(
+        &self,
+        particles: &Particles<D>,
+        neighbors: &NeighborList,
+        axial: bool,
+    ) -> Vec<Rates<D>> {
+        let zero = Rates {
+            acceleration: SVector::zeros(),
+            density_rate: 0.0,
+            axial: 0.0,
+            viscous_power: 0.0,
+        };
+        let gathered = PairParticle::gather(particles);
+        sum_over_pair_sides(
+            &particles.position,
+            neighbors,
+            &self.params.kernel,
+            zero,
+            #[inline(always)]
+            |pair| self.rate_sides(particles, &gathered, pair, axial),
+        )
+    }
+
+    /// The pair's contributions to a's and to b's rates (`axial`: with ν∇²w), each term's
+    /// two sides from the factors they share, read from the `gathered` particles.
+    // Always inlined: the pair loop's one call per pair, and LLVM's size limit would
+    // otherwise leave it (and the terms inside it) as calls.
     #[inline(always)]
-    fn rates(&self, particles: &Particles<D>, pair: &Pair<D>, axial: bool) -> Rates<D> {
+    fn rate_sides(
+        &self,
+        particles: &Particles<D>,
+        gathered: &[PairParticle<D>],
+        pair: &Pair<D>,
+        axial: bool,
+    ) -> (Rates<D>, Rates<D>) {
         let params = &self.params;
-        let stress = self
-            .artificial_stress
-            .map_or(SVector::zeros(), |stress| stress.term(particles, pair));
-        let viscous = self.viscosity.pair_term(particles, pair, params);
-        Rates {
-            acceleration: self.pressure_gradient.acceleration_term(particles, pair)
-                + stress
-                + viscous,
-            viscous_power: particles.velocity[pair.a].dot(&viscous),
-            density_rate: operators::continuity_term(particles, pair)
-                + operators::density_diffusion_term(particles, pair, self.density_diffusion),
-            axial: if axial {
-                viscosity::axial_pair_term(self.viscosity, particles, pair, params)
-            } else {
-                0.0
-            },
+        let (pressure_a, pressure_b) = self
+            .pressure_gradient
+            .acceleration_sides(particles, gathered, pair);
+        let (viscous_a, viscous_b) = self.viscosity.pair_term_sides(gathered, pair, params);
+        let (mut acceleration_a, mut acceleration_b) =
+            (pressure_a + viscous_a, pressure_b + viscous_b);
+        if let Some(stress) = self.artificial_stress {
+            acceleration_a += stress.term(particles, pair);
+            acceleration_b += stress.term(particles, &pair.reversed());
         }
+        let (continuity_a, continuity_b) = operators::continuity_sides(gathered, pair);
+        let (diffusion_a, diffusion_b) =
+            operators::density_diffusion_sides(gathered, pair, self.density_diffusion);
+        let (axial_a, axial_b) = if axial {
+            self.viscosity.axial_term_sides(gathered, pair, params)
+        } else {
+            (0.0, 0.0)
+        };
+        (
+            Rates {
+                acceleration: acceleration_a,
+                density_rate: continuity_a + diffusion_a,
+                axial: axial_a,
+                viscous_power: particles.velocity[pair.a].dot(&viscous_a),
+            },
+            Rates {
+                acceleration: acceleration_b,
+                density_rate: continuity_b + diffusion_b,
+                axial: axial_b,
+                viscous_power: particles.velocity[pair.b].dot(&viscous_b),
+            },
+        )
     }
 }
 
@@ -244,22 +291,8 @@ impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
             *pressure = self.eos.pressure(density);
         }
         // 2. Rates at tⁿ, every pairwise term in one pass over the pairs (each once).
-        let zero = Rates {
-            acceleration: SVector::zeros(),
-            density_rate: 0.0,
-            axial: 0.0,
-            viscous_power: 0.0,
-        };
         let axial = particles.field_id(AXIAL_RATE.name);
-        let (terms, with_axial) = (&self.terms, axial.is_some());
-        let rates = sum_over_pairs_once(
-            particles,
-            view.neighbors,
-            &terms.params.kernel,
-            zero,
-            #[inline(always)]
-            |pair| terms.rates(particles, pair, with_axial),
-        );
+        let rates = self.terms.rates(particles, view.neighbors, axial.is_some());
         // 3.-5. Kick, drift, synchronised prediction.
         let (previous, kick) = (self.previous_dt, 0.5 * (self.previous_dt + dt));
         let density_rate = particles
