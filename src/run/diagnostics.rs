@@ -211,8 +211,11 @@ impl EnergyWatch {
 pub const OWN_DISSIPATION_FACTOR: f64 = 1.0;
 
 /// Below this share of E(0), the scheme's own loss is not warned about whatever its
-/// ratio to the viscous loss (early in a run both are small and their ratio noisy).
-pub const OWN_DISSIPATION_FLOOR: f64 = 0.01;
+/// ratio to the viscous loss: early in a run both are small, and ISPH's first projection
+/// removes the part of a free-space initial field that the wall does not admit (1.35% of
+/// E(0) by t = 0.3 for the dipole at nr = 32, against viscosity's 0.77%), a start-up
+/// loss rather than the scheme's dissipation.
+pub const OWN_DISSIPATION_FLOOR: f64 = 0.02;
 
 /// The kinetic energy a run lost from t = 0 to `time`, and how: the viscous share
 /// 2ν∫Z dt (trapezoidal over the vorticity measurements) and the rest, the scheme's own
@@ -435,8 +438,9 @@ mod tests {
         assert!((budget.viscous - 0.025).abs() < 1e-15);
         assert!((budget.scheme - 0.075).abs() < 1e-15);
         assert!(budget.scheme_dominates());
-        // The scheme's loss below the viscous one, and one above it but below the floor.
+        // The scheme's loss below the viscous one, and one above it but below the floor
+        // (1.5% against 0.5%).
         assert!(!EnergyBudget::new(14.0, 2.0, 1.8, 0.12).scheme_dominates());
-        assert!(!EnergyBudget::new(1.0, 2.0, 1.99, 0.001).scheme_dominates());
+        assert!(!EnergyBudget::new(1.0, 2.0, 1.96, 0.01).scheme_dominates());
     }
 }

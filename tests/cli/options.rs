@@ -49,9 +49,12 @@ interval = 0.3
 "#;
 
 fn warnings(output: &std::process::Output) -> Vec<String> {
+    // The small runs here are coarse enough (nr = 32) that their own dissipation
+    // outgrows the viscous one, which a run rightly warns about; that line is not about
+    // the options.
     stderr(output)
         .lines()
-        .filter(|line| line.contains("warn:"))
+        .filter(|line| line.contains("warn:") && !line.contains("the scheme itself has removed"))
         .map(str::to_string)
         .collect()
 }
