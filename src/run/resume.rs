@@ -187,6 +187,11 @@ fn changed_keys(started_with: &str, case: &Case) -> Result<Vec<String>, String> 
         .collect())
 }
 
+/// Field `k` of a `diagnostics.csv` line as a number (None if absent or not one).
+fn number(row: &[&str], k: usize) -> Option<f64> {
+    row.get(k).and_then(|v| v.parse::<f64>().ok())
+}
+
 /// Finds the step at `time` in the text of `diagnostics.csv` (the last such line).
 fn resume_point(csv: &str, time: f64) -> Option<ResumePoint> {
     let mut lines = csv.lines();
@@ -206,7 +211,6 @@ fn resume_point(csv: &str, time: f64) -> Option<ResumePoint> {
         .map(|line| line.split(',').collect::<Vec<_>>())
         .filter(|row| row.len() == header.len())
         .collect();
-    let number = |row: &Vec<&str>, k: usize| row.get(k).and_then(|v| v.parse::<f64>().ok());
     let initial_vmax = number(rows.first()?, vmax)?;
     let initial_kinetic_energy = energy.and_then(|k| number(rows.first()?, k)).unwrap_or(0.0);
     let index = rows.iter().rposition(|row| {
@@ -255,7 +259,6 @@ fn viscous_loss(
     let (Some(viscous), Some(enstrophy)) = (viscous, enstrophy) else {
         return 0.0;
     };
-    let number = |row: &Vec<&str>, k: usize| row.get(k).and_then(|v| v.parse::<f64>().ok());
     let measured: Vec<(f64, f64)> = rows
         .iter()
         .filter(|row| number(row, enstrophy).is_some_and(|z| !z.is_nan()))
