@@ -184,6 +184,34 @@ fn the_dipole_at_nr63_keeps_its_errors_against_the_reference() {
     ]);
 }
 
+/// **Guards the leapfrog's dipole**: README's row with `isph.time_integration =
+/// "leapfrog"` (nr = 126: largest |vmax error| 1.57%, y_c +0.052, x_c +0.055; the
+/// paper's step 1.77%, +0.060, +0.064), with `cases/lamb_oseen_dipole.toml` and the
+/// leapfrog at nr = 63 to t = 14, 113 steps, about 15 s. Measured: largest vmax error
+/// −3.097% (t = 11.8), y_c(14) − ref +0.0626, x_c(14) − ref +0.0629 (the paper's step:
+/// −4.038%, +0.0912, +0.0803, the test above). Bounds: 5% above each.
+#[test]
+fn the_leapfrog_dipole_at_nr63_keeps_its_errors_against_the_reference() {
+    let dir = run(
+        "lamb_oseen_dipole.toml",
+        &[
+            "domain.rings=63",
+            "output.interval=14",
+            "isph.time_integration=leapfrog",
+        ],
+    );
+    let errors = dipole_errors(dir.path());
+    eprintln!(
+        "largest vmax error {:.5} at t = {:.1}, y_c {:.4}, x_c {:.4}",
+        errors.largest_vmax, errors.largest_at, errors.y_c, errors.x_c
+    );
+    assert_within(&[
+        ("largest vmax error", errors.largest_vmax, 0.0325),
+        ("y_c(14) - ref", errors.y_c, 0.0657),
+        ("x_c(14) - ref", errors.x_c, 0.0660),
+    ]);
+}
+
 /// **Guards the recommended WCSPH dipole**: README's row
 /// `cases/lamb_oseen_dipole_wcsph_recommended.toml` (nr = 126, Morris: 1.78%) and
 /// docs/validation.md's "WCSPH's recommended configuration" (the paper's WCSPH at the same
@@ -386,14 +414,14 @@ fn the_batchelor_vortex_keeps_its_axial_peak_error() {
 }
 
 /// **Guards the Batchelor dipole at Re = 5000**: docs/validation.md's "The Batchelor
-/// dipole at Re = 5000", the scheme's own dissipation and the axial flux that shifting
-/// makes (its stage table's first row, nr = 63, shifted: 11.40% of the energy lost by
-/// t = 14 and the axial flux +15.8%; at nr = 186 with the corrected projection 4.06% and
-/// +4.2%, Fig. 11's +4.1%), with `cases/batchelor_dipole_nr126.toml` (shifted,
-/// BoomerAMG) at nr = 63 to t = 14, 127 steps, about 17 s. The exact answers: the flux
-/// Σ V v_z is conserved, and viscosity takes at most 2ν Z(0) t = 2 (π/5000)(π/2) 14 =
-/// 0.028 of E(0) = 2.08, 1.3% (Z = ½∫ω² dA = πq² per vortex at t = 0, and it only
-/// falls). Measured: 11.404% lost, flux +15.83%. Bounds: 5% above each.
+/// dipole at Re = 5000", the recommended ISPH configuration's own dissipation and axial
+/// flux (`cases/batchelor_dipole_nr126.toml`: the leapfrog, shifting with A = 10,
+/// BoomerAMG; at nr = 126 2.56% of the energy lost by t = 14 and the flux +0.13%), at
+/// nr = 63 to t = 14, 133 steps, about 20 s. The exact answers: the flux Σ V v_z is
+/// conserved, and viscosity takes at most 2ν Z(0) t = 2 (π/5000)(π/2) 14 = 0.028 of
+/// E(0) = 2.06, 1.3% (Z = ½∫ω² dA = πq² per vortex at t = 0, and it only falls).
+/// Measured: 4.151% lost, flux +1.884% (the first-order step with A = 2: 11.40%,
+/// +15.8%). Bounds: 5% above each.
 #[test]
 fn the_re5000_batchelor_dipole_keeps_its_energy_loss_and_axial_flux() {
     let dir = run(
@@ -411,12 +439,12 @@ fn the_re5000_batchelor_dipole_keeps_its_energy_loss_and_axial_flux() {
         (
             "energy lost",
             1.0 - energy.last().unwrap() / energy[0],
-            0.1198,
+            0.0436,
         ),
         (
             "axial flux change",
             flux.last().unwrap() / flux[0] - 1.0,
-            0.1663,
+            0.0198,
         ),
     ]);
 }

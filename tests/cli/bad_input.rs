@@ -122,6 +122,35 @@ fn wcsph_refuses_a_sound_speed_with_mach_above_0_3() {
     );
 }
 
+/// The leapfrog step reflects v* about the divergence-free fields by solving for the
+/// pressure itself: an increment has no place in it, and the corrected operators'
+/// divergence of their gradient exceeds eq. (9)'s Laplacian on disordered particles,
+/// where the reflection amplifies.
+#[test]
+fn isph_refuses_the_leapfrog_with_an_incremental_projection_or_corrected_operators() {
+    for (option, reason) in [
+        ("isph.projection=incremental", "pressure itself"),
+        ("isph.projection=incremental_filtered", "pressure itself"),
+        ("isph.gradient=corrected", "amplif"),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let output = small_dipole(
+            1,
+            dir.path(),
+            &["--set", "isph.time_integration=leapfrog", "--set", option],
+        );
+        assert_eq!(output.status.code(), Some(1), "{option}");
+        let text = stderr(&output);
+        let errors: Vec<&str> = text.lines().filter(|l| l.starts_with("error:")).collect();
+        assert!(
+            errors.len() == 1
+                && errors[0].contains("isph.time_integration")
+                && errors[0].contains(reason),
+            "{option}: {text}"
+        );
+    }
+}
+
 #[test]
 fn wcsph_refuses_the_isph_projection_options_with_the_reason() {
     for (option, reason) in [
@@ -130,6 +159,7 @@ fn wcsph_refuses_the_isph_projection_options_with_the_reason() {
         ("isph.projection=incremental", "no pressure projection"),
         ("isph.gradient=corrected", "ISPH's projection"),
         ("isph.density_relaxation=0.1", "continuity"),
+        ("isph.time_integration=leapfrog", "its own leapfrog"),
     ] {
         let dir = tempfile::tempdir().unwrap();
         let output = small_dipole(1, dir.path(), &["--set", "scheme=wcsph", "--set", option]);

@@ -20,6 +20,9 @@ fn projection_options_agree_over_ranks_and_resume_to_the_bit_on_one_rank() {
             "isph.gradient=corrected",
         ],
         &["isph.density_relaxation=0.1", "sph.shifting=fickian"],
+        // The leapfrog's velocities are those of the half steps, and its start (the
+        // initial projection and half kick) is a new run's only.
+        &["isph.time_integration=leapfrog", "sph.shifting=fickian"],
     ] {
         let name = options.join(" ");
         let overrides = [
@@ -39,27 +42,26 @@ fn projection_options_agree_over_ranks_and_resume_to_the_bit_on_one_rank() {
     }
 }
 
+/// The isolated Lamb-Oseen vortex's vmax error at t = 2 against the exact decay, with
+/// `options`: R = 10, nr = 60, Morris, 2 ranks (as the standard projection's test).
+fn vmax_error(options: &[&str]) -> f64 {
+    let dir = tempfile::tempdir().unwrap();
+    let overrides = [
+        &["domain.radius=10", "domain.rings=60", "time.end=2"],
+        options,
+    ]
+    .concat();
+    run_case(2, "lamb_oseen_vortex.toml", dir.path(), &overrides);
+    let vmax = *diagnostics(dir.path(), "vmax").last().unwrap();
+    let exact = isph::physics::flows::lamb_oseen_exact_vmax(0.5, std::f64::consts::PI / 100.0, 2.0);
+    vmax / exact - 1.0
+}
+
 #[test]
 fn the_incremental_projection_keeps_the_exact_vortex_decay() {
-    // R = 10, nr = 60, t = 2, Morris, 2 ranks (as the standard projection's test).
-    let vmax_error = |projection: &str| {
-        let dir = tempfile::tempdir().unwrap();
-        let projection = format!("isph.projection={projection}");
-        let overrides = [
-            "domain.radius=10",
-            "domain.rings=60",
-            "time.end=2",
-            &projection,
-        ];
-        run_case(2, "lamb_oseen_vortex.toml", dir.path(), &overrides);
-        let vmax = *diagnostics(dir.path(), "vmax").last().unwrap();
-        let exact =
-            isph::physics::flows::lamb_oseen_exact_vmax(0.5, std::f64::consts::PI / 100.0, 2.0);
-        vmax / exact - 1.0
-    };
-    let standard = vmax_error("standard");
+    let standard = vmax_error(&["isph.projection=standard"]);
     for projection in ["incremental", "incremental_filtered"] {
-        let incremental = vmax_error(projection);
+        let incremental = vmax_error(&[&format!("isph.projection={projection}")]);
         eprintln!(
             "vmax error: standard {:.3}%, {projection} {:.3}%",
             100.0 * standard,
@@ -74,4 +76,23 @@ fn the_incremental_projection_keeps_the_exact_vortex_decay() {
             "{projection}: {incremental} against {standard}"
         );
     }
+}
+
+/// The leapfrog (`isph.time_integration = "leapfrog"`) on the same vortex: the first-order
+/// step's projection takes a share of the speed each step (the loss of a velocity turned
+/// only by projecting it); the leapfrog's reflection turns it at its length.
+#[test]
+fn the_leapfrog_keeps_the_exact_vortex_decay_closer() {
+    // Measured: first order −0.685%, leapfrog −0.207%.
+    let first_order = vmax_error(&[]);
+    let leapfrog = vmax_error(&["isph.time_integration=leapfrog"]);
+    eprintln!(
+        "vmax error: first order {:.3}%, leapfrog {:.3}%",
+        100.0 * first_order,
+        100.0 * leapfrog
+    );
+    assert!(
+        leapfrog.abs() < 0.5 * first_order.abs(),
+        "{leapfrog} against {first_order}"
+    );
 }

@@ -50,6 +50,8 @@ fn the_corrected_projection_and_the_density_source_dissipate_less_at_re5000() {
         "isph.pressure_solver.pc=icc",
         "output.interval=7",
         "sph.shifting=fickian",
+        "sph.shifting_coefficient=2",
+        "isph.time_integration=first_order",
     ];
     let case = "batchelor_dipole_nr126.toml";
     run_case(2, case, plain.path(), &common);
@@ -113,4 +115,54 @@ fn the_corrected_projection_and_the_density_source_dissipate_less_at_re5000() {
     for dir in [&corrected, &relaxed] {
         assert!((y_c(dir.path()) - y_c(plain.path())).abs() < 0.03);
     }
+}
+
+/// The leapfrog on the shifted dipole at Re = 5000 (nr = 63, to t = 14): the first-order
+/// step's projection loses energy in proportion to Δt (a velocity turned with the flow
+/// by projecting it, each step), which at this Re is most of what the scheme removes;
+/// the leapfrog's reflection keeps it. Measured on 2 ranks (ICC): lost 11.32% (first
+/// order) against 5.81% (from E(0) after the leapfrog's initial projection), the
+/// projection's part 0.173 against 0.079; the axial flux +15.6% against +1.8% (the
+/// first-order path drifts out of the cores, and shifting's correction brings the axial
+/// velocity back with fixed volumes). Bounds: ratios well inside the measured ones.
+#[test]
+fn the_leapfrog_removes_most_of_the_projections_loss_at_re5000() {
+    let [first_order, leapfrog] = [(); 2].map(|_| tempfile::tempdir().unwrap());
+    let common = [
+        "domain.rings=63",
+        "isph.pressure_solver.pc=icc",
+        "output.interval=7",
+        "sph.shifting=fickian",
+        "sph.shifting_coefficient=2",
+        "isph.gradient=difference",
+    ];
+    for (dir, step) in [(&first_order, "first_order"), (&leapfrog, "leapfrog")] {
+        let step = format!("isph.time_integration={step}");
+        let overrides = [&common[..], &[step.as_str()]].concat();
+        run_case(2, "batchelor_dipole_nr126.toml", dir.path(), &overrides);
+    }
+    let lost = [&first_order, &leapfrog].map(|dir| energy_lost(dir.path()));
+    let projection = [&first_order, &leapfrog].map(|dir| projection_loss(dir.path()));
+    let flux = [&first_order, &leapfrog].map(|dir| flux_change(dir.path()));
+    eprintln!(
+        "first order, leapfrog: energy lost {lost:.4?}, by the projection {projection:.4?}; \
+         axial flux change {flux:.4?}"
+    );
+    assert!(lost[1] < 0.7 * lost[0], "lost {lost:?}");
+    assert!(
+        projection[1] < 0.7 * projection[0],
+        "projection {projection:?}"
+    );
+    assert!(flux[1].abs() < 0.25 * flux[0].abs(), "flux {flux:?}");
+    let vmax = diagnostics(leapfrog.path(), "vmax");
+    let mut lowest = f64::INFINITY;
+    let rise = vmax.iter().fold(0.0f64, |rise, &v| {
+        lowest = lowest.min(v);
+        rise.max(v / lowest - 1.0)
+    });
+    eprintln!("leapfrog: largest vmax rise {rise:.4}");
+    // The largest particle speed jitters more than the first-order run's (0.72%): the
+    // reflection keeps the particle-scale velocity noise that projecting damps each step.
+    // Measured 2.09%; bound 5% above.
+    assert_unforced(leapfrog.path(), 0.022);
 }

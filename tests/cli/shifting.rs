@@ -22,10 +22,14 @@ fn shifting_keeps_the_re5000_dipole_from_gaining_speed() {
     // noise feeds the flow; with the Fickian shift it decays to t = 14, within the 1% that
     // the largest particle speed of a coarse lattice jitters by.
     let (unshifted, shifted) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    // The first-order step with the paper's shift (the case file's leapfrog and stronger
+    // shift are `re5000_projection`'s and `accuracy`'s).
     let common = [
         "domain.rings=63",
         "isph.pressure_solver.pc=icc",
         "output.interval=7",
+        "isph.time_integration=first_order",
+        "sph.shifting_coefficient=2",
     ];
     run_case(
         2,

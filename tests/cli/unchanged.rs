@@ -65,6 +65,16 @@ const RUNS: &[(&str, &str, &[&str])] = &[
     (
         "batchelor_shifted",
         "batchelor_dipole_nr126.toml",
+        &[
+            "time.end=1",
+            "output.interval=0.5",
+            "isph.time_integration=first_order",
+            "sph.shifting_coefficient=2",
+        ],
+    ),
+    (
+        "batchelor_leapfrog",
+        "batchelor_dipole_nr126.toml",
         &["time.end=1", "output.interval=0.5"],
     ),
 ];

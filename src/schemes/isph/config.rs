@@ -29,6 +29,9 @@ pub struct IsphConfig {
     /// How the intermediate velocity takes the viscous term.
     #[serde(default)]
     pub viscous_step: ViscousStep,
+    /// How the step advances the velocities and positions in time.
+    #[serde(default)]
+    pub time_integration: TimeIntegration,
     #[serde(default)]
     pub pressure_solver: PressureSolverConfig,
     #[serde(default)]
@@ -90,6 +93,52 @@ impl ProjectionGradient {
         match self {
             ProjectionGradient::Difference => "difference",
             ProjectionGradient::Corrected => "corrected",
+        }
+    }
+}
+
+/// `isph.time_integration`: how the projection and the positions advance in time.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TimeIntegration {
+    /// The paper's: vⁿ⁺¹ divergence-free at xⁿ, xⁿ⁺¹ = xⁿ + Δt (vⁿ + vⁿ⁺¹)/2. The velocity
+    /// turns with the flow only by the projection, which each step puts it on the
+    /// divergence-free fields of the step's start: a particle circling at Ω keeps
+    /// cos(ΩΔt) of its speed per step, a loss of about Ω²Δt of the energy per unit time
+    /// (first order), whatever the spatial operators.
+    #[default]
+    FirstOrder,
+    /// Staggered in time, as leapfrog (Störmer-Verlet) is for constrained mechanics
+    /// (SHAKE; Hairer, Lubich and Wanner, "Geometric Numerical Integration", Springer
+    /// 2006, ch. VII.1): the velocities live at the half steps, the projection makes
+    /// their mean about tᵏ, (v* + vᵏ⁺¹ᐟ²)/2, divergence-free at xᵏ (a Poisson equation
+    /// with twice the divergence of v*), and xᵏ⁺¹ = xᵏ + Δt vᵏ⁺¹ᐟ². The projection then
+    /// reflects the velocity about the divergence-free fields instead of projecting it,
+    /// which keeps its length: a circling particle turns by ΩΔt a step at its speed
+    /// (second order for the inviscid motion; the viscous term stays explicit Euler).
+    /// The run starts by projecting v⁰ onto the discretely divergence-free fields (the
+    /// reflection would keep its divergence) and with half a step's kick of the initial
+    /// field's pressure (∇²p = −ρ ∂ᵢvⱼ ∂ⱼvᵢ). Only with the difference-form operators,
+    /// whose divergence of the gradient stays below eq. (9)'s Laplacian: a mode where it
+    /// exceeds it grows under the reflection.
+    Leapfrog,
+}
+
+impl TimeIntegration {
+    /// The name the case file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            TimeIntegration::FirstOrder => "first_order",
+            TimeIntegration::Leapfrog => "leapfrog",
+        }
+    }
+
+    /// The factor on the divergence of v* in the pressure Poisson equation: 1 to make
+    /// vⁿ⁺¹ divergence-free, 2 to make the mean of v* and vᵏ⁺¹ᐟ² so.
+    pub fn divergence_factor(self) -> f64 {
+        match self {
+            TimeIntegration::FirstOrder => 1.0,
+            TimeIntegration::Leapfrog => 2.0,
         }
     }
 }
@@ -446,6 +495,32 @@ impl IsphConfig {
                 relaxation,
                 "allowed 0 <= density_relaxation <= 1 (the fraction of the density error one \
                  step removes)",
+            ));
+        }
+        if self.time_integration == TimeIntegration::Leapfrog && self.projection.is_incremental() {
+            return Err(InvalidValue::new(
+                "isph.time_integration",
+                "\"leapfrog\"",
+                format!(
+                    "\"first_order\" with isph.projection = \"{}\": the leapfrog step \
+                     solves for the pressure itself (isph.projection = \"standard\")",
+                    self.projection.name()
+                ),
+            ));
+        }
+        if self.time_integration == TimeIntegration::Leapfrog
+            && self.gradient != ProjectionGradient::Difference
+        {
+            return Err(InvalidValue::new(
+                "isph.time_integration",
+                "\"leapfrog\"",
+                format!(
+                    "\"first_order\" with isph.gradient = \"{}\": on disordered particles the \
+                     divergence of the corrected gradient exceeds eq. (9)'s Laplacian for some \
+                     modes, and the leapfrog's reflection amplifies them (the Re = 5000 dipole \
+                     at nr = 126 blows up at t = 11; the difference form's stays below it)",
+                    self.gradient.name()
+                ),
             ));
         }
         self.pressure_solver

@@ -49,7 +49,7 @@ use crate::physics::particles::{Particles, SchemeField};
 use crate::physics::shifting::ParticleShifting;
 use crate::physics::viscosity::{ViscosityModel, ViscosityParams};
 use crate::schemes::{Scheme, SchemePhysics, StageDissipation, StepReport, StepView};
-use config::{IsphConfig, Operator, Projection, ProjectionGradient, ViscousStep};
+use config::{IsphConfig, Operator, Projection, ProjectionGradient, TimeIntegration, ViscousStep};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use nalgebra::{SMatrix, SVector};
@@ -215,6 +215,11 @@ pub struct Isph<'a, const D: usize> {
     pub gradient: ProjectionGradient,
     /// `isph.density_relaxation`: γ of the density-invariance source (0: none).
     pub density_relaxation: f64,
+    /// `isph.time_integration`.
+    pub time_integration: TimeIntegration,
+    /// The leapfrog's first step is still to take the half step's kick of the initial
+    /// pressure (set by [`Scheme::start`], so a resumed run never takes it).
+    half_kick_pending: bool,
     totals: SolveTotals,
 }
 
@@ -270,6 +275,8 @@ impl<'a, const D: usize> Isph<'a, D> {
             projection: config.projection,
             gradient: config.gradient,
             density_relaxation: config.density_relaxation,
+            time_integration: config.time_integration,
+            half_kick_pending: false,
             totals: SolveTotals::default(),
         })
     }
@@ -348,7 +355,12 @@ impl<const D: usize> Isph<'_, D> {
         dt: f64,
     ) -> anyhow::Result<PressureSolution> {
         let owned = particles.owned();
-        let mut divergence = operators.divergence(particles, view.neighbors, intermediate);
+        let factor = self.time_integration.divergence_factor();
+        let mut divergence: Vec<f64> = operators
+            .divergence(particles, view.neighbors, intermediate)
+            .into_iter()
+            .map(|d| d * factor)
+            .collect();
         self.add_density_error(comm, particles, view, dt, &mut divergence);
         let rhs: Vec<f64> = (0..owned)
             .map(|a| -particles.density[a] / dt * divergence[a])
@@ -391,13 +403,14 @@ impl<const D: usize> Isph<'_, D> {
 
 /// Stages 3 and 4 for the owned fluid particles: vⁿ⁺¹ = v* − (Δt/ρ)(∇pⁿ⁺¹ − ∇pⁿ) (the
 /// second term only for the incremental projection, whose v* carries it), the
-/// acceleration (vⁿ⁺¹ − vⁿ)/Δt kept for the next step's criterion, and the trapezoidal
-/// positions xⁿ⁺¹ = xⁿ + Δt (vⁿ + vⁿ⁺¹)/2. Returns the largest acceleration on this rank.
+/// acceleration (vⁿ⁺¹ − vⁿ)/Δt kept for the next step's criterion, and the positions:
+/// trapezoidal, xⁿ⁺¹ = xⁿ + Δt (vⁿ + vⁿ⁺¹)/2, or for the leapfrog xᵏ⁺¹ = xᵏ + Δt vᵏ⁺¹ᐟ².
+/// Returns the largest acceleration on this rank.
 fn project<const D: usize>(
     particles: &mut Particles<D>,
     (intermediate, old_velocity): (&[SVector<f64, D>], &[SVector<f64, D>]),
     (gradient, previous_gradient): (&[SVector<f64, D>], Option<&[SVector<f64, D>]>),
-    dt: f64,
+    (dt, integration): (f64, TimeIntegration),
 ) -> f64 {
     let mut max_acceleration = 0.0f64;
     for a in 0..particles.owned() {
@@ -412,7 +425,10 @@ fn project<const D: usize>(
         // Kept (and written) for the next step's acceleration criterion.
         particles.acceleration[a] = (new_velocity - old_velocity[a]) / dt;
         max_acceleration = max_acceleration.max(particles.acceleration[a].norm());
-        particles.position[a] += (old_velocity[a] + new_velocity) * (0.5 * dt);
+        particles.position[a] += match integration {
+            TimeIntegration::FirstOrder => (old_velocity[a] + new_velocity) * (0.5 * dt),
+            TimeIntegration::Leapfrog => new_velocity * dt,
+        };
         particles.velocity[a] = new_velocity;
     }
     max_acceleration
@@ -511,15 +527,111 @@ fn filter_pressure<const D: usize>(
     view.halo.update_scalars(comm, &mut particles.pressure);
 }
 
-impl<const D: usize> Scheme<D> for Isph<'_, D> {
-    /// With the density-invariance source, each particle's concentration at the start
-    /// becomes its reference.
-    fn start(
+impl<const D: usize> Isph<'_, D> {
+    /// The leapfrog's start. The reflection keeps whatever divergence v⁰ has (with the
+    /// opposite sign each step), so v⁰ is first projected onto the projection's own
+    /// divergence-free fields, as the first-order step's first projection does; then the
+    /// pressure of that field, from the divergence of the momentum equation for a
+    /// divergence-free velocity, ∇²p = −ρ ∂ᵢvⱼ ∂ⱼvᵢ, is kept in the particles' pressure
+    /// for the first step's half kick.
+    fn start_leapfrog(
         &mut self,
-        _comm: &SimpleCommunicator,
+        comm: &SimpleCommunicator,
         particles: &mut Particles<D>,
         view: &StepView,
     ) -> anyhow::Result<()> {
+        let owned = particles.owned();
+        let operators = ProjectionOperators::new(self.gradient, particles, view.neighbors);
+        // A = −∇² (eq. (9) with its sign): A φ = −ρ ∇·v⁰, then v⁰ − ∇φ/ρ.
+        let divergence = operators.divergence(particles, view.neighbors, &particles.velocity);
+        let rhs: Vec<f64> = (0..owned)
+            .map(|a| -particles.density[a] * divergence[a])
+            .collect();
+        self.solve_into_pressure(
+            comm,
+            particles,
+            view,
+            &rhs,
+            "the initial projection (isph.pressure_solver, options -pressure_*)",
+        )?;
+        let gradient = operators.pressure_gradient(particles, view.neighbors);
+        for a in (0..owned).filter(|&a| !particles.boundary[a]) {
+            particles.velocity[a] -= gradient[a] / particles.density[a];
+        }
+        view.halo.update_vectors(comm, &mut particles.velocity);
+        // A p = ρ ∂ᵢvⱼ ∂ⱼvᵢ.
+        let gradient = operators::velocity_gradient(particles, view.neighbors, &self.params.kernel);
+        let rhs: Vec<f64> = (0..owned)
+            .map(|a| particles.density[a] * (gradient[a] * gradient[a]).trace())
+            .collect();
+        self.solve_into_pressure(
+            comm,
+            particles,
+            view,
+            &rhs,
+            "the initial pressure solve (isph.pressure_solver, options -pressure_*)",
+        )?;
+        self.half_kick_pending = true;
+        Ok(())
+    }
+
+    /// A p = `rhs` from p = 0 into the particles' pressure (ghosts refreshed); `context`
+    /// names the solve in an error.
+    fn solve_into_pressure(
+        &mut self,
+        comm: &SimpleCommunicator,
+        particles: &mut Particles<D>,
+        view: &StepView,
+        rhs: &[f64],
+        context: &'static str,
+    ) -> anyhow::Result<()> {
+        let owned = particles.owned();
+        let solved = self.solver.solve(
+            comm,
+            particles,
+            view.neighbors,
+            view.generation,
+            rhs,
+            &vec![0.0; owned],
+        );
+        let solution = settle_solve(comm, solved, "pressure", Some(context))?;
+        self.totals.add(&solution);
+        particles.pressure[..owned].copy_from_slice(&solution.pressure);
+        view.halo.update_scalars(comm, &mut particles.pressure);
+        Ok(())
+    }
+
+    /// The leapfrog's first step starts from the velocity half a step before the
+    /// start, v⁻¹ᐟ² = v⁰ + (Δt/2ρ)∇p⁰, so that the step's reflection gives v¹ᐟ².
+    fn take_half_kick(
+        &mut self,
+        comm: &SimpleCommunicator,
+        particles: &mut Particles<D>,
+        view: &StepView,
+        dt: f64,
+    ) {
+        let operators = ProjectionOperators::new(self.gradient, particles, view.neighbors);
+        let gradient = operators.pressure_gradient(particles, view.neighbors);
+        for a in (0..particles.owned()).filter(|&a| !particles.boundary[a]) {
+            particles.velocity[a] += gradient[a] * (0.5 * dt / particles.density[a]);
+        }
+        view.halo.update_vectors(comm, &mut particles.velocity);
+        self.half_kick_pending = false;
+    }
+}
+
+impl<const D: usize> Scheme<D> for Isph<'_, D> {
+    /// With the density-invariance source, each particle's concentration at the start
+    /// becomes its reference; the leapfrog solves for the initial field's pressure.
+    fn start(
+        &mut self,
+        comm: &SimpleCommunicator,
+        particles: &mut Particles<D>,
+        view: &StepView,
+    ) -> anyhow::Result<()> {
+        if self.time_integration == TimeIntegration::Leapfrog {
+            self.start_leapfrog(comm, particles, view)?;
+        }
         if self.density_relaxation != 0.0 {
             let concentration =
                 operators::concentration(particles, view.neighbors, &self.params.kernel);
@@ -537,6 +649,9 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
         view: &StepView,
         dt: f64,
     ) -> anyhow::Result<StepReport> {
+        if self.half_kick_pending {
+            self.take_half_kick(comm, particles, view, dt);
+        }
         let owned = particles.owned();
         let old_velocity: Vec<SVector<f64, D>> = particles.velocity[..owned].to_vec();
         let shift = self
@@ -585,7 +700,7 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
             particles,
             (&intermediate, &old_velocity),
             (&gradient, previous_gradient.as_deref()),
-            dt,
+            (dt, self.time_integration),
         );
         let [start, viscous, projected] = comm::sums(
             comm,

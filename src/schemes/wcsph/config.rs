@@ -10,7 +10,7 @@ use crate::physics::shifting::ShiftingKind;
 use crate::physics::viscosity::ViscosityModel;
 use crate::physics::{within, InvalidValue};
 use crate::schemes::isph::config::{
-    IsphConfig, PressureSolverConfig, Projection, ProjectionGradient, ViscousStep,
+    IsphConfig, PressureSolverConfig, Projection, ProjectionGradient, TimeIntegration, ViscousStep,
 };
 use serde::{Deserialize, Serialize};
 
@@ -107,6 +107,14 @@ impl WcsphConfig {
                 format!("\"{}\"", isph.gradient.name()),
                 "\"difference\" for WCSPH: the corrected gradient is ISPH's projection's \
                  (WCSPH's pressure force has its own key, wcsph.pressure_gradient)",
+            ));
+        }
+        if isph.time_integration != TimeIntegration::FirstOrder {
+            return Err(InvalidValue::new(
+                "isph.time_integration",
+                format!("\"{}\"", isph.time_integration.name()),
+                "\"first_order\" for WCSPH, which integrates in time with its own leapfrog \
+                 (the key is ISPH's projection step)",
             ));
         }
         if isph.density_relaxation != 0.0 {
