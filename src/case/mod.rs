@@ -773,6 +773,11 @@ mod tests {
             implicit.contains("`isph.viscous_step`") && implicit.contains("far_field"),
             "{implicit}"
         );
+        let leapfrog = error_of(MINIMAL, &[far, "isph.time_integration=leapfrog"]);
+        assert!(
+            leapfrog.contains("`isph.time_integration`") && leapfrog.contains("far_field"),
+            "{leapfrog}"
+        );
         let balanced = error_of(MINIMAL, &[far, "scheme=wcsph", "wcsph.start=balanced"]);
         assert!(
             balanced.contains("`wcsph.start`") && balanced.contains("far_field"),

@@ -547,7 +547,10 @@ impl IsphConfig {
     }
 
     /// What ISPH refuses of a boundary: the implicit viscous step eliminates the dummy
-    /// particles as v = 0, so their boundary must keep them at rest.
+    /// particles as v = 0, so their boundary must keep them at rest; the leapfrog's
+    /// reflection carries a divergence from step to step with its sign changed, so a
+    /// boundary that sets its particles' velocity each step (putting a divergence at
+    /// the wall each step) sets the energy oscillating.
     pub fn check_boundary<const D: usize>(
         &self,
         boundary: &dyn Boundary<D>,
@@ -559,6 +562,19 @@ impl IsphConfig {
                 format!(
                     "\"explicit\" with domain.wall = \"{}\": the implicit viscous step takes \
                      the dummy particles' velocity as 0",
+                    boundary.name()
+                ),
+            ));
+        }
+        if self.time_integration == TimeIntegration::Leapfrog && !boundary.particles_rest() {
+            return Err(InvalidValue::new(
+                "isph.time_integration",
+                "\"leapfrog\"",
+                format!(
+                    "\"first_order\" with domain.wall = \"{}\": the wall sets its dummy \
+                     particles' velocity each step, and the leapfrog's reflection carries the \
+                     divergence that puts at the wall into the next step (the energy \
+                     oscillates by 2-4% between steps)",
                     boundary.name()
                 ),
             ));
