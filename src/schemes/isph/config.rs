@@ -143,6 +143,16 @@ impl TimeIntegration {
     }
 }
 
+/// The refusal of `isph.time_integration = "leapfrog"` together with `other` (a key and
+/// its value), and why.
+fn leapfrog_refused(other: String, why: &str) -> InvalidValue {
+    InvalidValue::new(
+        "isph.time_integration",
+        "\"leapfrog\"",
+        format!("\"first_order\" with {other}: {why}"),
+    )
+}
+
 /// `isph.viscous_step`: how the intermediate velocity takes the viscous term.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -497,30 +507,21 @@ impl IsphConfig {
                  step removes)",
             ));
         }
-        if self.time_integration == TimeIntegration::Leapfrog && self.projection.is_incremental() {
-            return Err(InvalidValue::new(
-                "isph.time_integration",
-                "\"leapfrog\"",
-                format!(
-                    "\"first_order\" with isph.projection = \"{}\": the leapfrog step \
-                     solves for the pressure itself (isph.projection = \"standard\")",
-                    self.projection.name()
-                ),
+        let leapfrog = self.time_integration == TimeIntegration::Leapfrog;
+        if leapfrog && self.projection.is_incremental() {
+            return Err(leapfrog_refused(
+                format!("isph.projection = \"{}\"", self.projection.name()),
+                "the leapfrog step solves for the pressure itself (isph.projection = \
+                 \"standard\")",
             ));
         }
-        if self.time_integration == TimeIntegration::Leapfrog
-            && self.gradient != ProjectionGradient::Difference
-        {
-            return Err(InvalidValue::new(
-                "isph.time_integration",
-                "\"leapfrog\"",
-                format!(
-                    "\"first_order\" with isph.gradient = \"{}\": on disordered particles the \
-                     divergence of the corrected gradient exceeds eq. (9)'s Laplacian for some \
-                     modes, and the leapfrog's reflection amplifies them (the Re = 5000 dipole \
-                     at nr = 126 blows up at t = 11; the difference form's stays below it)",
-                    self.gradient.name()
-                ),
+        if leapfrog && self.gradient != ProjectionGradient::Difference {
+            return Err(leapfrog_refused(
+                format!("isph.gradient = \"{}\"", self.gradient.name()),
+                "on disordered particles the divergence of the corrected gradient exceeds \
+                 eq. (9)'s Laplacian for some modes, and the leapfrog's reflection amplifies \
+                 them (the Re = 5000 dipole at nr = 126 blows up at t = 11; the difference \
+                 form's stays below it)",
             ));
         }
         self.pressure_solver
@@ -567,16 +568,11 @@ impl IsphConfig {
             ));
         }
         if self.time_integration == TimeIntegration::Leapfrog && !boundary.particles_rest() {
-            return Err(InvalidValue::new(
-                "isph.time_integration",
-                "\"leapfrog\"",
-                format!(
-                    "\"first_order\" with domain.wall = \"{}\": the wall sets its dummy \
-                     particles' velocity each step, and the leapfrog's reflection carries the \
-                     divergence that puts at the wall into the next step (the energy \
-                     oscillates by 2-4% between steps)",
-                    boundary.name()
-                ),
+            return Err(leapfrog_refused(
+                format!("domain.wall = \"{}\"", boundary.name()),
+                "the wall sets its dummy particles' velocity each step, and the leapfrog's \
+                 reflection carries the divergence that puts at the wall into the next step \
+                 (the energy oscillates by 2-4% between steps)",
             ));
         }
         Ok(())

@@ -356,11 +356,8 @@ impl<const D: usize> Isph<'_, D> {
     ) -> anyhow::Result<PressureSolution> {
         let owned = particles.owned();
         let factor = self.time_integration.divergence_factor();
-        let mut divergence: Vec<f64> = operators
-            .divergence(particles, view.neighbors, intermediate)
-            .into_iter()
-            .map(|d| d * factor)
-            .collect();
+        let mut divergence = operators.divergence(particles, view.neighbors, intermediate);
+        divergence.iter_mut().for_each(|d| *d *= factor);
         self.add_density_error(comm, particles, view, dt, &mut divergence);
         let rhs: Vec<f64> = (0..owned)
             .map(|a| -particles.density[a] / dt * divergence[a])
@@ -374,21 +371,12 @@ impl<const D: usize> Isph<'_, D> {
         } else {
             &particles.pressure[..owned]
         };
-        let solved = self.solver.solve(
+        let solution = self.solve_pressure(
             comm,
-            particles,
-            view.neighbors,
-            view.generation,
-            &rhs,
-            guess,
-        );
-        let solution = settle_solve(
-            comm,
-            solved,
-            "pressure",
-            Some("the pressure solve (isph.pressure_solver, options -pressure_*)"),
+            (particles, view),
+            (&rhs, guess),
+            "the pressure solve (isph.pressure_solver, options -pressure_*)",
         )?;
-        self.totals.add(&solution);
         if incremental {
             for (p, increment) in particles.pressure.iter_mut().zip(&solution.pressure) {
                 *p += increment;
@@ -397,6 +385,23 @@ impl<const D: usize> Isph<'_, D> {
             particles.pressure[..owned].copy_from_slice(&solution.pressure);
         }
         view.halo.update_scalars(comm, &mut particles.pressure);
+        Ok(solution)
+    }
+
+    /// A p = `rhs` from `guess` with the pressure solver, counted in the totals;
+    /// `context` names the solve in an error.
+    fn solve_pressure(
+        &mut self,
+        comm: &SimpleCommunicator,
+        (particles, view): (&Particles<D>, &StepView),
+        (rhs, guess): (&[f64], &[f64]),
+        context: &'static str,
+    ) -> anyhow::Result<PressureSolution> {
+        let solved =
+            self.solver
+                .solve(comm, particles, view.neighbors, view.generation, rhs, guess);
+        let solution = settle_solve(comm, solved, "pressure", Some(context))?;
+        self.totals.add(&solution);
         Ok(solution)
     }
 }
@@ -555,10 +560,7 @@ impl<const D: usize> Isph<'_, D> {
             "the initial projection (isph.pressure_solver, options -pressure_*)",
         )?;
         let gradient = operators.pressure_gradient(particles, view.neighbors);
-        for a in (0..owned).filter(|&a| !particles.boundary[a]) {
-            particles.velocity[a] -= gradient[a] / particles.density[a];
-        }
-        view.halo.update_vectors(comm, &mut particles.velocity);
+        kick(comm, particles, view, &gradient, -1.0);
         // A p = ρ ∂ᵢvⱼ ∂ⱼvᵢ.
         let gradient = operators::velocity_gradient(particles, view.neighbors, &self.params.kernel);
         let rhs: Vec<f64> = (0..owned)
@@ -586,16 +588,8 @@ impl<const D: usize> Isph<'_, D> {
         context: &'static str,
     ) -> anyhow::Result<()> {
         let owned = particles.owned();
-        let solved = self.solver.solve(
-            comm,
-            particles,
-            view.neighbors,
-            view.generation,
-            rhs,
-            &vec![0.0; owned],
-        );
-        let solution = settle_solve(comm, solved, "pressure", Some(context))?;
-        self.totals.add(&solution);
+        let zeros = vec![0.0; owned];
+        let solution = self.solve_pressure(comm, (particles, view), (rhs, &zeros), context)?;
         particles.pressure[..owned].copy_from_slice(&solution.pressure);
         view.halo.update_scalars(comm, &mut particles.pressure);
         Ok(())
@@ -612,12 +606,24 @@ impl<const D: usize> Isph<'_, D> {
     ) {
         let operators = ProjectionOperators::new(self.gradient, particles, view.neighbors);
         let gradient = operators.pressure_gradient(particles, view.neighbors);
-        for a in (0..particles.owned()).filter(|&a| !particles.boundary[a]) {
-            particles.velocity[a] += gradient[a] * (0.5 * dt / particles.density[a]);
-        }
-        view.halo.update_vectors(comm, &mut particles.velocity);
+        kick(comm, particles, view, &gradient, 0.5 * dt);
         self.half_kick_pending = false;
     }
+}
+
+/// vₐ += `scale` ∇pₐ/ρₐ for the owned fluid particles (`gradient` their ∇p), ghosts
+/// refreshed: the leapfrog start's projection and half kick.
+fn kick<const D: usize>(
+    comm: &SimpleCommunicator,
+    particles: &mut Particles<D>,
+    view: &StepView,
+    gradient: &[SVector<f64, D>],
+    scale: f64,
+) {
+    for a in (0..particles.owned()).filter(|&a| !particles.boundary[a]) {
+        particles.velocity[a] += gradient[a] * (scale / particles.density[a]);
+    }
+    view.halo.update_vectors(comm, &mut particles.velocity);
 }
 
 impl<const D: usize> Scheme<D> for Isph<'_, D> {

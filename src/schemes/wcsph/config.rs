@@ -162,7 +162,7 @@ impl WcsphConfig {
     /// over the farther ones makes it dissipative, and on a disordered set it is not.
     /// WCSPH's particles disorder in the vortex cores, and from there the term feeds
     /// particle-scale noise (`scripts/viscous_spectrum.py` measures its growth rate on a
-    /// snapshot; bench/2026-12-25-takeda-wcsph.md); ISPH's projection holds them closer
+    /// snapshot; bench/2026-12-25-wcsph-noise.md); ISPH's projection holds them closer
     /// to their lattice.
     pub fn caution(viscosity: ViscosityModel, shifting: ShiftingKind) -> Option<String> {
         (viscosity == ViscosityModel::Takeda && shifting == ShiftingKind::None).then(|| {
