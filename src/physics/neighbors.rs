@@ -162,6 +162,48 @@ impl<const D: usize> CellList<D> {
     fn particles_in(&self, cells: std::ops::Range<usize>) -> std::ops::Range<usize> {
         self.start[cells.start] as usize..self.start[cells.end] as usize
     }
+
+    /// Calls `scan` with the ranges of `order` that hold the candidate neighbours of the
+    /// owned particle `a` at `x_a` (of `owned`): for [`PairSet::Both`] every particle of
+    /// the cells around a's (a itself among them); for [`PairSet::Once`] the other of
+    /// each pair of owned particles in the row of the one whose cell comes first in
+    /// [`CellGrid::linear`] order (in one cell, the lower index), and every ghost. So a
+    /// row scans the particles of the cells after its own, those after a in its own, and
+    /// only the ghosts of the cells before: half of the stencil's candidates.
+    fn candidates(
+        &self,
+        grid: &CellGrid<D>,
+        (a, x_a): (usize, &SVector<f64, D>),
+        owned: usize,
+        pairs: PairSet,
+        mut scan: impl FnMut(std::ops::Range<usize>),
+    ) {
+        let cell = grid.cell_of(x_a);
+        if pairs == PairSet::Both {
+            grid.stencil_runs(cell)
+                .for_each(|run| scan(self.particles_in(run)));
+            return;
+        }
+        let own = grid.linear(cell);
+        for run in grid.stencil_runs(cell) {
+            // A cell's particles are in increasing index, so its ghosts are its last ones.
+            for before in run.start..run.end.min(own) {
+                let found_in = self.particles_in(before..before + 1);
+                let owned_here =
+                    self.order[found_in.clone()].partition_point(|&b| (b as usize) < owned);
+                scan(found_in.start + owned_here..found_in.end);
+            }
+            if run.contains(&own) {
+                let found_in = self.particles_in(own..own + 1);
+                let up_to_a = self.order[found_in.clone()].partition_point(|&b| b as usize <= a);
+                scan(found_in.start + up_to_a..found_in.end);
+            }
+            let after = run.start.max(own + 1)..run.end;
+            if !after.is_empty() {
+                scan(self.particles_in(after));
+            }
+        }
+    }
 }
 
 /// Which pairs a [`NeighborList`] holds.
@@ -170,8 +212,9 @@ pub enum PairSet {
     /// Every neighbour b of each owned a: each pair of owned particles twice.
     #[default]
     Both,
-    /// Only neighbours b > a (ghosts come after the owned particles, so all of those):
-    /// each pair once, for a sum that evaluates a pair from both sides and computes G
+    /// Each pair once: a pair of owned particles in the row of the one whose cell comes
+    /// first (in one cell, the lower index), a pair with a ghost in its owned particle's
+    /// row; for a sum that evaluates a pair from both sides and computes G
     /// itself from the current positions ([`crate::physics::operators::sum_over_pairs_once`]), so
     /// no G is stored and [`NeighborList::refresh`] has nothing to do.
     Once,
@@ -180,7 +223,7 @@ pub enum PairSet {
 /// For each owned particle a, every particle b ≠ a with |rₐ - rᵦ| < 3h + skin, stored as
 /// compressed rows; for [`PairSet::Both`] also the pairs inside the kernel support
 /// (|rₐ - rᵦ| < 3h) at the last build or [`NeighborList::refresh`], with
-/// G(rₐᵦ) = W'(rₐᵦ)/rₐᵦ, so ∇ₐWₐᵦ = G rₐᵦ; with [`PairSet::Once`], the pairs with b > a
+/// G(rₐᵦ) = W'(rₐᵦ)/rₐᵦ, so ∇ₐWₐᵦ = G rₐᵦ; with [`PairSet::Once`], each pair once
 /// and no G.
 #[derive(Debug, Clone, Default)]
 pub struct NeighborList {
@@ -307,18 +350,13 @@ impl NeighborList {
                     let (listed_before, interacting_before) =
                         (listed.neighbors.len(), interacting.neighbors.len());
                     let xa = positions[a];
-                    for run in grid.stencil_runs(grid.cell_of(&xa)) {
-                        let found_in = cells.particles_in(run);
+                    cells.candidates(grid, (a, &xa), rows, pairs, |found_in| {
                         let candidates = cells.order[found_in.clone()]
                             .iter()
                             .zip(&cells.positions[found_in]);
                         for (&b, xb) in candidates {
-                            let kept = match pairs {
-                                PairSet::Both => b as usize != a,
-                                PairSet::Once => b as usize > a,
-                            };
                             let r2 = (xa - xb).norm_squared();
-                            if r2 < radius2 && kept {
+                            if r2 < radius2 && b as usize != a {
                                 listed.neighbors.push(b);
                                 if pairs == PairSet::Both {
                                     let factor = kernel.gradient_factor_from_squared(r2);
@@ -329,7 +367,7 @@ impl NeighborList {
                                 }
                             }
                         }
-                    }
+                    });
                     listed.finish_row(listed_before);
                     interacting.finish_row(interacting_before);
                 }
@@ -472,6 +510,33 @@ mod tests {
                 .collect();
             assert_eq!(found, expected, "particle {a}");
         }
+    }
+
+    #[test]
+    fn a_list_of_each_pair_once_holds_every_pair_once() {
+        // 500 owned particles and 200 ghosts (the last ones, as a halo puts them).
+        let kernel = Kernel::<2>::new(crate::physics::kernel::KernelKind::Gaussian, 0.13);
+        let positions = scattered_positions(700);
+        let grid = CellGrid::new(
+            SVector::<f64, 2>::new(-1.5, 0.0),
+            SVector::<f64, 2>::new(1.5, 2.0),
+            kernel.support_radius(),
+        );
+        let (owned, support) = (500, kernel.support_radius());
+        let once =
+            NeighborList::build_with_skin(&grid, &kernel, &positions, owned, 0.0, PairSet::Once);
+        let mut found: Vec<(u32, u32)> = (0..owned)
+            .flat_map(|a| once.neighbors_of(a).iter().map(move |&b| (a as u32, b)))
+            .map(|(a, b)| (a.min(b), a.max(b)))
+            .collect();
+        found.sort();
+        let expected: Vec<(u32, u32)> = (0..owned as u32)
+            .flat_map(|a| (a + 1..positions.len() as u32).map(move |b| (a, b)))
+            .filter(|&(a, b)| (positions[a as usize] - positions[b as usize]).norm() < support)
+            .collect();
+        assert_eq!(found, expected);
+        // And no particle is its own neighbour.
+        assert!((0..owned).all(|a| once.neighbors_of(a).iter().all(|&b| b as usize != a)));
     }
 
     #[test]

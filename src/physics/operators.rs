@@ -139,6 +139,10 @@ where
     )
 }
 
+/// Neighbours whose kernel factors [`sum_over_pair_sides`] computes together: a whole row
+/// of the paper's lattices (about 28 pairs each once, the skin's included) in one batch.
+pub const KERNEL_BATCH: usize = 32;
+
 /// Σ over the pairs of a list holding each pair once ([`PairSet::Once`]) of a term that
 /// gives both sides of a pair at once, `sides(pair) = (term(a, b), term(b, a))`: the first
 /// is added to a, the second to b when b is owned (a ghost's sums belong to its own rank,
@@ -147,6 +151,10 @@ where
 /// pair, where stored lists cost two of each plus a refresh pass; and a term whose two
 /// sides share their factors (most are ± a weight of the other particle times one
 /// symmetric factor) computes those once.
+///
+/// A row's kernel factors are computed a batch of [`KERNEL_BATCH`] neighbours at a time
+/// ([`Kernel::gradient_factors_from_squared`], a loop the compiler vectorises), before
+/// the terms.
 ///
 /// The rows are split into one block per rayon thread; each block sums into its own
 /// array (pairs reach back to earlier rows), and the arrays are added in block order.
@@ -170,25 +178,34 @@ where
     let block = rows.div_ceil(rayon::current_num_threads()).max(1);
     let sum_block = |first: usize| {
         let mut sums = vec![zero; rows];
+        let mut separations = [SVector::<f64, D>::zeros(); KERNEL_BATCH];
+        let (mut squared, mut factors) = ([0.0; KERNEL_BATCH], [0.0; KERNEL_BATCH]);
         for a in first..(first + block).min(rows) {
             let mut sum_a = zero;
             let x_a = positions[a];
-            for &b in neighbors.neighbors_of(a) {
-                let b = b as usize;
-                let r_ab = x_a - positions[b];
-                let gradient_factor = kernel.gradient_factor_from_squared(r_ab.norm_squared());
-                if gradient_factor == 0.0 {
-                    continue; // in the skin, beyond the support
+            for batch in neighbors.neighbors_of(a).chunks(KERNEL_BATCH) {
+                let n = batch.len();
+                for ((&b, r_ab), r2) in batch.iter().zip(&mut separations).zip(&mut squared) {
+                    *r_ab = x_a - positions[b as usize];
+                    *r2 = r_ab.norm_squared();
                 }
-                let (to_a, to_b) = sides(&Pair {
-                    a,
-                    b,
-                    r_ab,
-                    gradient_factor,
-                });
-                sum_a += to_a;
-                if b < rows {
-                    sums[b] += to_b;
+                kernel.gradient_factors_from_squared(&squared[..n], &mut factors[..n]);
+                for ((&b, &r_ab), &gradient_factor) in batch.iter().zip(&separations).zip(&factors)
+                {
+                    if gradient_factor == 0.0 {
+                        continue; // in the skin, beyond the support
+                    }
+                    let b = b as usize;
+                    let (to_a, to_b) = sides(&Pair {
+                        a,
+                        b,
+                        r_ab,
+                        gradient_factor,
+                    });
+                    sum_a += to_a;
+                    if b < rows {
+                        sums[b] += to_b;
+                    }
                 }
             }
             sums[a] += sum_a;

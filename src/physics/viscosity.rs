@@ -24,6 +24,17 @@ pub enum ViscosityModel {
     Takeda,
 }
 
+impl ViscosityModel {
+    /// Every model, `ALL[model as usize] == model`: a pair loop can take the model as a
+    /// constant (`const MODEL: usize`) and so be compiled once per model, with no test of
+    /// it at every pair.
+    pub const ALL: [ViscosityModel; 3] = [
+        ViscosityModel::MonaghanCleary,
+        ViscosityModel::Morris,
+        ViscosityModel::Takeda,
+    ];
+}
+
 /// What the viscous terms need besides the particles.
 #[derive(Debug, Clone, Copy)]
 pub struct ViscosityParams<const D: usize> {

@@ -114,8 +114,14 @@ fn flow_columns(text: &str) -> (Vec<String>, Vec<Vec<String>>) {
 /// moves those at 1e-14 by a few per cent, and leaves the fields to 1e-15.
 const RESIDUALS: &[&str] = &["ksp_residual", "true_residual"];
 
+/// The centroids: lengths that start at 0 by the dipole's symmetry (y_c, y_V) and grow
+/// from it, so that early on round-off of the disc's size (R = 20, 1e-16 relative) is
+/// much more than 1e-10 of them.
+const POSITIONS: &[&str] = &["x_c", "y_c", "y_v"];
+
 /// Equal to round-off: the same text, or numbers within 1e-10 of each other relative to
-/// the larger (NaN equal to NaN); a residual within 10%.
+/// the larger (NaN equal to NaN), a centroid also within 1e-13 (absolute); a residual
+/// within 10%.
 fn same(column: &str, recorded: &str, now: &str) -> bool {
     if recorded == now {
         return true;
@@ -125,9 +131,14 @@ fn same(column: &str, recorded: &str, now: &str) -> bool {
     } else {
         1e-10
     };
+    let floor = if POSITIONS.contains(&column) {
+        1e-13
+    } else {
+        1e-300
+    };
     match (recorded.parse::<f64>(), now.parse::<f64>()) {
         (Ok(a), Ok(b)) => {
-            (a.is_nan() && b.is_nan()) || (a - b).abs() <= tolerance * a.abs().max(b.abs()) + 1e-300
+            (a.is_nan() && b.is_nan()) || (a - b).abs() <= tolerance * a.abs().max(b.abs()) + floor
         }
         _ => false,
     }

@@ -119,6 +119,26 @@ impl<const D: usize> Kernel<D> {
         }
     }
 
+    /// G of each squared distance of `squared` into `factors` (0 beyond the support):
+    /// [`Kernel::gradient_factor_from_squared`] to 2 ulp, by a loop with no call and no
+    /// branch, which the compiler vectorises. For the pair passes, where the Gaussian's
+    /// exponential is a quarter of the time.
+    #[inline(always)]
+    pub fn gradient_factors_from_squared(&self, squared: &[f64], factors: &mut [f64]) {
+        let support_in_h = self.kind.support_in_h();
+        let support2 = support_in_h * support_in_h;
+        match self.kind {
+            KernelKind::Gaussian => {
+                let scale = -2.0 * self.inverse_h2 * self.normalisation;
+                for (factor, &r2) in factors.iter_mut().zip(squared) {
+                    let q2 = r2 * self.inverse_h2;
+                    let value = scale * gaussian::profile_in_support(q2);
+                    *factor = if q2 < support2 { value } else { 0.0 };
+                }
+            }
+        }
+    }
+
     /// dG/dr, needed by Takeda's viscosity, eq. (13).
     pub fn gradient_factor_derivative(&self, r: f64) -> f64 {
         match self.kind {
@@ -217,6 +237,14 @@ mod tests {
             assert!((direct - squared).abs() <= 1e-14 * direct.abs(), "r = {r}");
         }
         assert_eq!(kernel.gradient_factor_from_squared(1.21 * 1.21), 0.0);
+        // And the batch of them, to 2 ulp, 0 beyond the support.
+        let squared: Vec<f64> = (0..200).map(|k| (0.007 * k as f64).powi(2)).collect();
+        let mut batch = vec![1.0; squared.len()];
+        kernel.gradient_factors_from_squared(&squared, &mut batch);
+        for (&r2, &g) in squared.iter().zip(&batch) {
+            let one = kernel.gradient_factor_from_squared(r2);
+            assert!((g - one).abs() <= 4.5e-16 * one.abs(), "r² = {r2}");
+        }
     }
 
     #[test]

@@ -82,8 +82,9 @@ pub struct Rates<const D: usize> {
     pub density_rate: f64,
     /// dw/dt of the axial velocity (0 without axial flow).
     pub axial: f64,
-    /// vₐ·Πₐ, the viscous term's power per unit mass, for the energy budget.
-    pub viscous_power: f64,
+    /// Πₐ, the viscous term alone (also in `acceleration`): the energy budget's viscous
+    /// power per unit mass is vₐ·Πₐ.
+    pub viscous: SVector<f64, D>,
 }
 
 impl<const D: usize> std::ops::AddAssign for Rates<D> {
@@ -91,7 +92,7 @@ impl<const D: usize> std::ops::AddAssign for Rates<D> {
         self.acceleration += other.acceleration;
         self.density_rate += other.density_rate;
         self.axial += other.axial;
-        self.viscous_power += other.viscous_power;
+        self.viscous += other.viscous;
     }
 }
 
@@ -120,11 +121,44 @@ impl<const D: usize> PairTerms<D> {
         neighbors: &NeighborList,
         axial: bool,
     ) -> Vec<Rates<D>> {
+        // One copy of the pair loop per viscosity model, with and without axial flow, with
+        // and without the options beyond the paper's terms: the copy tests none of them at
+        // each pair, and a model without a radial part computes none.
+        let model = self.viscosity as usize;
+        debug_assert_eq!(ViscosityModel::ALL[model], self.viscosity);
+        let options = self.pressure_gradient != PressureGradientForm::Symmetric
+            || self.artificial_stress.is_some()
+            || self.density_diffusion != 0.0;
+        let (p, n) = (particles, neighbors);
+        match (model, axial, options) {
+            (0, false, false) => self.rates_of::<0, false, false>(p, n),
+            (0, false, true) => self.rates_of::<0, false, true>(p, n),
+            (0, true, false) => self.rates_of::<0, true, false>(p, n),
+            (0, true, true) => self.rates_of::<0, true, true>(p, n),
+            (1, false, false) => self.rates_of::<1, false, false>(p, n),
+            (1, false, true) => self.rates_of::<1, false, true>(p, n),
+            (1, true, false) => self.rates_of::<1, true, false>(p, n),
+            (1, true, true) => self.rates_of::<1, true, true>(p, n),
+            (2, false, false) => self.rates_of::<2, false, false>(p, n),
+            (2, false, true) => self.rates_of::<2, false, true>(p, n),
+            (2, true, false) => self.rates_of::<2, true, false>(p, n),
+            _ => self.rates_of::<2, true, true>(p, n),
+        }
+    }
+
+    /// [`PairTerms::rates`] with the viscosity model `ViscosityModel::ALL[MODEL]`, the
+    /// axial flow (or none) and the options (or the paper's terms alone: the symmetric
+    /// pressure gradient, no artificial stress, no density diffusion) as constants.
+    fn rates_of<const MODEL: usize, const AXIAL: bool, const OPTIONS: bool>(
+        &self,
+        particles: &Particles<D>,
+        neighbors: &NeighborList,
+    ) -> Vec<Rates<D>> {
         let zero = Rates {
             acceleration: SVector::zeros(),
             density_rate: 0.0,
             axial: 0.0,
-            viscous_power: 0.0,
+            viscous: SVector::zeros(),
         };
         let gathered = PairParticle::gather(particles);
         sum_over_pair_sides(
@@ -133,38 +167,47 @@ impl<const D: usize> PairTerms<D> {
             &self.params.kernel,
             zero,
             #[inline(always)]
-            |pair| self.rate_sides(particles, &gathered, pair, axial),
+            |pair| self.rate_sides::<MODEL, AXIAL, OPTIONS>(particles, &gathered, pair),
         )
     }
 
-    /// The pair's contributions to a's and to b's rates (`axial`: with ν∇²w), each term's
-    /// two sides from the factors they share, read from the `gathered` particles.
+    /// The pair's contributions to a's and to b's rates, each term's two sides from the
+    /// factors they share, read from the `gathered` particles; the constants as in
+    /// [`PairTerms::rates_of`]. (They are read here, in the loop's body, rather than
+    /// captured by it: a captured value is a load at each pair.)
     // Always inlined: the pair loop's one call per pair, and LLVM's size limit would
     // otherwise leave it (and the terms inside it) as calls.
     #[inline(always)]
-    fn rate_sides(
+    fn rate_sides<const MODEL: usize, const AXIAL: bool, const OPTIONS: bool>(
         &self,
         particles: &Particles<D>,
         gathered: &[PairParticle<D>],
         pair: &Pair<D>,
-        axial: bool,
     ) -> (Rates<D>, Rates<D>) {
-        let params = &self.params;
-        let (pressure_a, pressure_b) = self
-            .pressure_gradient
-            .acceleration_sides(particles, gathered, pair);
-        let (viscous_a, viscous_b) = self.viscosity.pair_term_sides(gathered, pair, params);
+        let (viscosity, params) = (ViscosityModel::ALL[MODEL], &self.params);
+        let (pressure_gradient, artificial_stress, density_diffusion) = if OPTIONS {
+            (
+                self.pressure_gradient,
+                self.artificial_stress,
+                self.density_diffusion,
+            )
+        } else {
+            (PressureGradientForm::Symmetric, None, 0.0)
+        };
+        let (pressure_a, pressure_b) =
+            pressure_gradient.acceleration_sides(particles, gathered, pair);
+        let (viscous_a, viscous_b) = viscosity.pair_term_sides(gathered, pair, params);
         let (mut acceleration_a, mut acceleration_b) =
             (pressure_a + viscous_a, pressure_b + viscous_b);
-        if let Some(stress) = self.artificial_stress {
+        if let Some(stress) = artificial_stress {
             acceleration_a += stress.term(particles, pair);
             acceleration_b += stress.term(particles, &pair.reversed());
         }
         let (continuity_a, continuity_b) = operators::continuity_sides(gathered, pair);
         let (diffusion_a, diffusion_b) =
-            operators::density_diffusion_sides(gathered, pair, self.density_diffusion);
-        let (axial_a, axial_b) = if axial {
-            self.viscosity.axial_term_sides(gathered, pair, params)
+            operators::density_diffusion_sides(gathered, pair, density_diffusion);
+        let (axial_a, axial_b) = if AXIAL {
+            viscosity.axial_term_sides(gathered, pair, params)
         } else {
             (0.0, 0.0)
         };
@@ -173,13 +216,13 @@ impl<const D: usize> PairTerms<D> {
                 acceleration: acceleration_a,
                 density_rate: continuity_a + diffusion_a,
                 axial: axial_a,
-                viscous_power: particles.velocity[pair.a].dot(&viscous_a),
+                viscous: viscous_a,
             },
             Rates {
                 acceleration: acceleration_b,
                 density_rate: continuity_b + diffusion_b,
                 axial: axial_b,
-                viscous_power: particles.velocity[pair.b].dot(&viscous_b),
+                viscous: viscous_b,
             },
         )
     }
@@ -324,7 +367,7 @@ impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
             let (mass, old) = (particles.mass[a], particles.velocity[a]);
             particles.velocity[a] = velocity + rate.acceleration * (0.5 * dt);
             particles.acceleration[a] = rate.acceleration;
-            viscous_power += mass * rate.viscous_power;
+            viscous_power += mass * old.dot(&rate.viscous);
             energy_change +=
                 0.5 * mass * (particles.velocity[a].norm_squared() - old.norm_squared());
             max_acceleration = max_acceleration.max(rate.acceleration.norm());
