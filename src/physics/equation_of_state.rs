@@ -19,7 +19,15 @@ impl TaitEquationOfState {
     }
 
     pub fn pressure(&self, density: f64) -> f64 {
-        self.stiffness() * ((density / self.rest_density).powf(self.gamma) - 1.0)
+        let ratio = density / self.rest_density;
+        // An integer γ (the paper's 7) by multiplications: a fifth of powf's time, to
+        // round-off the same.
+        let power = if self.gamma.fract() == 0.0 && self.gamma.abs() <= 16.0 {
+            ratio.powi(self.gamma as i32)
+        } else {
+            ratio.powf(self.gamma)
+        };
+        self.stiffness() * (power - 1.0)
     }
 
     /// The inverse: ρ = ρ₀ (1 + p/B)^{1/γ}, B = ρ₀c²/γ.
