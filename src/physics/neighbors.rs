@@ -488,15 +488,20 @@ mod tests {
             .collect()
     }
 
-    #[test]
-    fn matches_brute_force() {
+    /// A kernel, 700 of [`scattered_positions`] and a grid of cells as wide as its support.
+    fn scattered_particles() -> (Kernel<2>, Vec<SVector<f64, 2>>, CellGrid<2>) {
         let kernel = Kernel::<2>::new(crate::physics::kernel::KernelKind::Gaussian, 0.13);
-        let positions = scattered_positions(700);
         let grid = CellGrid::new(
             SVector::<f64, 2>::new(-1.5, 0.0),
             SVector::<f64, 2>::new(1.5, 2.0),
             kernel.support_radius(),
         );
+        (kernel, scattered_positions(700), grid)
+    }
+
+    #[test]
+    fn matches_brute_force() {
+        let (kernel, positions, grid) = scattered_particles();
         let list = NeighborList::build(&grid, &kernel, &positions, 500);
         assert_eq!(list.rows(), 500);
         for a in 0..500 {
@@ -515,13 +520,7 @@ mod tests {
     #[test]
     fn a_list_of_each_pair_once_holds_every_pair_once() {
         // 500 owned particles and 200 ghosts (the last ones, as a halo puts them).
-        let kernel = Kernel::<2>::new(crate::physics::kernel::KernelKind::Gaussian, 0.13);
-        let positions = scattered_positions(700);
-        let grid = CellGrid::new(
-            SVector::<f64, 2>::new(-1.5, 0.0),
-            SVector::<f64, 2>::new(1.5, 2.0),
-            kernel.support_radius(),
-        );
+        let (kernel, positions, grid) = scattered_particles();
         let (owned, support) = (500, kernel.support_radius());
         let once =
             NeighborList::build_with_skin(&grid, &kernel, &positions, owned, 0.0, PairSet::Once);
