@@ -394,6 +394,14 @@ mod tests {
     use crate::physics::neighbors::CellGrid;
     use crate::physics::particles::Particle;
 
+    /// The pair loops take a model as its index in `ALL`.
+    #[test]
+    fn every_model_is_at_its_index() {
+        for model in ViscosityModel::ALL {
+            assert_eq!(ViscosityModel::ALL[model as usize], model);
+        }
+    }
+
     /// Every model's two sides from its symmetric factor are its one-sided terms seen from
     /// a and from b, to round-off, on scattered particles of unequal masses and densities
     /// (coincident pairs included).
