@@ -113,23 +113,21 @@ impl<const D: usize> Kernel<D> {
             return 0.0;
         }
         match self.kind {
-            KernelKind::Gaussian => {
-                -2.0 * self.inverse_h2 * self.normalisation * gaussian::profile(q2)
-            }
+            KernelKind::Gaussian => self.gaussian_gradient_scale() * gaussian::profile(q2),
         }
     }
 
     /// G of each squared distance of `squared` into `factors` (0 beyond the support):
     /// [`Kernel::gradient_factor_from_squared`] to 2 ulp, by a loop with no call and no
-    /// branch, which the compiler vectorises. For the pair passes, where the Gaussian's
-    /// exponential is a quarter of the time.
+    /// branch, which the compiler vectorises (a call to `exp` per pair would keep the
+    /// pair passes scalar).
     #[inline(always)]
     pub fn gradient_factors_from_squared(&self, squared: &[f64], factors: &mut [f64]) {
         let support_in_h = self.kind.support_in_h();
         let support2 = support_in_h * support_in_h;
         match self.kind {
             KernelKind::Gaussian => {
-                let scale = -2.0 * self.inverse_h2 * self.normalisation;
+                let scale = self.gaussian_gradient_scale();
                 for (factor, &r2) in factors.iter_mut().zip(squared) {
                     let q2 = r2 * self.inverse_h2;
                     let value = scale * gaussian::profile_in_support(q2);
@@ -137,6 +135,12 @@ impl<const D: usize> Kernel<D> {
                 }
             }
         }
+    }
+
+    /// The Gaussian's G over its profile: -2σ_D/h^(D+2).
+    #[inline(always)]
+    fn gaussian_gradient_scale(&self) -> f64 {
+        -2.0 * self.inverse_h2 * self.normalisation
     }
 
     /// dG/dr, needed by Takeda's viscosity, eq. (13).

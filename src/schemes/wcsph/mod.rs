@@ -129,20 +129,28 @@ impl<const D: usize> PairTerms<D> {
         let options = self.pressure_gradient != PressureGradientForm::Symmetric
             || self.artificial_stress.is_some()
             || self.density_diffusion != 0.0;
+        let flags = (axial, options);
+        match model {
+            0 => self.rates_of_model::<0>(particles, neighbors, flags),
+            1 => self.rates_of_model::<1>(particles, neighbors, flags),
+            _ => self.rates_of_model::<2>(particles, neighbors, flags),
+        }
+    }
+
+    /// [`PairTerms::rates_of`] of the model `ViscosityModel::ALL[MODEL]` for the
+    /// `(axial, options)` of the run.
+    fn rates_of_model<const MODEL: usize>(
+        &self,
+        particles: &Particles<D>,
+        neighbors: &NeighborList,
+        (axial, options): (bool, bool),
+    ) -> Vec<Rates<D>> {
         let (p, n) = (particles, neighbors);
-        match (model, axial, options) {
-            (0, false, false) => self.rates_of::<0, false, false>(p, n),
-            (0, false, true) => self.rates_of::<0, false, true>(p, n),
-            (0, true, false) => self.rates_of::<0, true, false>(p, n),
-            (0, true, true) => self.rates_of::<0, true, true>(p, n),
-            (1, false, false) => self.rates_of::<1, false, false>(p, n),
-            (1, false, true) => self.rates_of::<1, false, true>(p, n),
-            (1, true, false) => self.rates_of::<1, true, false>(p, n),
-            (1, true, true) => self.rates_of::<1, true, true>(p, n),
-            (2, false, false) => self.rates_of::<2, false, false>(p, n),
-            (2, false, true) => self.rates_of::<2, false, true>(p, n),
-            (2, true, false) => self.rates_of::<2, true, false>(p, n),
-            _ => self.rates_of::<2, true, true>(p, n),
+        match (axial, options) {
+            (false, false) => self.rates_of::<MODEL, false, false>(p, n),
+            (false, true) => self.rates_of::<MODEL, false, true>(p, n),
+            (true, false) => self.rates_of::<MODEL, true, false>(p, n),
+            (true, true) => self.rates_of::<MODEL, true, true>(p, n),
         }
     }
 
