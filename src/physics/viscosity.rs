@@ -273,7 +273,7 @@ impl ViscosityModel {
             ViscosityModel::Morris => (nu * (inverse_a + inverse_b) * g, 0.0),
             ViscosityModel::Takeda if r2 == 0.0 => (0.0, 0.0),
             ViscosityModel::Takeda => {
-                let dg_over_r = params.kernel.gradient_factor_derivative_over_r(g);
+                let dg_over_r = params.kernel.gradient_factor_derivative_over_r(r2, g);
                 (
                     -nu * (r2 * dg_over_r + D as f64 * g + g * THIRD),
                     -nu * dg_over_r * THIRD,
@@ -299,7 +299,7 @@ impl ViscosityModel {
             ViscosityModel::MonaghanCleary => 2.0 * nu * g,
             ViscosityModel::Takeda if r2 == 0.0 => 0.0,
             ViscosityModel::Takeda => {
-                let dg_over_r = params.kernel.gradient_factor_derivative_over_r(g);
+                let dg_over_r = params.kernel.gradient_factor_derivative_over_r(r2, g);
                 -nu * (r2 * dg_over_r + D as f64 * g)
             }
         }

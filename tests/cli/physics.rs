@@ -48,22 +48,29 @@ fn dipole_centroid_descends_monotonically_after_the_first_time_unit() {
 }
 
 /// Relative error of vmax at t = 2 against the exact decay of an isolated Lamb-Oseen
-/// vortex (R = 10, nr = 60, 2 ranks).
+/// vortex (R = 10, nr = 60, 2 ranks), with the paper's Gaussian kernel.
 fn vortex_decay_error(scheme: &str, model: &str) -> f64 {
+    vortex_decay_error_with(scheme, model, "gaussian")
+}
+
+/// [`vortex_decay_error`] with the kernel `kernel`.
+fn vortex_decay_error_with(scheme: &str, model: &str, kernel: &str) -> f64 {
     let dir = tempfile::tempdir().unwrap();
     let (scheme, model) = (format!("scheme={scheme}"), format!("sph.viscosity={model}"));
+    let kernel = format!("sph.kernel={kernel}");
     let overrides = [
         "domain.radius=10",
         "domain.rings=60",
         "time.end=2",
         &scheme,
         &model,
+        &kernel,
     ];
     run_case(2, "lamb_oseen_vortex.toml", dir.path(), &overrides);
     let vmax = *diagnostics(dir.path(), "vmax").last().unwrap();
     let exact = isph::physics::flows::lamb_oseen_exact_vmax(0.5, std::f64::consts::PI / 100.0, 2.0);
     eprintln!(
-        "{scheme} {model}: vmax error {:+.4}%",
+        "{scheme} {model} {kernel}: vmax error {:+.4}%",
         100.0 * (vmax / exact - 1.0)
     );
     (vmax - exact).abs() / exact
@@ -79,6 +86,29 @@ fn lamb_oseen_vortex_decays_as_the_exact_solution_with_morris() {
         "ISPH Morris vmax off by {:.2}%",
         100.0 * error
     );
+}
+
+#[test]
+fn every_kernel_decays_the_lamb_oseen_vortex_as_the_exact_solution_in_both_schemes() {
+    // Measured (2 ranks, h/dx = 1.33, Morris): ISPH quintic spline −0.703%, Wendland C2
+    // −0.563%, C4 −0.587% (the Gaussian −0.685%, above); WCSPH −0.621%, −0.193%,
+    // +0.837% (the Gaussian −0.599%). Bounds: 0.05 points above each (WCSPH's start-up
+    // ringing moves its value at a fixed time by a few hundredths of a point).
+    for (scheme, kernel, bound) in [
+        ("isph", "quintic_spline", 0.0075),
+        ("isph", "wendland_c2", 0.0061),
+        ("isph", "wendland_c4", 0.0064),
+        ("wcsph", "quintic_spline", 0.0067),
+        ("wcsph", "wendland_c2", 0.0024),
+        ("wcsph", "wendland_c4", 0.0089),
+    ] {
+        let error = vortex_decay_error_with(scheme, "morris", kernel);
+        assert!(
+            error < bound,
+            "{scheme} {kernel}: vmax off by {:.3}%",
+            100.0 * error
+        );
+    }
 }
 
 #[test]

@@ -3,10 +3,36 @@
 //!   W(r) = σ_D exp(-(r/h)²) for r < 3h and 0 beyond,
 //!
 //! with σ_D chosen so that W integrates to exactly 1 over its (truncated) support in D
-//! dimensions.
+//! dimensions. Its derivatives are multiples of itself: g = (1/q) dw/dq = -2w and
+//! (1/q) dg/dq = -2g, so the pair sums need no second exponential.
+use super::Shape;
 
-/// Support radius in units of h.
-pub const SUPPORT_IN_H: f64 = 3.0;
+/// The paper's Gaussian.
+#[derive(Debug, Clone, Copy)]
+pub struct Gaussian;
+
+impl Shape for Gaussian {
+    const SUPPORT_IN_H: f64 = 3.0;
+    const VALUE_OVER_GRADIENT: Option<f64> = Some(-0.5);
+    const GRADIENT_DERIVATIVE_OVER_GRADIENT: Option<f64> = Some(-2.0);
+
+    fn value(q2: f64) -> f64 {
+        profile(q2)
+    }
+
+    fn gradient(q2: f64) -> f64 {
+        -2.0 * profile(q2)
+    }
+
+    fn gradient_derivative(q2: f64) -> f64 {
+        4.0 * profile(q2)
+    }
+
+    #[inline(always)]
+    fn gradient_in_support(q2: f64) -> f64 {
+        -2.0 * profile_in_support(q2)
+    }
+}
 
 /// The profile exp(-q²) of q² = (r/h)².
 #[inline(always)]
@@ -54,27 +80,6 @@ pub fn profile_in_support(q2: f64) -> f64 {
     // The low bits of `shifted` hold k (two's complement); k + 1023 is 2^k's exponent.
     let exponent = (shifted.to_bits() << 52).wrapping_add(1023 << 52);
     e_r * f64::from_bits(exponent)
-}
-
-/// σ_D/h^D: 1 over the integral of exp(-(r/h)²) over the ball of radius 3h in `dimension`
-/// dimensions.
-pub fn normalisation(dimension: usize, h: f64) -> f64 {
-    let volume =
-        h.powi(dimension as i32) * super::unit_sphere_area(dimension) * radial_moment(dimension);
-    1.0 / volume
-}
-
-/// ∫₀³ q^(D-1) exp(-q²) dq by composite Simpson's rule (error far below 1e-14).
-fn radial_moment(dimension: usize) -> f64 {
-    let intervals = 4000;
-    let step = SUPPORT_IN_H / intervals as f64;
-    let f = |q: f64| q.powi(dimension as i32 - 1) * (-q * q).exp();
-    let mut sum = f(0.0) + f(SUPPORT_IN_H);
-    for k in 1..intervals {
-        let weight = if k % 2 == 1 { 4.0 } else { 2.0 };
-        sum += weight * f(k as f64 * step);
-    }
-    sum * step / 3.0
 }
 
 #[cfg(test)]

@@ -294,9 +294,10 @@ pub struct PressureSolverConfig {
     /// from: the eq. (9) Laplacian over pairs closer than this (so still with zero row
     /// sums). CG always multiplies by the whole matrix, so the solution is the same to
     /// the tolerance; only the preconditioner changes. At the kernel's support (the
-    /// default, 3 for the Gaussian) the preconditioner is built from A itself.
-    #[serde(default = "PressureSolverConfig::default_preconditioner_support")]
-    pub preconditioner_support: f64,
+    /// default when absent: 3 for the Gaussian, 2 for the Wendland kernels) the
+    /// preconditioner is built from A itself.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preconditioner_support: Option<f64>,
 }
 
 impl Default for PressureSolverConfig {
@@ -312,7 +313,7 @@ impl Default for PressureSolverConfig {
             initial_guess: Self::default_initial_guess(),
             operator: Self::default_operator(),
             reuse_preconditioner_steps: Self::default_reuse_preconditioner_steps(),
-            preconditioner_support: Self::default_preconditioner_support(),
+            preconditioner_support: None,
         }
     }
 }
@@ -364,8 +365,11 @@ impl PressureSolverConfig {
     fn default_reuse_preconditioner_steps() -> usize {
         1
     }
-    fn default_preconditioner_support() -> f64 {
-        crate::physics::kernel::KernelKind::default().support_in_h()
+
+    /// The radius of the pairs the preconditioner is built from, in units of h, for a
+    /// kernel whose support is `support_in_h` h: `preconditioner_support`, or the support.
+    pub fn preconditioner_support_in_h(&self, support_in_h: f64) -> f64 {
+        self.preconditioner_support.unwrap_or(support_in_h)
     }
 
     /// The ranges of the table at `table` (its key in the case file), for a kernel whose
@@ -403,7 +407,7 @@ impl PressureSolverConfig {
                 ),
             ));
         }
-        let support = self.preconditioner_support;
+        let support = self.preconditioner_support_in_h(support_in_h);
         if !(1.0..=support_in_h).contains(&support) {
             return Err(InvalidValue::new(
                 &key("preconditioner_support"),

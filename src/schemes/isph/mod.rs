@@ -98,7 +98,7 @@ pub struct SolverSummary {
     /// `isph.pressure_solver.preconditioner_support` in units of h.
     pub preconditioner_support: f64,
     /// Nonzeros of the last matrix the preconditioner was built from: A's, or fewer with
-    /// `preconditioner_support` < 3.
+    /// `preconditioner_support` below the kernel's support.
     pub preconditioner_matrix_nonzeros: usize,
     /// Pressure preconditioners built (fewer than the steps when reused).
     pub preconditioner_setups: usize,
@@ -243,12 +243,14 @@ impl<'a, const D: usize> Isph<'a, D> {
     ) -> petsc::Result<Self> {
         let kernel = physics.params.kernel;
         let solver_config = &config.pressure_solver;
+        let preconditioner_support =
+            solver_config.preconditioner_support_in_h(kernel.kind().support_in_h());
         let solver = PressureSolver::new(
             petsc,
             comm,
             solver_config,
             PRESSURE_OPTIONS_PREFIX,
-            preconditioner_cutoff(&kernel, solver_config.preconditioner_support),
+            preconditioner_cutoff(&kernel, preconditioner_support),
         )?;
         let viscous = match config.viscous_step.implicit_weight() {
             None => None,
@@ -268,7 +270,7 @@ impl<'a, const D: usize> Isph<'a, D> {
             skin,
             lifetime: reuse_steps,
             operator: solver_config.operator,
-            preconditioner_support: solver_config.preconditioner_support,
+            preconditioner_support,
             axial: physics.axial,
             shifting: physics.shifting,
             viscous,

@@ -80,7 +80,10 @@ impl<'a, const D: usize> BalancedStart<'a, D> {
             comm,
             config,
             OPTIONS_PREFIX,
-            preconditioner_cutoff(&kernel, config.preconditioner_support),
+            preconditioner_cutoff(
+                &kernel,
+                config.preconditioner_support_in_h(kernel.kind().support_in_h()),
+            ),
         )?;
         Ok(BalancedStart {
             solver,
