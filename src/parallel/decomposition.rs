@@ -8,10 +8,16 @@
 //! about the same number of particles ([`Decomposition::rebalance`]). A particle belongs to the owner of its cell; since the
 //! cells are at least one support wide, its neighbours are in the 3^D stencil of cells,
 //! and the owners of those cells are exactly the ranks that need it as a ghost.
+//!
+//! Across the periodic faces of a box ([`PeriodicBox`]) the ghosts are images: a particle
+//! within a cell of a periodic face is sent, moved by the box's length, to the owners of
+//! the cells around where its image lies, its own rank included; particles that left
+//! the box come back into it when they migrate.
 pub use super::halo::Halo;
 use crate::parallel::comm::exchange;
 use crate::physics::neighbors::CellGrid;
 use crate::physics::particles::Particles;
+use crate::physics::periodic::{ImageCode, PeriodicBox};
 use mpi::collective::SystemOperation;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
@@ -145,6 +151,7 @@ pub struct Decomposition<const D: usize> {
     /// Rank r owns bins `bounds[r]..bounds[r + 1]`.
     bounds: Vec<u64>,
     rank: usize,
+    periodic: PeriodicBox<D>,
 }
 
 impl<const D: usize> Decomposition<D> {
@@ -168,7 +175,15 @@ impl<const D: usize> Decomposition<D> {
             bin_shift,
             bounds,
             rank: comm.rank() as usize,
+            periodic: PeriodicBox::none(),
         }
+    }
+
+    /// The same decomposition over a box with the periodic axes of `periodic`: ghosts
+    /// include the images across its periodic faces, and migration wraps positions.
+    pub fn with_periodic(mut self, periodic: PeriodicBox<D>) -> Self {
+        self.periodic = periodic;
+        self
     }
 
     pub fn grid(&self) -> &CellGrid<D> {
@@ -234,6 +249,13 @@ impl<const D: usize> Decomposition<D> {
     /// Returns the number of particles that left.
     pub fn migrate(&self, comm: &SimpleCommunicator, particles: &mut Particles<D>) -> usize {
         assert_eq!(particles.ghosts(), 0, "drop ghosts before migrating");
+        if self.periodic.any() {
+            let periodic = self.periodic;
+            particles
+                .position
+                .par_iter_mut()
+                .for_each(|x| periodic.wrap(x));
+        }
         let size = self.bounds.len() - 1;
         let owners: Vec<usize> = particles
             .position
@@ -278,7 +300,9 @@ impl<const D: usize> Decomposition<D> {
     }
 
     /// Appends, as ghosts, copies of every particle of other ranks that lies in a cell
-    /// next to one of this rank's cells (collective). Ghosts must have been dropped.
+    /// next to one of this rank's cells, and the images across the periodic faces of the
+    /// particles of every rank, this one's included (collective). Ghosts must have been
+    /// dropped.
     pub fn exchange_halo(&self, comm: &SimpleCommunicator, particles: &mut Particles<D>) -> Halo {
         assert_eq!(
             particles.ghosts(),
@@ -287,10 +311,27 @@ impl<const D: usize> Decomposition<D> {
         );
         let size = self.bounds.len() - 1;
         let mut send: Vec<Vec<u32>> = vec![Vec::new(); size];
+        let mut images: Vec<Vec<(u32, ImageCode)>> = vec![Vec::new(); size];
         let mut cached_cell: Option<[usize; D]> = None;
         let mut foreign: Vec<usize> = Vec::new();
+        let mut image_owners: Vec<usize> = Vec::new();
+        let reach = self.grid.cell_size();
         for i in 0..particles.owned() {
-            let cell = self.grid.cell_of(&particles.position[i]);
+            let x = particles.position[i];
+            for code in self.periodic.images(&x, reach) {
+                image_owners.clear();
+                let image = x + self.periodic.shift(code);
+                for neighbour in self.grid.stencil(self.grid.cell_of(&image)) {
+                    let owner = self.owner_of_bin(self.bin_of_cell(neighbour));
+                    if !image_owners.contains(&owner) {
+                        image_owners.push(owner);
+                    }
+                }
+                for &owner in &image_owners {
+                    images[owner].push((i as u32, code));
+                }
+            }
+            let cell = self.grid.cell_of(&x);
             if cached_cell != Some(cell) {
                 foreign.clear();
                 for neighbour in self.grid.stencil(cell) {
@@ -303,6 +344,15 @@ impl<const D: usize> Decomposition<D> {
             }
             for &owner in &foreign {
                 send[owner].push(i as u32);
+            }
+        }
+        // Each rank's images follow its plain ghosts.
+        let mut send_codes: Vec<Vec<ImageCode>> = vec![Vec::new(); size];
+        for ((indices, codes), imaged) in send.iter_mut().zip(&mut send_codes).zip(images) {
+            codes.resize(indices.len(), PeriodicBox::<D>::IDENTITY);
+            for (i, code) in imaged {
+                indices.push(i);
+                codes.push(code);
             }
         }
         let outgoing: Vec<Vec<f64>> = send
@@ -321,7 +371,30 @@ impl<const D: usize> Decomposition<D> {
             .iter()
             .map(|w| w / particles.packed_len())
             .collect();
-        Halo::new(send, receive_counts)
+        let shifts = if self.periodic.any() {
+            let (codes, _) = exchange(comm, &send_codes);
+            self.image_shifts(&codes)
+        } else {
+            Vec::new()
+        };
+        let halo = Halo::new(send, receive_counts).with_image_shifts(shifts);
+        halo.move_images(particles);
+        halo
+    }
+
+    /// (ghost, move) of each ghost that is an image, from the image code of every ghost.
+    fn image_shifts(&self, codes: &[ImageCode]) -> Vec<(u32, [f64; 3])> {
+        codes
+            .iter()
+            .enumerate()
+            .filter(|(_, &code)| code != PeriodicBox::<D>::IDENTITY)
+            .map(|(ghost, &code)| {
+                let shift = self.periodic.shift(code);
+                let mut words = [0.0; 3];
+                words[..D].copy_from_slice(shift.as_slice());
+                (ghost as u32, words)
+            })
+            .collect()
     }
 }
 

@@ -11,6 +11,9 @@ use nalgebra::SVector;
 pub struct Halo {
     send: Vec<Vec<u32>>,
     receive_counts: Vec<usize>,
+    /// The ghosts that are images across a periodic face, by index among the ghosts, and
+    /// the move from their owner's position to theirs (D of the three words used).
+    image_shifts: Vec<(u32, [f64; 3])>,
 }
 
 impl Halo {
@@ -21,6 +24,24 @@ impl Halo {
         Halo {
             send,
             receive_counts,
+            image_shifts: Vec::new(),
+        }
+    }
+
+    /// The same halo with the ghosts `image_shifts` lists moved to their images.
+    pub fn with_image_shifts(mut self, image_shifts: Vec<(u32, [f64; 3])>) -> Self {
+        self.image_shifts = image_shifts;
+        self
+    }
+
+    /// Moves the ghosts that are images from their owners' positions to theirs.
+    pub fn move_images<const D: usize>(&self, particles: &mut Particles<D>) {
+        let owned = particles.owned();
+        for &(ghost, shift) in &self.image_shifts {
+            let x = &mut particles.position[owned + ghost as usize];
+            for axis in 0..D {
+                x[axis] += shift[axis];
+            }
         }
     }
 }
@@ -58,6 +79,7 @@ impl Halo {
             }
         }
         particles.visit_refreshed_fields(&mut Refresh { halo: self, comm });
+        self.move_images(particles);
     }
 
     /// [`Halo::update`] for any particle field, through its packed form.

@@ -12,6 +12,7 @@ pub mod lattice;
 pub mod neighbors;
 pub mod operators;
 pub mod particles;
+pub mod periodic;
 pub mod shifting;
 pub mod viscosity;
 
