@@ -1,20 +1,22 @@
 //! What the boundary particles do in a step (`domain.wall`): the [`Boundary`] trait, and
 //! its implementations, each in a module of its own: the paper's resting dummy rings
-//! ([`resting`]) and the far-field wall that moves with the unbounded plane's flow
-//! ([`far_field`]).
+//! ([`resting`]), the far-field wall that moves with the unbounded plane's flow
+//! ([`far_field`]) and a box's periodic faces ([`periodic`]).
 //!
 //! The time loop calls a boundary before and after each step and names none; a scheme
 //! step that needs the boundary particles at rest (ISPH's implicit viscous step, WCSPH's
-//! balanced start) asks [`Boundary::particles_rest`]. A periodic boundary is a third
-//! implementation: it would wrap positions after the step and declare the images the
-//! halo exchange makes across its seams.
+//! balanced start) asks [`Boundary::particles_rest`]. The periodic boundary declares its
+//! box ([`Boundary::periodic_box`]), whose images the halo exchange makes across the
+//! seams and into which migration wraps the positions.
 //!
 //! Imports [`crate::physics`] and [`crate::parallel`].
 pub mod far_field;
+pub mod periodic;
 pub mod resting;
 
 use crate::physics::lattice::RingLattice;
 use crate::physics::particles::Particles;
+use crate::physics::periodic::PeriodicBox;
 use mpi::topology::SimpleCommunicator;
 use serde::{Deserialize, Serialize};
 
@@ -43,6 +45,11 @@ pub trait Boundary<const D: usize> {
 
     /// After the scheme's step of `dt`: move the owned boundary particles, if they move.
     fn after_step(&self, _particles: &mut Particles<D>, _dt: f64) {}
+
+    /// The box whose periodic faces the particles cross (none by default).
+    fn periodic_box(&self) -> PeriodicBox<D> {
+        PeriodicBox::none()
+    }
 }
 
 /// `domain.wall`: which boundary the dummy particles of the outermost rings make.

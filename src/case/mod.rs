@@ -10,12 +10,15 @@
 //! line each. Defaults are the paper's settings for the Lamb-Oseen dipole.
 //!
 //! Imports [`crate::physics`], [`crate::boundary`] and [`crate::schemes`].
+pub mod domain;
 pub mod legacy;
 pub mod overrides;
 
-use crate::boundary::Wall;
+pub use domain::{BoxDomain, Domain, Geometry};
+
+use crate::boundary::Boundary;
 use crate::physics::flows::Flow;
-use crate::physics::lattice::RingLattice;
+use crate::physics::lattice::Lattice;
 use crate::physics::{within, InvalidValue, Sph};
 use crate::schemes::isph::config::IsphConfig;
 use crate::schemes::wcsph::config::WcsphConfig;
@@ -38,48 +41,6 @@ pub enum CaseError {
     Invalid(#[from] InvalidValue),
     #[error("--set {text}: {reason}")]
     Override { text: String, reason: String },
-}
-
-/// `[domain]`: the ring lattice of the disc and what its dummy particles do.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Domain {
-    /// R, radius of the circular domain.
-    #[serde(default = "Domain::default_radius")]
-    pub radius: f64,
-    /// nr, number of rings (Δp = R/nr).
-    #[serde(default = "Domain::default_rings")]
-    pub rings: usize,
-    /// Outermost rings made of dummy particles.
-    #[serde(default = "Domain::default_boundary_rows")]
-    pub boundary_rows: usize,
-    /// What the dummy particles do.
-    #[serde(default)]
-    pub wall: Wall,
-}
-
-impl Default for Domain {
-    fn default() -> Self {
-        let lattice = RingLattice::default();
-        Domain {
-            radius: lattice.radius,
-            rings: lattice.rings,
-            boundary_rows: lattice.boundary_rows,
-            wall: Wall::default(),
-        }
-    }
-}
-
-impl Domain {
-    fn default_radius() -> f64 {
-        RingLattice::default().radius
-    }
-    fn default_rings() -> usize {
-        RingLattice::default().rings
-    }
-    fn default_boundary_rows() -> usize {
-        RingLattice::default().boundary_rows
-    }
 }
 
 /// `[time]`: how far the run goes and how its steps are chosen.
@@ -278,10 +239,6 @@ pub struct Parsed {
 /// passed by mistake) is refused before it is parsed.
 const MAX_CASE_FILE_BYTES: u64 = 1 << 20;
 
-/// The most rings counted site by site (about π 10¹⁰ sites): a larger lattice is refused
-/// without counting it.
-const MAX_COUNTED_RINGS: usize = 100_000;
-
 /// One line from a TOML error: its message and, when known, the line number.
 fn one_line_toml_error(source: &str, error: &toml::de::Error) -> String {
     let message = error.message().trim().replace('\n', " ");
@@ -413,10 +370,8 @@ impl Case {
         self.output.check()?;
         self.parallel.check()?;
         // What the schemes refuse of the boundary (the dimension is 2, checked above).
-        let boundary = self.domain.wall.boundary::<2>(
-            &self.lattice(),
-            support_in_h * self.sph.h_over_dx * self.lattice().spacing(),
-        );
+        let spacing = self.lattice::<2>().spacing();
+        let boundary = self.boundary::<2>(support_in_h * self.sph.h_over_dx * spacing);
         match self.scheme {
             SchemeKind::Isph => self.isph.check_boundary(boundary.as_ref()),
             SchemeKind::Wcsph => self.wcsph.check_boundary(boundary.as_ref()),
@@ -455,68 +410,46 @@ impl Case {
         }
     }
 
-    /// The lattice's own ranges, and that the flow lies inside its wall.
+    /// The domain's own ranges, and that the flow fits in it.
     fn check_domain(&self) -> Result<(), InvalidValue> {
-        within(
-            "domain.radius",
-            self.domain.radius,
-            1e-3,
-            1e6,
-            "R of the disc",
-        )?;
-        if self.domain.rings < 4 {
-            return Err(InvalidValue::new(
-                "domain.rings",
-                self.domain.rings,
-                "at least 4",
-            ));
-        }
-        let lattice = self.lattice();
-        let particles = if self.domain.rings <= MAX_COUNTED_RINGS {
-            lattice.particle_count()
-        } else {
-            usize::MAX
-        };
-        let limit = crate::physics::particles::MAX_SNAPSHOT_PARTICLES;
-        if particles > limit {
-            return Err(InvalidValue::new(
-                "domain.rings",
-                self.domain.rings,
-                format!(
-                    "at most {limit} particles (about π rings²): a snapshot is gathered with \
-                     MPI's 32-bit counts"
-                ),
-            ));
-        }
-        if self.domain.boundary_rows == 0 {
-            return Err(InvalidValue::new(
-                "domain.boundary_rows",
-                0,
-                "at least 1 (the rows of fixed particles are the wall)",
-            ));
-        }
-        if self.domain.boundary_rows >= self.domain.rings {
-            return Err(InvalidValue::new(
-                "domain.boundary_rows",
-                self.domain.boundary_rows,
-                format!("fewer than domain.rings = {}", self.domain.rings),
-            ));
-        }
-        self.flow.check_inside(lattice.wall_radius())
-    }
-
-    /// The ring lattice of `[domain]`.
-    pub fn lattice(&self) -> RingLattice {
-        RingLattice {
-            radius: self.domain.radius,
-            rings: self.domain.rings,
-            boundary_rows: self.domain.boundary_rows,
+        self.domain.check(self.dimension)?;
+        let reach = self.sph.kernel.support_in_h() * self.sph.h_over_dx;
+        match self.geometry() {
+            Geometry::Disk(lattice) => self.flow.check_in_disk(lattice.wall_radius()),
+            Geometry::Box(domain) => {
+                domain.check_reach(reach * domain.spacing)?;
+                self.flow
+                    .check_in_box(&domain.lower, &domain.upper, domain.fully_periodic())
+            }
         }
     }
 
-    /// Kinematic viscosity ν = Γ/Re with Γ = 2πq.
+    /// The domain of `[domain]`.
+    pub fn geometry(&self) -> Geometry {
+        self.domain.geometry()
+    }
+
+    /// The lattice the particles start on.
+    pub fn lattice<const D: usize>(&self) -> Box<dyn Lattice<D>> {
+        self.geometry().lattice::<D>()
+    }
+
+    /// The domain's boundary, for a kernel of `support` radius.
+    pub fn boundary<const D: usize>(&self, support: f64) -> Box<dyn Boundary<D>> {
+        self.geometry().boundary::<D>(self.domain.wall, support)
+    }
+
+    /// Kinematic viscosity: ν = Γ/Re with Γ = 2πq for the vortices, ν = UL/Re (U = 1, L
+    /// the box's length along x) for the Taylor-Green vortex.
     pub fn kinematic_viscosity(&self) -> f64 {
-        self.flow.kinematic_viscosity()
+        match self.geometry() {
+            Geometry::Box(domain)
+                if self.flow.kind == crate::physics::flows::FlowKind::TaylorGreen =>
+            {
+                (domain.upper[0] - domain.lower[0]) / self.flow.reynolds
+            }
+            _ => self.flow.kinematic_viscosity(),
+        }
     }
 
     /// Output directory (`output.dir`, default `out/<name>`).
@@ -546,6 +479,7 @@ fn scheme_of(table: &toml::Table, overrides: &[(&String, String, toml::Value)]) 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::boundary::Wall;
     use crate::physics::operators::PressureGradientForm;
     use crate::physics::viscosity::ViscosityModel;
     use crate::schemes::isph::config::{Preconditioner, ViscousStep};
@@ -565,7 +499,9 @@ mod tests {
     #[test]
     fn defaults_are_the_papers() {
         let case = load(MINIMAL, &[]).unwrap();
-        assert_eq!(case.domain.rings, 126);
+        let paper = crate::physics::lattice::RingLattice::default();
+        assert_eq!(case.geometry(), Geometry::Disk(paper));
+        assert_eq!(paper.rings, 126);
         assert_eq!(case.sph.h_over_dx, 1.33);
         assert_eq!(case.time.cfl, 0.125);
         assert_eq!(case.isph.pressure_solver.rtol, 1e-13);
@@ -591,7 +527,7 @@ mod tests {
             &["domain.rings=60", "time.end=2", "sph.viscosity=takeda"],
         )
         .unwrap();
-        assert_eq!((case.domain.rings, case.time.end), (60, 2.0));
+        assert_eq!((case.domain.rings, case.time.end), (Some(60), 2.0));
         assert_eq!(case.sph.viscosity, ViscosityModel::Takeda);
         let error = error_of(MINIMAL, &["domain.rings=many"]);
         assert!(

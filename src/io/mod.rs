@@ -106,6 +106,11 @@ pub struct DiagnosticsRow {
     pub axial_flux: f64,
     /// Largest particle shift of the step in units of h (`sph.shifting`).
     pub max_shift: f64,
+    /// The velocity's L∞ and L1 errors against the exact solution and its kinetic
+    /// energy ([`crate::run::diagnostics::ExactErrors`]; NaN for a flow without one).
+    pub velocity_linf_error: f64,
+    pub velocity_l1_error: f64,
+    pub exact_kinetic_energy: f64,
     pub ksp_iterations: usize,
     pub ksp_residual: f64,
     /// ‖b - A p‖ / ‖b‖ of the solution, ‖A p‖ for b = 0
@@ -126,7 +131,7 @@ pub struct DiagnosticsCsv {
 }
 
 impl DiagnosticsCsv {
-    pub const HEADER: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,x_c,y_c,circulation,enstrophy,dissipation,viscous_dissipation,viscous_stage_dissipation,pressure_stage_dissipation,max_axial_velocity,axial_flux,max_shift,ksp_iterations,ksp_residual,true_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit,elapsed_seconds";
+    pub const HEADER: &'static str = "step,time,dt,vmax,y_v,kinetic_energy,x_c,y_c,circulation,enstrophy,dissipation,viscous_dissipation,viscous_stage_dissipation,pressure_stage_dissipation,max_axial_velocity,axial_flux,max_shift,velocity_linf_error,velocity_l1_error,exact_kinetic_energy,ksp_iterations,ksp_residual,true_residual,ksp_reason,setup_seconds,solve_seconds,step_seconds,dt_limit,elapsed_seconds";
     /// The layout before `true_residual` (2026-12-15), for the tests: a run written in an
     /// older layout is resumed with "nan" in the columns it lacks for its earlier steps.
     #[cfg(test)]
@@ -204,7 +209,7 @@ impl DiagnosticsCsv {
     pub fn write(&mut self, row: &DiagnosticsRow) -> std::io::Result<()> {
         writeln!(
             self.file,
-            "{},{:e},{:e},{:e},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e},{:.6e},{:.6e},{:.6e},{:.6e},{:.12e},{:.12e},{:.6e},{},{:.6e},{:.6e},{},{:.6e},{:.6e},{:.6e},{},{:.3}",
+            "{},{:e},{:e},{:e},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e},{:.12e},{:.6e},{:.6e},{:.6e},{:.6e},{:.12e},{:.12e},{:.6e},{:.6e},{:.6e},{:.12e},{},{:.6e},{:.6e},{},{:.6e},{:.6e},{:.6e},{},{:.3}",
             row.step,
             row.time,
             row.dt,
@@ -222,6 +227,9 @@ impl DiagnosticsCsv {
             row.max_axial_velocity,
             row.axial_flux,
             row.max_shift,
+            row.velocity_linf_error,
+            row.velocity_l1_error,
+            row.exact_kinetic_energy,
             row.ksp_iterations,
             row.ksp_residual,
             row.true_residual,
@@ -308,7 +316,7 @@ mod tests {
             .collect();
         assert_eq!(true_residuals, ["nan", "nan", "5.000000e-14"]);
         assert!(lines[2].starts_with(
-            "1,1e-2,1e-2,1e0,0,0,nan,nan,nan,nan,nan,nan,nan,nan,nan,nan,nan,12,1.0e-13,nan,CONVERGED_RTOL,"
+            "1,1e-2,1e-2,1e0,0,0,nan,nan,nan,nan,nan,nan,nan,nan,nan,nan,nan,nan,nan,nan,12,1.0e-13,nan,CONVERGED_RTOL,"
         ));
     }
 }

@@ -21,6 +21,9 @@ pub enum FlowKind {
     Batchelor,
     /// One Lamb-Oseen vortex at the origin (exact viscous decay known).
     LambOseen,
+    /// The Taylor-Green vortex of a periodic square box of side L from its lower corner,
+    /// U = 1 ([`taylor_green_velocity`]; exact at every Reynolds number).
+    TaylorGreen,
     /// Fluid at rest.
     Still,
 }
@@ -42,6 +45,7 @@ impl FlowKind {
             FlowKind::BatchelorDipole => "batchelor_dipole",
             FlowKind::Batchelor => "batchelor",
             FlowKind::LambOseen => "lamb_oseen",
+            FlowKind::TaylorGreen => "taylor_green",
             FlowKind::Still => "still",
         }
     }
@@ -142,9 +146,17 @@ impl Flow {
         Ok(())
     }
 
-    /// A dipole's vortices (core radius 1, at ±x₀) must lie in the fluid, inside the
-    /// `wall_radius` where the dummy particles start.
-    pub fn check_inside(&self, wall_radius: f64) -> Result<(), InvalidValue> {
+    /// A flow of a box in a disc is refused; a dipole's vortices (core radius 1, at ±x₀)
+    /// must lie in the fluid, inside the `wall_radius` where the dummy particles start.
+    pub fn check_in_disk(&self, wall_radius: f64) -> Result<(), InvalidValue> {
+        if self.kind == FlowKind::TaylorGreen {
+            return Err(InvalidValue::new(
+                "flow.kind",
+                "\"taylor_green\"",
+                "a flow of a periodic box, and this domain is a disc: give domain.lower, \
+                 domain.upper and domain.spacing",
+            ));
+        }
         if self.kind.is_dipole() && self.half_separation + 1.0 >= wall_radius {
             return Err(InvalidValue::new(
                 "flow.half_separation",
@@ -158,6 +170,117 @@ impl Flow {
         }
         Ok(())
     }
+}
+
+impl Flow {
+    /// A flow of the disc in a box is refused; the Taylor-Green vortex needs a square box
+    /// periodic along both axes (in the plane).
+    pub fn check_in_box(
+        &self,
+        lower: &[f64],
+        upper: &[f64],
+        fully_periodic: bool,
+    ) -> Result<(), InvalidValue> {
+        match self.kind {
+            FlowKind::Still => Ok(()),
+            FlowKind::TaylorGreen => {
+                let (width, height) = (upper[0] - lower[0], upper[1] - lower[1]);
+                if !fully_periodic || (width - height).abs() > 1e-12 * width || lower.len() != 2 {
+                    return Err(InvalidValue::new(
+                        "flow.kind",
+                        "\"taylor_green\"",
+                        format!(
+                            "needs a square box periodic along every axis in 2D (this one is \
+                             {width} x {height}, periodic: {fully_periodic})"
+                        ),
+                    ));
+                }
+                Ok(())
+            }
+            other => Err(InvalidValue::new(
+                "flow.kind",
+                format!("\"{}\"", other.name()),
+                "a flow of the disc (its vortices sit at the origin), and this domain is a \
+                 box: give domain.radius and domain.rings, or flow.kind = \"taylor_green\"",
+            )),
+        }
+    }
+}
+
+/// The Taylor-Green vortex of a periodic square of side L from `lower`, U = 1, at
+/// kinematic viscosity ν and time t: with k = 2π/L and x measured from `lower`,
+/// u = -cos(kx) sin(ky) F, v = sin(kx) cos(ky) F, F = exp(-2νk²t) (PySPH's
+/// `taylor_green` example: exp(-8π²t/Re) for L = 1).
+pub fn taylor_green_velocity(
+    lower: SVector<f64, 2>,
+    side: f64,
+    nu: f64,
+    t: f64,
+    x: SVector<f64, 2>,
+) -> SVector<f64, 2> {
+    let k = 2.0 * std::f64::consts::PI / side;
+    let decay = (-2.0 * nu * k * k * t).exp();
+    let (kx, ky) = (k * (x[0] - lower[0]), k * (x[1] - lower[1]));
+    SVector::<f64, 2>::new(-kx.cos() * ky.sin() * decay, kx.sin() * ky.cos() * decay)
+}
+
+/// A flow whose exact velocity is known at every time, in the plane of the first two
+/// axes: what the run's error columns compare the particles with.
+pub trait ExactFlow: Sync {
+    /// The exact velocity at `x` and time `t`.
+    fn velocity(&self, x: SVector<f64, 2>, t: f64) -> SVector<f64, 2>;
+    /// The exact kinetic energy ½ρ∫|v|² of the whole domain at time `t`.
+    fn kinetic_energy(&self, t: f64) -> f64;
+}
+
+/// The Taylor-Green vortex of a periodic square ([`taylor_green_velocity`]).
+#[derive(Debug, Clone, Copy)]
+pub struct TaylorGreen {
+    pub lower: SVector<f64, 2>,
+    pub side: f64,
+    pub nu: f64,
+    pub density: f64,
+}
+
+impl ExactFlow for TaylorGreen {
+    fn velocity(&self, x: SVector<f64, 2>, t: f64) -> SVector<f64, 2> {
+        taylor_green_velocity(self.lower, self.side, self.nu, t, x)
+    }
+
+    /// ½ρ∫|v|² = ρL²F²/4 (each of cos² sin² averages ¼ over the square).
+    fn kinetic_energy(&self, t: f64) -> f64 {
+        let k = 2.0 * std::f64::consts::PI / self.side;
+        0.25 * self.density * self.side * self.side * (-4.0 * self.nu * k * k * t).exp()
+    }
+}
+
+impl Flow {
+    /// The exact solution of this flow on a box from `lower` of side `side` at kinematic
+    /// viscosity `nu`, where the run measures its errors against one (the Taylor-Green
+    /// vortex).
+    pub fn exact(&self, lower: SVector<f64, 2>, side: f64, nu: f64) -> Option<TaylorGreen> {
+        (self.kind == FlowKind::TaylorGreen).then_some(TaylorGreen {
+            lower,
+            side,
+            nu,
+            density: self.density,
+        })
+    }
+}
+
+/// Its pressure, p = -ρ (cos(2kx) + cos(2ky)) F²/4, to an additive constant.
+pub fn taylor_green_pressure(
+    lower: SVector<f64, 2>,
+    side: f64,
+    nu: f64,
+    t: f64,
+    density: f64,
+    x: SVector<f64, 2>,
+) -> f64 {
+    let k = 2.0 * std::f64::consts::PI / side;
+    let decay = (-2.0 * nu * k * k * t).exp();
+    let (kx, ky) = (k * (x[0] - lower[0]), k * (x[1] - lower[1]));
+    -0.25 * density * ((2.0 * kx).cos() + (2.0 * ky).cos()) * decay * decay
 }
 
 /// (1 - e^{-r²})/r², the Lamb-Oseen profile divided by r (its limit 1 at r = 0).
@@ -239,6 +362,10 @@ pub fn initial_particles<const D: usize>(
 ) -> Particles<D> {
     let rho0 = flow.density;
     let mass = rho0 * lattice.particle_volume();
+    // The Taylor-Green vortex fills a fully periodic box, which is its lattice's bounds.
+    let (lower, upper) = lattice.bounds();
+    let corner = SVector::<f64, 2>::from_fn(|axis, _| lower.get(axis).copied().unwrap_or(0.0));
+    let side = upper[0] - lower[0];
     let (q, x0, w) = (flow.swirl, flow.half_separation, flow.axial_velocity);
     let embed = |v: SVector<f64, 2>| {
         SVector::<f64, D>::from_fn(|axis, _| v.get(axis).copied().unwrap_or(0.0))
@@ -261,6 +388,9 @@ pub fn initial_particles<const D: usize>(
                         lamb_oseen_velocity(q, x),
                         batchelor_vortex_axial_velocity(w, x),
                     ),
+                    FlowKind::TaylorGreen => {
+                        (taylor_green_velocity(corner, side, 0.0, 0.0, x), 0.0)
+                    }
                     FlowKind::Still => (SVector::<f64, 2>::zeros(), 0.0),
                 };
                 Particle {

@@ -1,8 +1,10 @@
 //! Global flow diagnostics written every step (reduced over all ranks).
 use crate::parallel::comm;
+use crate::physics::flows::ExactFlow;
 use crate::physics::lattice::Lattice;
 use crate::physics::particles::Particles;
 use mpi::topology::SimpleCommunicator;
+use nalgebra::SVector;
 
 /// Flow quantities of one instant.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -86,6 +88,46 @@ pub fn flow_diagnostics<const D: usize>(
         max_axial_velocity: comm::max(comm, local.max_axial),
         axial_momentum,
         particles: count as usize,
+    }
+}
+
+/// The errors of the velocity against a flow's exact solution, with PySPH's definitions
+/// (its `taylor_green` example), |v| and |vₑ| over the fluid particles, vₑ the exact
+/// velocity at the particle's position:
+/// L∞ = maxᵢ ||vᵢ| - |vₑ|| / maxᵢ |vₑ|, L1 = meanᵢ ||vᵢ| - |vₑ|| / meanᵢ |vₑ|.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExactErrors {
+    pub linf: f64,
+    pub l1: f64,
+    /// The exact solution's kinetic energy.
+    pub kinetic_energy: f64,
+}
+
+/// [`ExactErrors`] of the owned fluid particles of every rank at time `t` (collective).
+pub fn exact_errors<const D: usize>(
+    comm: &SimpleCommunicator,
+    particles: &Particles<D>,
+    exact: &dyn ExactFlow,
+    t: f64,
+) -> ExactErrors {
+    let (mut largest_error, mut largest_exact) = (0.0f64, 0.0f64);
+    let (mut error_sum, mut exact_sum, mut count) = (0.0, 0.0, 0.0);
+    for i in (0..particles.owned()).filter(|&i| !particles.boundary[i]) {
+        let x = SVector::<f64, 2>::from_fn(|axis, _| particles.position[i][axis]);
+        let v = SVector::<f64, 2>::from_fn(|axis, _| particles.velocity[i][axis]);
+        let speed = exact.velocity(x, t).norm();
+        let error = (v.norm() - speed).abs();
+        largest_error = largest_error.max(error);
+        largest_exact = largest_exact.max(speed);
+        error_sum += error;
+        exact_sum += speed;
+        count += 1.0;
+    }
+    let [error_sum, exact_sum, _] = comm::sums(comm, [error_sum, exact_sum, count]);
+    ExactErrors {
+        linf: comm::max(comm, largest_error) / comm::max(comm, largest_exact),
+        l1: error_sum / exact_sum,
+        kinetic_energy: exact.kinetic_energy(t),
     }
 }
 

@@ -6,7 +6,9 @@ use crate::physics::kernel::Kernel;
 use crate::physics::neighbors::NeighborList;
 use crate::physics::operators;
 use crate::physics::particles::Particles;
-use crate::run::diagnostics::{vorticity_diagnostics, FlowDiagnostics, VorticityDiagnostics};
+use crate::run::diagnostics::{
+    vorticity_diagnostics, ExactErrors, FlowDiagnostics, VorticityDiagnostics,
+};
 use crate::schemes::StepReport;
 use mpi::topology::SimpleCommunicator;
 
@@ -16,6 +18,8 @@ use mpi::topology::SimpleCommunicator;
 pub struct Measures {
     pub flow: FlowDiagnostics,
     pub vorticity: Option<(VorticityDiagnostics, Budget)>,
+    /// The errors against the exact solution, for a flow with one.
+    pub exact: Option<ExactErrors>,
 }
 
 /// The energy budget between two vorticity measurements (one step apart when it is
@@ -145,6 +149,9 @@ pub fn row(
         max_axial_velocity: flow.max_axial_velocity,
         axial_flux: flow.axial_momentum / rest_density,
         max_shift: report.max_shift,
+        velocity_linf_error: measures.exact.map_or(f64::NAN, |e| e.linf),
+        velocity_l1_error: measures.exact.map_or(f64::NAN, |e| e.l1),
+        exact_kinetic_energy: measures.exact.map_or(f64::NAN, |e| e.kinetic_energy),
         ksp_iterations: solve.map_or(0, |s| s.iterations),
         ksp_residual: solve.map_or(0.0, |s| s.residual),
         true_residual: solve.map_or(0.0, |s| s.true_residual),

@@ -116,9 +116,9 @@ fn run_in<const D: usize>(case: &Case, options: &RunOptions) -> anyhow::Result<R
     let _ = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build_global();
-    let resolved = Resolved::of(case);
+    let resolved = Resolved::of::<D>(case);
     let kernel = case.sph.kernel::<D>(resolved.spacing);
-    let lattice = case.lattice();
+    let lattice = case.lattice::<D>();
     if options.start == Start::New {
         let paths = crate::io::OutputPaths {
             dir: case.output_dir(),
@@ -139,20 +139,24 @@ fn run_in<const D: usize>(case: &Case, options: &RunOptions) -> anyhow::Result<R
     let physics = setup::scheme_physics(case, kernel, &resolved);
     let resumed = resumed_from.is_some();
     let mut scheme = setup::build_scheme(case, physics, &petsc, comm, sound_speed, resumed)?;
-    let boundary = case
-        .domain
-        .wall
-        .boundary::<D>(&lattice, kernel.support_radius());
+    let boundary = case.boundary::<D>(kernel.support_radius());
     let grid = crate::physics::neighbors::CellGrid::around(
-        crate::physics::lattice::Lattice::<D>::bounds(&lattice),
+        lattice.bounds(),
         &kernel,
         scheme.neighbor_skin(),
     );
-    let mut decomposition = crate::parallel::decomposition::Decomposition::new(grid, comm);
+    let mut decomposition = crate::parallel::decomposition::Decomposition::new(grid, comm)
+        .with_periodic(boundary.periodic_box());
     let mut output = setup::open_output(comm, case, resumed_from)?;
     log::info!(
         "{}: {} particles on {ranks} rank(s) x {threads} thread(s), h = {:.5}, nu = {:.5e}, output {}",
         case.name, resolved.particles, resolved.h, resolved.nu, output.paths.dir.display()
+    );
+    let (lower, upper) = lattice.bounds();
+    let exact = case.flow.exact(
+        nalgebra::SVector::<f64, 2>::new(lower[0], lower[1]),
+        upper[0] - lower[0],
+        resolved.nu,
     );
     let settings = LoopSettings {
         comm,
@@ -162,10 +166,13 @@ fn run_in<const D: usize>(case: &Case, options: &RunOptions) -> anyhow::Result<R
         output_interval: case.output.interval,
         max_steps: case.time.max_steps,
         vorticity_interval: case.output.vorticity_interval,
-        vorticity_region: 0.5 * case.domain.radius,
+        vorticity_region: case.geometry().vorticity_region(),
         rest_density: case.flow.density,
         rebalance_interval: case.parallel.rebalance_interval,
-        lattice: &lattice,
+        lattice: lattice.as_ref(),
+        exact: exact
+            .as_ref()
+            .map(|exact| exact as &dyn crate::physics::flows::ExactFlow),
         resumed_from,
         stop: &options.stop,
     };
@@ -248,7 +255,7 @@ fn check_in<const D: usize>(case: &Case, options: &RunOptions) -> anyhow::Result
     let comm = options.comm;
     let (rank, ranks) = (comm.rank() as usize, comm.size() as usize);
     let threads = setup::threads_per_rank(case, comm);
-    let resolved = Resolved::of(case);
+    let resolved = Resolved::of::<D>(case);
     let kernel = case.sph.kernel::<D>(resolved.spacing);
     let stride = setup::check_stride(resolved.particles);
     let (particles, _) = setup::initial_state::<D>(comm, case, Start::New, stride)?;
@@ -268,8 +275,8 @@ fn check_in<const D: usize>(case: &Case, options: &RunOptions) -> anyhow::Result
     );
     let _ = writeln!(
         text,
-        "particles = {} ({} boundary, wall {}), rings = {}, spacing = {:.6}, h = {:.6} (h/dx = {}), kernel = {}, support = {:.6}",
-        resolved.particles, resolved.boundary, case.domain.wall.name(), case.domain.rings,
+        "particles = {} ({} boundary, {}, spacing = {:.6}, h = {:.6} (h/dx = {}), kernel = {}, support = {:.6}",
+        resolved.particles, resolved.boundary, case.geometry().describe(case.domain.wall),
         resolved.spacing, resolved.h, case.sph.h_over_dx, case.sph.kernel.name(), kernel.support_radius()
     );
     let sampled = if stride > 1 {

@@ -9,7 +9,6 @@ use crate::parallel::comm;
 use crate::petsc::Petsc;
 use crate::physics::flows;
 use crate::physics::kernel::Kernel;
-use crate::physics::lattice::Lattice;
 use crate::physics::neighbors::CellGrid;
 use crate::physics::particles::{Particles, SchemeField};
 use crate::physics::shifting::ParticleShifting;
@@ -35,8 +34,8 @@ pub struct Resolved {
 }
 
 impl Resolved {
-    pub fn of(case: &Case) -> Self {
-        let lattice = case.lattice();
+    pub fn of<const D: usize>(case: &Case) -> Self {
+        let lattice = case.lattice::<D>();
         let spacing = lattice.spacing();
         Resolved {
             particles: lattice.particle_count(),
@@ -116,7 +115,7 @@ pub fn initial_state<const D: usize>(
         dir: case.output_dir(),
     };
     if start == Start::Resume {
-        let expected = case.lattice().particle_count();
+        let expected = case.lattice::<D>().particle_count();
         let loaded = resume::load::<D>(&paths, case, &fields, expected, (rank, ranks))
             .map_err(anyhow::Error::from);
         let (particles, point) = comm::agree(comm, loaded)?;
@@ -128,8 +127,9 @@ pub fn initial_state<const D: usize>(
         );
         return Ok((particles, Some(point)));
     }
-    let lattice = case.lattice();
-    let mut particles = flows::initial_particles::<D>(&case.flow, &lattice, rank, ranks * stride);
+    let lattice = case.lattice::<D>();
+    let mut particles =
+        flows::initial_particles::<D>(&case.flow, lattice.as_ref(), rank, ranks * stride);
     particles.declare(&fields);
     Ok((particles, None))
 }
@@ -148,7 +148,8 @@ pub fn initial_vmax<const D: usize>(
         Some(point) if !balanced => point.initial_vmax,
         Some(_) => {
             let (rank, ranks) = (comm.rank() as usize, comm.size() as usize);
-            let given = flows::initial_particles::<D>(&case.flow, &case.lattice(), rank, ranks);
+            let lattice = case.lattice::<D>();
+            let given = flows::initial_particles::<D>(&case.flow, lattice.as_ref(), rank, ranks);
             super::diagnostics::flow_diagnostics(comm, &given).vmax
         }
         None => super::diagnostics::flow_diagnostics(comm, particles).vmax,
@@ -258,7 +259,7 @@ pub fn build_scheme<'p, const D: usize>(
                     comm,
                     &case.wcsph.balanced_start_solver,
                     kernel,
-                    CellGrid::around(Lattice::<D>::bounds(&case.lattice()), &kernel, 0.0),
+                    CellGrid::around(case.lattice::<D>().bounds(), &kernel, 0.0),
                 )?),
                 _ => None,
             };

@@ -7,8 +7,8 @@
 //! [`Boundary::before_step`] and [`Boundary::after_step`]: the loop names neither.
 use super::clock::Clock;
 use super::diagnostics::{
-    blow_up, flow_diagnostics, impossible_particle, EnergyBudget, EnergyGain, EnergyWatch,
-    OWN_DISSIPATION_FACTOR,
+    blow_up, exact_errors, flow_diagnostics, impossible_particle, EnergyBudget, EnergyGain,
+    EnergyWatch, OWN_DISSIPATION_FACTOR,
 };
 use super::measure::{measure_vorticity, row, Budget, Measures, VorticityClock};
 use super::progress::Progress;
@@ -21,6 +21,7 @@ use crate::io::OutputFiles;
 use crate::parallel::comm;
 use crate::parallel::decomposition::Decomposition;
 use crate::parallel::list_cache::{ListSeconds, ListSettings, NeighborListCache};
+use crate::physics::flows::ExactFlow;
 use crate::physics::kernel::Kernel;
 use crate::physics::lattice::Lattice;
 use crate::physics::particles::Particles;
@@ -78,6 +79,8 @@ pub struct LoopSettings<'a, const D: usize> {
     pub rebalance_interval: usize,
     /// The lattice of the case: where fluid particles may be.
     pub lattice: &'a dyn Lattice<D>,
+    /// The flow's exact solution, for a flow with one: the error columns.
+    pub exact: Option<&'a dyn ExactFlow>,
     /// Where the run resumes (`isph --resume`); `None` starts at t = 0.
     pub resumed_from: Option<ResumePoint>,
     /// Set by SIGUSR1: end after the current step, with a snapshot.
@@ -205,8 +208,12 @@ impl<'s, 'a, 'p, const D: usize> TimeLoop<'s, 'a, 'p, D> {
             .filter(|(time, _, _)| *time < now)
             .unwrap_or((now, flow.kinetic_energy, vorticity.enstrophy));
         let nu = settings.limits.nu;
+        let exact = settings
+            .exact
+            .map(|exact| exact_errors(comm, parts.particles, exact, now));
         let measures = Measures {
             flow,
+            exact,
             vorticity: Some((
                 vorticity,
                 Budget {
@@ -422,7 +429,15 @@ impl<'s, 'a, 'p, const D: usize> TimeLoop<'s, 'a, 'p, D> {
             (vorticity, budget)
         });
         self.parts.totals.seconds.vorticity += started.elapsed().as_secs_f64();
-        self.measures = Measures { flow, vorticity };
+        let exact = self
+            .settings
+            .exact
+            .map(|exact| exact_errors(comm, self.parts.particles, exact, self.clock.time));
+        self.measures = Measures {
+            flow,
+            vorticity,
+            exact,
+        };
         Ok((snapshot_due, stopping))
     }
 

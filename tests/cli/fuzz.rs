@@ -55,6 +55,9 @@ const VALUES: &[&str] = &[
     "false",
     "[1, 2]",
     "[]",
+    "[0.0, 1e-300]",
+    "[true, false]",
+    "[1e308, -1e308]",
     "{ a = 1 }",
     "\"gaussian\"",
     "\"hypre\"",
@@ -62,6 +65,8 @@ const VALUES: &[&str] = &[
     "\"wcsph\"",
     "\"batchelor\"",
     "\"fickian\"",
+    "\"hexagonal\"",
+    "\"taylor_green\"",
     "1979-05-27",
     "0x10",
     "1_000",
@@ -82,6 +87,11 @@ const KEYS: &[&str] = &[
     "domain.radius",
     "domain.rings",
     "domain.boundary_rows",
+    "domain.lower",
+    "domain.upper",
+    "domain.spacing",
+    "domain.periodic",
+    "domain.lattice",
     "sph.kernel",
     "sph.h_over_dx",
     "sph.viscosity",
@@ -125,6 +135,7 @@ const BASES: &[&str] = &[
     include_str!("../../cases/batchelor_dipole.toml"),
     include_str!("../../cases/lamb_oseen_dipole_nr590.toml"),
     include_str!("../../cases/lamb_oseen_dipole_far_field.toml"),
+    include_str!("../../cases/taylor_green.toml"),
 ];
 
 /// One mutated case file.
@@ -189,7 +200,7 @@ fn generated_case_files_and_overrides_never_panic_the_case_reader() {
         let result = std::panic::catch_unwind(|| {
             Case::from_toml(&text, Path::new("fuzz.toml"), &sets).map(|case| {
                 // What --check derives must be finite for a case that is accepted.
-                let lattice = case.lattice();
+                let lattice = case.lattice::<2>();
                 let (spacing, nu) = (lattice.spacing(), case.kinematic_viscosity());
                 assert!(spacing.is_finite() && spacing > 0.0 && nu.is_finite() && nu > 0.0);
                 lattice.particle_count()

@@ -13,6 +13,7 @@ mod fuzz;
 mod implicit_viscosity;
 mod options;
 mod output;
+mod periodic;
 mod physics;
 mod projection;
 mod re5000_projection;

@@ -169,7 +169,20 @@ fn the_short_runs_of_every_code_path_give_the_recorded_diagnostics() {
             .unwrap_or_else(|e| panic!("{}: {e}", golden(name).display()));
         let (header, rows) = flow_columns(&recorded);
         let (header_now, rows_now) = flow_columns(&text);
-        assert_eq!(header, header_now, "{name}: the columns changed");
+        // The recorded columns, by name (a column added since is not in the record).
+        let at: Vec<usize> = header
+            .iter()
+            .map(|column| {
+                header_now
+                    .iter()
+                    .position(|now| now == column)
+                    .unwrap_or_else(|| panic!("{name}: the column {column} is gone"))
+            })
+            .collect();
+        let rows_now: Vec<Vec<String>> = rows_now
+            .iter()
+            .map(|row| at.iter().map(|&k| row[k].clone()).collect())
+            .collect();
         if rows.len() != rows_now.len() {
             failures.push(format!(
                 "{name}: {} lines, recorded {}",

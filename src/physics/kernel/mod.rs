@@ -104,12 +104,24 @@ impl KernelKind {
         }
     }
 
-    /// σ_D: 1 over ∫ w(|x|/h) dx over the support in `dimension` dimensions at h = 1,
-    /// by composite Simpson's rule on the radial integral (6000 intervals, a multiple of
-    /// the support so that the splines' knots are nodes: error far below 1e-13).
+    /// σ_D: 1 over ∫ w(|x|) dx over the support in `dimension` dimensions.
     pub fn normalisation(self, dimension: usize) -> f64 {
+        1.0 / (unit_sphere_area(dimension) * self.radial_moment(dimension))
+    }
+
+    /// σ_D/h^D, W's factor at smoothing length h.
+    fn scaled_normalisation(self, dimension: usize, h: f64) -> f64 {
+        1.0 / (h.powi(dimension as i32)
+            * unit_sphere_area(dimension)
+            * self.radial_moment(dimension))
+    }
+
+    /// ∫₀ˢ q^(D-1) w(q) dq over the support s by composite Simpson's rule (4000
+    /// intervals; the profiles are at least C4 inside the support, the splines' knots
+    /// included, so the error is far below 1e-14).
+    fn radial_moment(self, dimension: usize) -> f64 {
         with_shape!(self, S => {
-            let intervals = 6000;
+            let intervals = 4000;
             let step = S::SUPPORT_IN_H / intervals as f64;
             let f = |q: f64| q.powi(dimension as i32 - 1) * S::value(q * q);
             let mut sum = f(0.0) + f(S::SUPPORT_IN_H);
@@ -117,7 +129,7 @@ impl KernelKind {
                 let weight = if k % 2 == 1 { 4.0 } else { 2.0 };
                 sum += weight * f(k as f64 * step);
             }
-            1.0 / (unit_sphere_area(dimension) * sum * step / 3.0)
+            sum * step / 3.0
         })
     }
 }
@@ -144,7 +156,7 @@ impl<const D: usize> Kernel<D> {
             kind,
             h,
             inverse_h2: 1.0 / (h * h),
-            normalisation: kind.normalisation(D) / h.powi(D as i32),
+            normalisation: kind.scaled_normalisation(D, h),
             support: support_in_h * h,
             support_in_h2: support_in_h * support_in_h,
         }

@@ -24,6 +24,16 @@ pub enum BoxPacking {
     Hexagonal,
 }
 
+impl BoxPacking {
+    /// The name the case file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            BoxPacking::Square => "square",
+            BoxPacking::Hexagonal => "hexagonal",
+        }
+    }
+}
+
 /// A box filled with a Cartesian lattice.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoxLattice<const D: usize> {
@@ -147,11 +157,10 @@ impl<const D: usize> Lattice<D> for BoxLattice<D> {
         )
     }
 
-    /// The box and its dummy layers.
+    /// The box and its dummy layers (a periodic axis has none: the box itself).
     fn bounds(&self) -> (SVector<f64, D>, SVector<f64, D>) {
-        let walls = SVector::<f64, D>::from_fn(|axis, _| {
-            (self.wall_layers[axis] as f64 + 0.5) * self.steps[axis]
-        });
+        let walls =
+            SVector::<f64, D>::from_fn(|axis, _| self.wall_layers[axis] as f64 * self.steps[axis]);
         (self.lower - walls, self.upper + walls)
     }
 
