@@ -39,6 +39,12 @@ pub enum ShiftingKind {
     None,
     /// Fickian shifting, δr = -A h |v| Δt ∇C.
     Fickian,
+    /// Fickian shifting at the flow's largest speed U, δr = -A h U Δt ∇C, as in the
+    /// shifting of Xu, Stansby and Laurence (2009), J. Comput. Phys. 228, 6703, eq. (20),
+    /// whose displacement scale is U_max Δt: it keeps shifting where the flow stagnates,
+    /// the hyperbolic points of the Taylor-Green vortex where a Lagrangian lattice
+    /// stretches into lines and |v| vanishes.
+    FickianLargestSpeed,
 }
 
 /// Largest shift of one particle in one step, in units of h: six times the largest the
@@ -53,6 +59,8 @@ pub struct ParticleShifting<const D: usize> {
     /// A of δr = -A h |v| Δt ∇C (`sph.shifting_coefficient`).
     pub coefficient: f64,
     pub kernel: Kernel<D>,
+    /// The flow's largest speed in place of each particle's own.
+    pub at_largest_speed: bool,
 }
 
 /// One particle's sums: ∇C, the position moment M = Σ Vᵦ (xᵦ - xₐ) ⊗ ∇ₐWₐᵦ and the
@@ -92,16 +100,24 @@ impl<const D: usize> ParticleShifting<D> {
     pub fn of_kind(kind: ShiftingKind, coefficient: f64, kernel: Kernel<D>) -> Option<Self> {
         match kind {
             ShiftingKind::None => None,
-            ShiftingKind::Fickian => Some(ParticleShifting {
+            ShiftingKind::Fickian | ShiftingKind::FickianLargestSpeed => Some(ParticleShifting {
                 coefficient,
                 kernel,
+                at_largest_speed: kind == ShiftingKind::FickianLargestSpeed,
             }),
         }
     }
 
     /// Plans the shift of every owned fluid particle over a step of `dt` from the current
-    /// positions and fields (ghosts included) and the lists valid for them.
-    pub fn plan(&self, particles: &Particles<D>, neighbors: &NeighborList, dt: f64) -> Shift<D> {
+    /// positions and fields (ghosts included) and the lists valid for them;
+    /// `largest_speed` is the flow's (read with [`ParticleShifting::at_largest_speed`]).
+    pub fn plan(
+        &self,
+        particles: &Particles<D>,
+        neighbors: &NeighborList,
+        dt: f64,
+        largest_speed: f64,
+    ) -> Shift<D> {
         let (v, w, rho) = (
             &particles.velocity,
             &particles.axial_velocity,
@@ -138,7 +154,12 @@ impl<const D: usize> ParticleShifting<D> {
             if particles.boundary[a] {
                 continue;
             }
-            let mut displacement = -sum.concentration * (self.coefficient * h * v[a].norm() * dt);
+            let speed = if self.at_largest_speed {
+                largest_speed
+            } else {
+                v[a].norm()
+            };
+            let mut displacement = -sum.concentration * (self.coefficient * h * speed * dt);
             let length = displacement.norm();
             if length > MAX_SHIFT_IN_H * h {
                 displacement *= MAX_SHIFT_IN_H * h / length;
@@ -272,9 +293,10 @@ mod tests {
         let shifting = ParticleShifting {
             coefficient: 2.0,
             kernel,
+            at_largest_speed: false,
         };
         let dt = 0.01;
-        let shift = shifting.plan(&particles, &neighbors, dt);
+        let shift = shifting.plan(&particles, &neighbors, dt, 0.0);
         let displacement = shift.displacement[centre];
         // δr = -A h |v| Δt ∇C with ∇C from the Gaussian alone: the missing site's
         // -Vₐ∇W(δ), which points along the offset, is nearly all of it (0.02% is the
@@ -293,7 +315,7 @@ mod tests {
         // On the ideal lattice nothing moves (far from the lattice's edge).
         let (ordered, centre) = lattice(uniform, |_| 0.0, SVector::zeros());
         let neighbors = lists(&ordered, &kernel);
-        let shift = shifting.plan(&ordered, &neighbors, dt);
+        let shift = shifting.plan(&ordered, &neighbors, dt, 0.0);
         assert!(shift.displacement[centre].norm() < 1e-14);
     }
 
@@ -312,8 +334,9 @@ mod tests {
         let shifting = ParticleShifting {
             coefficient: 2.0,
             kernel,
+            at_largest_speed: false,
         };
-        let shift = shifting.plan(&particles, &neighbors, 0.05);
+        let shift = shifting.plan(&particles, &neighbors, 0.05, 0.0);
         assert!(shift.largest() > 1e-5, "something must move");
         shift.apply(&mut particles);
         let x = particles.position[centre];
@@ -331,8 +354,9 @@ mod tests {
         let shifting = ParticleShifting {
             coefficient: 2.0,
             kernel,
+            at_largest_speed: false,
         };
-        let shift = shifting.plan(&particles, &neighbors, 1.0);
+        let shift = shifting.plan(&particles, &neighbors, 1.0, 0.0);
         // Uncapped, -A h |v| Δt ∇C would move it by 149h.
         let uncapped =
             displaced_concentration_gradient(SVector::<f64, 2>::new(0.04, 0.0), kernel.h()).norm()
@@ -345,6 +369,33 @@ mod tests {
         assert!(
             (length - MAX_SHIFT_IN_H * kernel.h()).abs() < 1e-12,
             "{length}"
+        );
+    }
+
+    #[test]
+    fn at_the_largest_speed_a_particle_where_the_flow_stagnates_shifts_too() {
+        let kernel = Kernel::<2>::new(crate::physics::kernel::KernelKind::Gaussian, 1.33 * SPACING);
+        let offset = SVector::<f64, 2>::new(0.03, 0.0);
+        let (particles, centre) = lattice(|_| SVector::zeros(), |_| 0.0, offset);
+        let neighbors = lists(&particles, &kernel);
+        let plan = |at_largest_speed| {
+            let shifting = ParticleShifting {
+                coefficient: 2.0,
+                kernel,
+                at_largest_speed,
+            };
+            shifting.plan(&particles, &neighbors, 0.01, 1.5)
+        };
+        // At its own speed, zero, it stays; at the flow's 1.5 it moves back towards
+        // its site by A h U Δt |∇C|, along -x.
+        assert_eq!(plan(false).largest(), 0.0);
+        let moved = plan(true).displacement[centre];
+        let expected = displaced_concentration_gradient(offset, kernel.h()).norm()
+            * (2.0 * kernel.h() * 1.5 * 0.01);
+        assert!(moved[0] < 0.0 && moved[1].abs() < 1e-15, "{moved}");
+        assert!(
+            (moved.norm() - expected).abs() < 1e-12 * expected,
+            "{moved}"
         );
     }
 }

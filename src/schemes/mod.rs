@@ -57,6 +57,28 @@ pub struct SchemePhysics<const D: usize> {
     pub cfl: f64,
 }
 
+/// The step's shift, if the case shifts, planned from the state the step starts from
+/// (collective: the flow's largest speed, for [`ParticleShifting::at_largest_speed`]).
+pub fn plan_shift<const D: usize>(
+    comm: &SimpleCommunicator,
+    shifting: Option<ParticleShifting<D>>,
+    particles: &Particles<D>,
+    neighbors: &NeighborList,
+    dt: f64,
+) -> Option<crate::physics::shifting::Shift<D>> {
+    let shifting = shifting?;
+    let largest_speed = if shifting.at_largest_speed {
+        let local = (0..particles.owned())
+            .filter(|&a| !particles.boundary[a])
+            .map(|a| particles.velocity[a].norm())
+            .fold(0.0, f64::max);
+        crate::parallel::comm::max(comm, local)
+    } else {
+        0.0
+    };
+    Some(shifting.plan(particles, neighbors, dt, largest_speed))
+}
+
 /// This step's halo and neighbour lists, valid for the positions at the step's start.
 pub struct StepView<'a> {
     pub halo: &'a Halo,

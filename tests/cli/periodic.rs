@@ -38,18 +38,18 @@ fn taylor_green_starts_as_the_exact_field_and_decays_with_it() {
     let last = time.len() - 1;
     let expected = 0.25 * (-16.0 * std::f64::consts::PI.powi(2) * 0.01 * time[last]).exp();
     assert!((exact[last] - expected).abs() < 1e-14);
-    // Before the particles along the stagnation lines disorder (t < 0.15), measured at
-    // t = 0.1 (2 ranks): L∞ 0.633%, L1 0.399%, E/Eₑ - 1 = -0.385%. Bounds: a tenth
-    // above each.
+    // Before the particles along the separatrices disorder (t < 0.15), measured at
+    // t = 0.1 (2 ranks, the case's shifting): L∞ 0.651%, L1 0.425%, E/Eₑ - 1 = -0.551%.
+    // Bounds: a tenth above each.
     let (linf, l1) = (
         diagnostics(dir.path(), "velocity_linf_error"),
         diagnostics(dir.path(), "velocity_l1_error"),
     );
     assert_eq!((linf[0], l1[0]), (0.0, 0.0));
-    assert!(linf[last] < 0.0070, "L∞ {:e}", linf[last]);
-    assert!(l1[last] < 0.0044, "L1 {:e}", l1[last]);
+    assert!(linf[last] < 0.0072, "L∞ {:e}", linf[last]);
+    assert!(l1[last] < 0.0047, "L1 {:e}", l1[last]);
     let energy_error = energy[last] / exact[last] - 1.0;
-    assert!(energy_error.abs() < 0.0043, "E/Eₑ - 1 = {energy_error:e}");
+    assert!(energy_error.abs() < 0.0061, "E/Eₑ - 1 = {energy_error:e}");
 }
 
 #[test]

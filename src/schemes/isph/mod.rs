@@ -662,9 +662,7 @@ impl<const D: usize> Scheme<D> for Isph<'_, D> {
         }
         let owned = particles.owned();
         let old_velocity: Vec<SVector<f64, D>> = particles.velocity[..owned].to_vec();
-        let shift = self
-            .shifting
-            .map(|shifting| shifting.plan(particles, view.neighbors, dt));
+        let shift = super::plan_shift(comm, self.shifting, particles, view.neighbors, dt);
 
         // 1. Intermediate velocity from the viscous term (and, for the incremental
         //    projection, the previous pressure's gradient).

@@ -334,9 +334,7 @@ impl<const D: usize> Scheme<D> for Wcsph<'_, D> {
         view: &StepView,
         dt: f64,
     ) -> anyhow::Result<StepReport> {
-        let shift = self
-            .shifting
-            .map(|shifting| shifting.plan(particles, view.neighbors, dt));
+        let shift = super::plan_shift(comm, self.shifting, particles, view.neighbors, dt);
         // 1. Equation of state for owned particles and ghosts alike.
         for (pressure, &density) in particles.pressure.iter_mut().zip(&particles.density) {
             *pressure = self.eos.pressure(density);
