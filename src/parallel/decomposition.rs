@@ -346,14 +346,16 @@ impl<const D: usize> Decomposition<D> {
                 send[owner].push(i as u32);
             }
         }
-        // Each rank's images follow its plain ghosts.
+        // Each rank's images follow its plain ghosts; their codes go with them only where
+        // there are periodic faces.
+        let periodic = self.periodic.any();
         let mut send_codes: Vec<Vec<ImageCode>> = vec![Vec::new(); size];
         for ((indices, codes), imaged) in send.iter_mut().zip(&mut send_codes).zip(images) {
-            codes.resize(indices.len(), PeriodicBox::<D>::IDENTITY);
-            for (i, code) in imaged {
-                indices.push(i);
-                codes.push(code);
+            if periodic {
+                codes.resize(indices.len(), PeriodicBox::<D>::IDENTITY);
+                codes.extend(imaged.iter().map(|&(_, code)| code));
             }
+            indices.extend(imaged.iter().map(|&(i, _)| i));
         }
         let outgoing: Vec<Vec<f64>> = send
             .iter()
@@ -371,7 +373,7 @@ impl<const D: usize> Decomposition<D> {
             .iter()
             .map(|w| w / particles.packed_len())
             .collect();
-        let shifts = if self.periodic.any() {
+        let shifts = if periodic {
             let (codes, _) = exchange(comm, &send_codes);
             self.image_shifts(&codes)
         } else {

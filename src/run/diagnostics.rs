@@ -91,9 +91,9 @@ pub fn flow_diagnostics<const D: usize>(
     }
 }
 
-/// The errors of the velocity against a flow's exact solution, with PySPH's definitions
-/// (its `taylor_green` example), |v| and |vₑ| over the fluid particles, vₑ the exact
-/// velocity at the particle's position:
+/// The errors of the velocity against a flow's exact solution, |v| and |vₑ| over the
+/// fluid particles, vₑ the exact velocity at the particle's position (PySPH's L1; its
+/// own L∞ is the peak speed's error, which `vmax` gives):
 /// L∞ = maxᵢ ||vᵢ| - |vₑ|| / maxᵢ |vₑ|, L1 = meanᵢ ||vᵢ| - |vₑ|| / meanᵢ |vₑ|.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ExactErrors {
@@ -111,7 +111,7 @@ pub fn exact_errors<const D: usize>(
     t: f64,
 ) -> ExactErrors {
     let (mut largest_error, mut largest_exact) = (0.0f64, 0.0f64);
-    let (mut error_sum, mut exact_sum, mut count) = (0.0, 0.0, 0.0);
+    let (mut error_sum, mut exact_sum) = (0.0, 0.0);
     for i in (0..particles.owned()).filter(|&i| !particles.boundary[i]) {
         let x = SVector::<f64, 2>::from_fn(|axis, _| particles.position[i][axis]);
         let v = SVector::<f64, 2>::from_fn(|axis, _| particles.velocity[i][axis]);
@@ -121,9 +121,8 @@ pub fn exact_errors<const D: usize>(
         largest_exact = largest_exact.max(speed);
         error_sum += error;
         exact_sum += speed;
-        count += 1.0;
     }
-    let [error_sum, exact_sum, _] = comm::sums(comm, [error_sum, exact_sum, count]);
+    let [error_sum, exact_sum] = comm::sums(comm, [error_sum, exact_sum]);
     ExactErrors {
         linf: comm::max(comm, largest_error) / comm::max(comm, largest_exact),
         l1: error_sum / exact_sum,
